@@ -1,0 +1,29 @@
+"""gh-harvest: deep recurrent Q-learning for fruit-harvesting robots in greenhouses.
+
+Importing the package registers the greenhouse environments with gymnasium (as Minigrid does:
+gymnasium 1.x has no plugin entry points for environments).
+"""
+
+from gymnasium.envs.registration import register
+
+from gh_harvest.config import ConfigError, HarvestConfig
+from gh_harvest.env import HarvestEnv
+from gh_harvest.layout import Layout, LayoutError, random_layout
+from gh_harvest.vec_env import HarvestVecEnv
+
+__version__ = "0.1.0"
+
+register(
+    id="GreenhouseHarvest-v0",
+    entry_point="gh_harvest.env:HarvestEnv",
+)
+
+__all__ = [
+    "ConfigError",
+    "HarvestConfig",
+    "HarvestEnv",
+    "HarvestVecEnv",
+    "Layout",
+    "LayoutError",
+    "random_layout",
+]

@@ -1,0 +1,95 @@
+"""``HarvestVecEnv``: many greenhouses stepped together with numpy, as a Stable-Baselines3 ``VecEnv``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
+
+from gh_harvest.config import HarvestConfig
+from gh_harvest.env import observation_space
+from gh_harvest.layout import Layout, random_layout
+from gh_harvest.render import render_rgb
+from gh_harvest.world import ACTION_NAMES, World
+
+
+class HarvestVecEnv(VecEnv):
+    """``n_envs`` copies of ``GreenhouseHarvest-v0`` in one batched world, with SB3's same-step autoreset.
+
+    Env ``i`` of ``HarvestVecEnv(n, seed=s)`` plays exactly the episodes of a single
+    ``HarvestEnv`` reset first with ``seed=s + i`` and then without a seed (as SB3's
+    ``make_vec_env`` seeds). To keep ``step`` free of per-env Python work, the full ``info``
+    dict (``is_success``, ``fruits_collected``, ...) is filled only on an episode's last step;
+    the per-step counters are the arrays ``world.load``, ``world.collisions`` and so on.
+    """
+
+    def __init__(self, n_envs: int, seed: int | None = None, render_mode: str | None = None, **env_kwargs: Any):
+        if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+            raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+        self.config = HarvestConfig.from_kwargs(**env_kwargs)
+        self.render_mode = render_mode
+        self._fixed_layout = Layout.from_string(self.config.layout) if self.config.layout else None
+        shape = self._fixed_layout.shape if self._fixed_layout else (self.config.height, self.config.width)
+        self.world = World(self.config, n_envs, *shape)
+        self._rngs = [seeding.np_random(None if seed is None else seed + i)[0] for i in range(n_envs)]
+        self._actions = np.zeros(n_envs, dtype=np.int64)
+        super().__init__(n_envs, observation_space(self.config), spaces.Discrete(len(ACTION_NAMES)))
+
+    def _new_episode(self, i: int) -> None:
+        if self._seeds[i] is not None:
+            self._rngs[i] = seeding.np_random(self._seeds[i])[0]
+        layout = self._options[i].get("layout", self._fixed_layout)
+        if layout is None:
+            layout = random_layout(self.config, self._rngs[i])
+        elif isinstance(layout, str):
+            layout = Layout.from_string(layout)
+        self.world.load_layout(i, layout)
+
+    def reset(self) -> np.ndarray:
+        for i in range(self.num_envs):
+            self._new_episode(i)
+        self.reset_infos = [self.world.info(i, success=False) for i in range(self.num_envs)]
+        self._reset_seeds()
+        return self.world.observe()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
+
+    def step_wait(self) -> VecEnvStepReturn:
+        reward, terminated, truncated, _, _ = self.world.step(self._actions)
+        obs = self.world.observe()
+        done = terminated | truncated
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for i in np.flatnonzero(done).tolist():
+            infos[i] = self.world.info(i, success=bool(terminated[i]))
+            infos[i]["terminal_observation"] = obs[i].copy()
+            infos[i]["TimeLimit.truncated"] = bool(truncated[i])
+            self._new_episode(i)
+            obs[i] = self.world.observe_one(i)
+        return obs, reward, done, infos
+
+    def close(self) -> None:
+        pass
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        if self.render_mode != "rgb_array":
+            return [None] * self.num_envs
+        return [render_rgb(self.world, i) for i in range(self.num_envs)]
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        raise NotImplementedError(f"HarvestVecEnv runs no sub-env objects, so it has no per-env {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
