@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from gh_harvest.layout import BASE, FRUIT, OBSTACLE, PLANT
-from gh_harvest.world import PALETTE, ROBOT_COLOR, ROBOT_FULL_COLOR
 from gh_harvest.world import BASE as BASE_CODE
 from gh_harvest.world import FRUIT as FRUIT_CODE
 from gh_harvest.world import OBSTACLE as OBSTACLE_CODE
+from gh_harvest.world import PALETTE, ROBOT_COLOR, ROBOT_FULL_COLOR
 
 YELLOW = np.array((255, 215, 0), dtype=np.uint8)
 GRID_LINE = np.array((60, 60, 60), dtype=np.uint8)

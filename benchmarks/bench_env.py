@@ -1,0 +1,83 @@
+"""Environment throughput: random-action env steps per second, autoresets included.
+
+Runs the batched ``HarvestVecEnv`` at several batch sizes beside the single ``HarvestEnv`` and
+gymnasium's ``SyncVectorEnv`` of single envs (the usual way to batch a gymnasium env), all in one
+process on one core, and prints each rate and its ratio to the single env.
+
+    python benchmarks/bench_env.py [--seconds 3] [--env-id GreenhouseHarvest-v0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import gymnasium as gym
+import numpy as np
+
+import gh_harvest
+from gh_harvest import HarvestVecEnv
+
+
+def rate_vec(n_envs: int, seconds: float, env_kwargs: dict) -> float:
+    env = HarvestVecEnv(n_envs, seed=0, **env_kwargs)
+    env.reset()
+    rng = np.random.default_rng(0)
+    n_actions = env.action_space.n
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for _ in range(20):
+            env.step(rng.integers(0, n_actions, n_envs))
+        steps += 20 * n_envs
+    return steps / (time.perf_counter() - start)
+
+
+def rate_single(seconds: float, env_id: str) -> float:
+    env = gym.make(env_id).unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    n_actions = env.action_space.n
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for _ in range(200):
+            _, _, terminated, truncated, _ = env.step(int(rng.integers(n_actions)))
+            if terminated or truncated:
+                env.reset()
+        steps += 200
+    return steps / (time.perf_counter() - start)
+
+
+def rate_sync_vector(n_envs: int, seconds: float, env_id: str) -> float:
+    env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    n_actions = env.single_action_space.n
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for _ in range(20):
+            env.step(rng.integers(0, n_actions, n_envs))
+        steps += 20 * n_envs
+    return steps / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
+    parser.add_argument("--env-id", default="GreenhouseHarvest-v0")
+    args = parser.parse_args()
+    env_kwargs = gym.spec(args.env_id).kwargs
+    load = os.getloadavg()[0]
+    print(f"gh-harvest {gh_harvest.__version__}, {args.env_id}, load average {load:.2f} on {os.cpu_count()} cores")
+    single = rate_single(args.seconds, args.env_id)
+    rows = [("HarvestEnv (single)", single)]
+    rows.append(("SyncVectorEnv(HarvestEnv x 16)", rate_sync_vector(16, args.seconds, args.env_id)))
+    for n in (1, 16, 256, 1024, 4096):
+        rows.append((f"HarvestVecEnv({n})", rate_vec(n, args.seconds, env_kwargs)))
+    print(f"{'env':34s} {'steps/s':>12s} {'x single':>9s}")
+    for name, rate in rows:
+        print(f"{name:34s} {rate:12,.0f} {rate / single:9.1f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,39 @@
+"""Shared test helpers: scripted episodes on text maps."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import torch
+
+import gh_harvest
+
+# Small networks on 2 cores: more than one torch thread is much slower (see README).
+torch.set_num_threads(1)
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
+
+
+@pytest.fixture
+def play():
+    """``play(map_text, actions, **config)`` -> (env, list of (obs, reward, terminated, truncated, info))."""
+
+    def _play(text: str, actions: list[int], **kwargs):
+        env = gh_harvest.HarvestEnv(**kwargs)
+        env.reset(seed=0, options={"layout": text})
+        return env, [env.step(a) for a in actions]
+
+    return _play
+
+
+def robot_cell(env) -> tuple[int, int]:
+    world = env.world
+    return world.to_row_col(world.position[0])
+
+
+def assert_obs_equal(a: np.ndarray, b: np.ndarray) -> None:
+    assert a.dtype == b.dtype and a.shape == b.shape
+    np.testing.assert_array_equal(a, b)

@@ -1,0 +1,171 @@
+"""Scripted episodes on text maps that pin every rule of the paper's greenhouse (Section III-B, Table I)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import DOWN, LEFT, RIGHT, UP, robot_cell
+
+import gh_harvest
+
+OPEN = """
+....
+.B..
+....
+"""
+
+
+def test_each_move_costs_r_m(play):
+    env, results = play(OPEN, [RIGHT, DOWN, LEFT, UP])
+    assert [r[1] for r in results] == [-10.0] * 4
+    assert robot_cell(env) == (1, 1)
+    assert not any(r[2] or r[3] for r in results)
+
+
+@pytest.mark.parametrize(("action", "expected_cell"), [(UP, (0, 1)), (DOWN, (2, 1)), (LEFT, (1, 0)), (RIGHT, (1, 2))])
+def test_action_directions(play, action, expected_cell):
+    env, _ = play(OPEN, [action])
+    assert robot_cell(env) == expected_cell
+
+
+@pytest.mark.parametrize("action", [UP, LEFT])
+def test_moving_off_the_field_is_a_collision_and_the_robot_stays(play, action):
+    env, results = play("B.\n..", [action])
+    obs, reward, terminated, truncated, info = results[0]
+    assert reward == -10.0 - 300.0
+    assert robot_cell(env) == (0, 0)
+    assert info["collisions"] == 1
+    assert not terminated and not truncated
+
+
+def test_moving_into_an_obstacle_is_a_collision_and_the_episode_goes_on(play):
+    env, results = play(".B#.\n....", [RIGHT, RIGHT, DOWN])
+    assert [r[1] for r in results] == [-310.0, -310.0, -10.0]
+    assert robot_cell(env) == (1, 1)
+    assert results[-1][4]["collisions"] == 2
+    assert not any(r[2] for r in results)
+
+
+def test_entering_a_fruit_plant_collects_it_and_the_cell_becomes_a_plant(play):
+    env, results = play("BF.\n...", [RIGHT])
+    obs, reward, terminated, truncated, info = results[0]
+    assert reward == -10.0 + 250.0
+    assert info["load"] == 1 and info["fruits_collected"] == 1 and info["fruits_total"] == 1
+    assert env.unwrapped.layout.to_string() == "B..\n..."
+    # Leaving and coming back collects nothing more.
+    _, back = env.step(LEFT)[:2]
+    _, again = env.step(RIGHT)[:2]
+    assert back == again == -10.0
+
+
+def test_capacity_limits_the_load_and_a_fruit_entered_at_full_load_stays(play):
+    env, results = play("BFFF", [RIGHT, RIGHT, RIGHT])
+    assert [r[1] for r in results] == [240.0, 240.0, -10.0]
+    assert results[-1][4]["load"] == 2
+    assert env.unwrapped.layout.to_string() == "B..F"
+
+
+def test_reaching_the_base_with_a_full_load_terminates_with_r_g(play):
+    env, results = play("BFF", [RIGHT, RIGHT, LEFT, LEFT])
+    rewards = [r[1] for r in results]
+    assert rewards == [240.0, 240.0, -10.0, 990.0]
+    obs, reward, terminated, truncated, info = results[-1]
+    assert terminated and not truncated
+    assert info["is_success"] is True
+    assert not any(r[4]["is_success"] for r in results[:-1])
+
+
+def test_the_base_below_capacity_gives_nothing_and_does_not_terminate(play):
+    env, results = play("BF.", [RIGHT, LEFT])
+    assert results[-1][1] == -10.0
+    assert not results[-1][2]
+
+
+def test_capacity_is_a_parameter(play):
+    _, results = play("BFFF", [RIGHT, RIGHT, RIGHT, LEFT, LEFT, LEFT], capacity=3, min_fruits=3)
+    assert results[-1][1] == 990.0 and results[-1][2]
+
+
+def test_truncation_after_max_steps(play):
+    env, results = play(OPEN, [RIGHT, LEFT] * 3, max_steps=5)
+    assert [r[3] for r in results[:5]] == [False] * 4 + [True]
+    assert not any(r[2] for r in results[:5])
+    assert results[4][4]["is_success"] is False
+
+
+def test_truncation_defaults_to_200_steps_without_a_time_limit_wrapper():
+    env = gh_harvest.HarvestEnv()
+    env.reset(seed=0, options={"layout": OPEN})
+    truncated = [env.step([RIGHT, LEFT][t % 2])[3] for t in range(200)]
+    assert truncated == [False] * 199 + [True]
+
+
+def test_the_rewards_are_parameters(play):
+    _, results = play(
+        "BF#",
+        [UP, RIGHT, LEFT],
+        reward_move=-1,
+        reward_collision=-5,
+        reward_fruit=7,
+        reward_goal=100,
+        capacity=1,
+        min_fruits=1,
+    )
+    assert [r[1] for r in results] == [-6.0, 6.0, 99.0]
+
+
+def test_info_counts_the_episode():
+    env = gh_harvest.HarvestEnv()
+    _, info = env.reset(seed=0, options={"layout": "BF\nF#"})
+    assert info == {
+        "fruits_collected": 0,
+        "fruits_total": 2,
+        "load": 0,
+        "collisions": 0,
+        "steps": 0,
+        "is_success": False,
+    }
+    env.step(RIGHT)
+    env.step(RIGHT)
+    *_, info = env.step(DOWN)
+    assert info == {
+        "fruits_collected": 1,
+        "fruits_total": 2,
+        "load": 1,
+        "collisions": 2,
+        "steps": 3,
+        "is_success": False,
+    }
+
+
+def test_a_map_of_any_size_plays():
+    env = gh_harvest.HarvestEnv()
+    obs, _ = env.reset(seed=0, options={"layout": "B" + "." * 29})
+    assert obs.shape == (3, 3, 3)
+    assert env.unwrapped.layout.shape == (1, 30)
+    env.step(RIGHT)
+    assert robot_cell(env) == (0, 1)
+    # The next unforced reset returns to the configured 10x10 random greenhouses.
+    env.reset()
+    assert env.unwrapped.layout.shape == (10, 10)
+
+
+def test_a_fixed_layout_can_be_configured():
+    env = gh_harvest.HarvestEnv(layout="BF\nF.", min_fruits=2)
+    for seed in range(3):
+        env.reset(seed=seed)
+        assert env.unwrapped.layout.to_string() == "BF\nF."
+
+
+def test_an_unknown_reset_layout_type_is_a_clear_error():
+    env = gh_harvest.HarvestEnv()
+    with pytest.raises(TypeError, match="map text or a Layout"):
+        env.reset(options={"layout": 42})
+
+
+def test_the_robot_starts_on_the_base_of_a_random_layout():
+    env = gh_harvest.HarvestEnv()
+    for seed in range(20):
+        env.reset(seed=seed)
+        assert robot_cell(env) == env.unwrapped.layout.base
+        assert np.array_equal(env.world.grid(0)[env.unwrapped.layout.base], 2)
