@@ -16,6 +16,7 @@ __version__ = "0.1.0"
 register(
     id="GreenhouseHarvest-v0",
     entry_point="gh_harvest.env:HarvestEnv",
+    vector_entry_point="gh_harvest.vector:HarvestVectorEnv",
 )
 
 __all__ = [

@@ -1,0 +1,27 @@
+# Two entry points for a fresh clone: `make quickstart` (train and evaluate) and `make test`.
+# Both create .venv first. TORCH picks the torch wheel: the default is a CPU build (see README
+# for CUDA); TORCH_PIP_ARGS passes extra pip arguments for it, e.g. an --index-url.
+PYTHON ?= python3
+VENV ?= .venv
+TORCH ?= torch==2.13.0
+TORCH_PIP_ARGS ?=
+BIN := $(VENV)/bin
+
+.PHONY: setup test quickstart lint bench
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --disable-pip-version-check $(TORCH) $(TORCH_PIP_ARGS)
+	$(BIN)/pip install --quiet --disable-pip-version-check -e '.[dev,postgres]'
+	touch $@
+
+test: setup
+	$(BIN)/pytest -n 2 --dist loadfile
+
+lint: setup
+	$(BIN)/ruff format --check . && $(BIN)/ruff check .
+
+bench: setup
+	$(BIN)/python benchmarks/bench_env.py
