@@ -1,0 +1,217 @@
+"""Evaluation on held-out greenhouses: one protocol for trained models and planners alike.
+
+Episode ``k`` plays the layout of ``HarvestEnv.reset(seed=EVAL_SEED_START + k)``. Training seeds are
+small (``seed .. seed + n_envs - 1``), so these layouts are never trained on. The episodes run in
+batches through ``HarvestVecEnv`` (env ``i`` of a batch plays exactly one episode, its layout passed by
+``set_options``), so a thousand episodes take a few hundred batched steps.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from gh_harvest.config import HarvestConfig
+from gh_harvest.env import HarvestEnv, observation_space
+from gh_harvest.errors import UserError
+from gh_harvest.layout import Layout
+from gh_harvest.make import make_vec_env
+from gh_harvest.planners import Planner
+
+EVAL_SEED_START = 1_000_000
+
+METRICS = {
+    "success_rate": "success rate",
+    "mean_return": "mean return",
+    "min_return": "min return",
+    "max_return": "max return",
+    "collisions_per_episode": "collisions / episode",
+    "steps_per_success": "steps / success",
+    "fruits_per_100_steps": "fruits delivered / 100 steps",
+}
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """Summary of ``episodes`` held-out episodes, and the per-episode figures behind it.
+
+    ``fruits_per_100_steps`` counts fruits delivered to the base (a successful episode delivers its
+    load; a failed one delivers nothing) per 100 steps over all episodes. ``steps_per_success`` is
+    the mean length of the successful episodes (None if there was none).
+    """
+
+    episodes: int
+    success_rate: float
+    mean_return: float
+    min_return: float
+    max_return: float
+    collisions_per_episode: float
+    steps_per_success: float | None
+    fruits_per_100_steps: float
+    returns: tuple[float, ...]
+    successes: tuple[bool, ...]
+    steps: tuple[int, ...]
+    collisions: tuple[int, ...]
+
+    @classmethod
+    def from_episodes(
+        cls,
+        returns: np.ndarray,
+        successes: np.ndarray,
+        steps: np.ndarray,
+        collisions: np.ndarray,
+        delivered: np.ndarray,
+    ) -> EvaluationResult:
+        """Summarise per-episode arrays."""
+        return cls(
+            episodes=len(returns),
+            success_rate=float(successes.mean()),
+            mean_return=float(returns.mean()),
+            min_return=float(returns.min()),
+            max_return=float(returns.max()),
+            collisions_per_episode=float(collisions.mean()),
+            steps_per_success=float(steps[successes].mean()) if successes.any() else None,
+            fruits_per_100_steps=float(100.0 * delivered.sum() / max(1, steps.sum())),
+            returns=tuple(float(v) for v in returns),
+            successes=tuple(bool(v) for v in successes),
+            steps=tuple(int(v) for v in steps),
+            collisions=tuple(int(v) for v in collisions),
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """The headline figures (``METRICS`` keys and ``episodes``), JSON-ready."""
+        return {"episodes": self.episodes, **{key: getattr(self, key) for key in METRICS}}
+
+    def to_dict(self) -> dict[str, Any]:
+        """Everything, per-episode figures included, JSON-ready."""
+        return asdict(self) | {key: list(value) for key, value in asdict(self).items() if isinstance(value, tuple)}
+
+
+def evaluation_layouts(n_episodes: int, seed: int = EVAL_SEED_START, **env_kwargs: Any) -> list[Layout]:
+    """The layouts of episodes ``0 .. n_episodes - 1``: those of ``HarvestEnv.reset(seed=seed + k)``."""
+    env = HarvestEnv(**env_kwargs)
+    layouts = []
+    for k in range(n_episodes):
+        env.reset(seed=seed + k)
+        layouts.append(env.layout)
+    return layouts
+
+
+def frame_stack_of(agent: Any, config: HarvestConfig) -> int:
+    """How many observations ``agent`` stacks (1 for none), from its observation space; error if it cannot fit."""
+    space = getattr(agent, "observation_space", None)
+    env_shape = observation_space(config).shape
+    if space is None or space.shape == env_shape:
+        return 1
+    shape = tuple(space.shape)
+    if len(shape) == 3 and shape[:2] == env_shape[:2] and shape[2] % env_shape[2] == 0:
+        return shape[2] // env_shape[2]
+    raise UserError(
+        f"the model was trained on observations of shape {shape}, but this greenhouse gives {env_shape} "
+        f"(view_radius {config.view_radius}); evaluate it with the env settings it was trained with"
+    )
+
+
+def evaluate(
+    agent: Any,
+    n_episodes: int = 1000,
+    seed: int = EVAL_SEED_START,
+    env_kwargs: dict[str, Any] | None = None,
+    deterministic: bool = True,
+    batch_size: int = 1000,
+    on_episodes: Callable[[int], None] | None = None,
+) -> EvaluationResult:
+    """Play ``n_episodes`` held-out episodes with ``agent`` and summarise them.
+
+    ``agent`` is anything with ``predict(observation, state, episode_start, deterministic)``: an SB3
+    model (recurrent ones carry their state), a ``Planner``. ``env_kwargs`` are ``HarvestConfig``
+    fields (a ``layout`` in them plays that one map every episode). ``on_episodes(n)`` is called as
+    ``n`` more episodes finish (for progress bars).
+    """
+    if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
+        raise UserError(f"the number of evaluation episodes must be a positive integer, got {n_episodes!r}")
+    env_kwargs = dict(env_kwargs or {})
+    config = HarvestConfig.from_kwargs(**env_kwargs)
+    frame_stack = frame_stack_of(agent, config)
+    fixed = config.layout is not None
+    layouts = None if fixed else evaluation_layouts(n_episodes, seed, **env_kwargs)
+
+    returns = np.zeros(n_episodes)
+    successes = np.zeros(n_episodes, dtype=bool)
+    steps = np.zeros(n_episodes, dtype=np.int64)
+    collisions = np.zeros(n_episodes, dtype=np.int64)
+    delivered = np.zeros(n_episodes, dtype=np.int64)
+    for first in range(0, n_episodes, batch_size):
+        n = min(batch_size, n_episodes - first)
+        venv = make_vec_env(n, seed=seed + first, env_kwargs=env_kwargs, frame_stack=frame_stack)
+        if layouts is not None:
+            venv.set_options([{"layout": layout} for layout in layouts[first : first + n]])
+        if isinstance(agent, Planner):
+            agent.bind(venv.unwrapped)
+        episode = slice(first, first + n)
+        _play_batch(agent, venv, deterministic, returns[episode], successes[episode], steps[episode],
+                    collisions[episode], delivered[episode], on_episodes)  # fmt: skip
+        venv.close()
+    return EvaluationResult.from_episodes(returns, successes, steps, collisions, delivered)
+
+
+def _play_batch(
+    agent: Any,
+    venv: Any,
+    deterministic: bool,
+    returns: np.ndarray,
+    successes: np.ndarray,
+    steps: np.ndarray,
+    collisions: np.ndarray,
+    delivered: np.ndarray,
+    on_episodes: Callable[[int], None] | None,
+) -> None:
+    """Step every env of ``venv`` until each has finished its first episode, filling the per-episode arrays."""
+    n = venv.num_envs
+    observation = venv.reset()
+    state = None
+    episode_start = np.ones(n, dtype=bool)
+    running = np.ones(n, dtype=bool)
+    while running.any():
+        if isinstance(agent, Planner):
+            actions, state = agent.predict(observation, state, episode_start, deterministic, active=running)
+        else:
+            actions, state = agent.predict(observation, state=state, episode_start=episode_start,
+                                           deterministic=deterministic)  # fmt: skip
+        observation, reward, done, infos = venv.step(actions)
+        returns[running] += reward[running]
+        finished = np.flatnonzero(done & running)
+        for i in finished.tolist():
+            info = infos[i]
+            successes[i] = info["is_success"]
+            steps[i] = info["steps"]
+            collisions[i] = info["collisions"]
+            delivered[i] = info["fruits_collected"] if info["is_success"] else 0
+        running[finished] = False
+        episode_start = done
+        if on_episodes is not None and len(finished):
+            on_episodes(len(finished))
+
+
+def format_markdown(rows: dict[str, EvaluationResult]) -> str:
+    """A Markdown table, one row per agent, of the headline figures."""
+    header = "| agent | " + " | ".join(METRICS.values()) + " |"
+    lines = [header, "|" + "---|" * (len(METRICS) + 1)]
+    for name, result in rows.items():
+        lines.append(f"| {name} | " + " | ".join(format_metric(key, getattr(result, key)) for key in METRICS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def format_metric(key: str, value: float | None) -> str:
+    """One figure as printed in tables: percentages, returns to one decimal, the rest to two."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    if key == "success_rate":
+        return f"{100 * value:.1f} %"
+    if key.endswith("return"):
+        return f"{value:.1f}"
+    return f"{value:.2f}"

@@ -1,0 +1,44 @@
+"""Building the batched greenhouse for training and evaluation from a registered env id.
+
+Training and evaluation must see the same observations, so both build their envs here: the env id's
+registered keyword arguments (so variants work) under any overrides, ``HarvestVecEnv`` for the batch,
+and frame stacking (along the colour axis) for the memoryless DQN baseline.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
+
+from gh_harvest.errors import UserError
+from gh_harvest.vec_env import HarvestVecEnv
+
+DEFAULT_ENV_ID = "GreenhouseHarvest-v0"
+
+
+def registered_kwargs(env_id: str) -> dict[str, Any]:
+    """The ``HarvestConfig`` keyword arguments an env id was registered with."""
+    try:
+        spec = gym.spec(env_id)
+    except gym.error.Error:
+        ids = sorted(name for name in gym.registry if name.startswith("GreenhouseHarvest"))
+        raise UserError(f"unknown env id {env_id!r}; registered greenhouse ids: {', '.join(ids)}") from None
+    entry = spec.entry_point if isinstance(spec.entry_point, str) else ""
+    if not entry.startswith("gh_harvest."):
+        raise UserError(f"env id {env_id!r} is not a greenhouse environment of gh_harvest (entry point {entry!r})")
+    return dict(spec.kwargs)
+
+
+def make_vec_env(
+    n_envs: int,
+    seed: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    frame_stack: int = 1,
+) -> VecEnv:
+    """``n_envs`` greenhouses in one ``HarvestVecEnv``, stacking the last ``frame_stack`` observations if > 1."""
+    venv: VecEnv = HarvestVecEnv(n_envs, seed=seed, **(env_kwargs or {}))
+    if frame_stack > 1:
+        venv = VecFrameStack(venv, frame_stack, channels_order="last")
+    return venv

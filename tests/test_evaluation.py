@@ -1,0 +1,94 @@
+"""The shared evaluation: held-out layouts, batched play equal to one-env play, models and planners alike."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sb3_contrib import RecurrentPPO
+from stable_baselines3 import DQN
+
+from gh_harvest import HarvestEnv, HarvestVecEnv
+from gh_harvest.errors import UserError
+from gh_harvest.evaluation import (
+    EVAL_SEED_START,
+    EvaluationResult,
+    evaluate,
+    evaluation_layouts,
+    format_markdown,
+)
+from gh_harvest.make import make_vec_env
+from gh_harvest.planners import FrontierPlanner, OraclePlanner
+
+
+def test_episode_k_plays_the_layout_of_reset_with_seed_start_plus_k():
+    layouts = evaluation_layouts(5)
+    env = HarvestEnv()
+    for k, layout in enumerate(layouts):
+        env.reset(seed=EVAL_SEED_START + k)
+        assert env.unwrapped.layout == layout
+    assert layouts[0] != layouts[1]
+
+
+def reference_returns(agent, n_episodes: int, recurrent: bool = False) -> list[float]:
+    """The protocol written plainly: one HarvestEnv, one episode at a time."""
+    returns = []
+    env = HarvestEnv()
+    for k in range(n_episodes):
+        obs, _ = env.reset(seed=EVAL_SEED_START + k)
+        if isinstance(agent, OraclePlanner | FrontierPlanner):
+            agent.bind(env)
+        state, start, total, done = None, np.ones(1, dtype=bool), 0.0, False
+        while not done:
+            action, state = agent.predict(obs[None], state=state, episode_start=start, deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(int(action[0]))
+            total, done, start = total + reward, terminated or truncated, np.zeros(1, dtype=bool)
+        returns.append(total)
+    return returns
+
+
+@pytest.mark.parametrize("planner", [OraclePlanner, FrontierPlanner])
+def test_batched_evaluation_equals_one_env_at_a_time(planner):
+    batched = evaluate(planner(), 30, batch_size=7)
+    assert list(batched.returns) == reference_returns(planner(), 30)
+
+
+def test_recurrent_model_carries_its_state_like_one_env_play():
+    model = RecurrentPPO("MlpLstmPolicy", HarvestVecEnv(2, seed=0), n_steps=8, seed=0, device="cpu",
+                         policy_kwargs={"lstm_hidden_size": 8, "net_arch": [8]})  # fmt: skip
+    batched = evaluate(model, 6)
+    assert list(batched.returns) == pytest.approx(reference_returns(model, 6))
+
+
+def test_frame_stacked_dqn_is_detected_and_mismatched_spaces_are_refused():
+    model = DQN("MlpPolicy", make_vec_env(2, seed=0, frame_stack=4), learning_starts=0, seed=0, device="cpu",
+                policy_kwargs={"net_arch": [8]})  # fmt: skip
+    result = evaluate(model, 4)
+    assert result.episodes == 4
+    with pytest.raises(UserError, match="shape"):
+        evaluate(model, 2, env_kwargs={"view_radius": 2})
+
+
+def test_summary_figures_from_episodes():
+    result = EvaluationResult.from_episodes(
+        returns=np.array([1400.0, -2000.0]),
+        successes=np.array([True, False]),
+        steps=np.array([10, 200]),
+        collisions=np.array([0, 3]),
+        delivered=np.array([2, 0]),
+    )
+    assert result.success_rate == 0.5 and result.mean_return == -300.0
+    assert result.min_return == -2000.0 and result.max_return == 1400.0
+    assert result.collisions_per_episode == 1.5 and result.steps_per_success == 10.0
+    assert result.fruits_per_100_steps == pytest.approx(100 * 2 / 210)
+    assert "| frontier | 50.0 % | -300.0 |" in format_markdown({"frontier": result})
+
+
+def test_a_fixed_layout_plays_every_episode_on_that_map():
+    result = evaluate(OraclePlanner(), 3, env_kwargs={"layout": "B.F.F\n....."})
+    assert result.returns == (1420.0, 1420.0, 1420.0)
+
+
+@pytest.mark.parametrize("bad", [0, -3, 1.5])
+def test_episodes_must_be_positive(bad):
+    with pytest.raises(UserError, match="positive"):
+        evaluate(OraclePlanner(), bad)

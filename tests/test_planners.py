@@ -1,0 +1,87 @@
+"""The scripted baselines: the frontier planner sees only the window, the oracle drives optimal routes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gh_harvest import HarvestEnv
+from gh_harvest.evaluation import evaluate
+from gh_harvest.planners import FrontierPlanner, OraclePlanner, RandomPlanner, make_planner
+
+
+def play_single(planner, text: str, **kwargs):
+    """One episode of ``planner`` on a map through a plain HarvestEnv: (return, info, actions)."""
+    env = HarvestEnv(**kwargs)
+    obs, _ = env.reset(seed=0, options={"layout": text})
+    planner.bind(env)
+    state, start, total, actions = None, np.ones(1, dtype=bool), 0.0, []
+    while True:
+        action, state = planner.predict(obs[None], state, start)
+        actions.append(int(action[0]))
+        obs, reward, terminated, truncated, info = env.step(int(action[0]))
+        total += reward
+        start = np.zeros(1, dtype=bool)
+        if terminated or truncated:
+            return total, info, actions
+
+
+def test_oracle_drives_the_shortest_route():
+    # Two fruits to the right: 4 steps out, 4 back.
+    total, info, actions = play_single(OraclePlanner(), "B.F.F\n.....")
+    assert info["is_success"] and info["steps"] == 8 and total == 1000 + 2 * 250 - 8 * 10
+    assert actions == [3, 3, 3, 3, 2, 2, 2, 2]
+
+
+def test_oracle_counts_fruit_picked_on_the_way():
+    # The only way to the far fruits crosses the near one, which is picked on entering (load 1 of 2).
+    total, info, _ = play_single(OraclePlanner(), "BF.F\n####\n...F")
+    assert info["is_success"] and info["steps"] == 6 and total == 1500 - 60
+
+
+def test_oracle_beats_or_equals_frontier_on_every_layout():
+    oracle, frontier = evaluate(OraclePlanner(), 60), evaluate(FrontierPlanner(), 60)
+    assert all(o >= f for o, f in zip(oracle.returns, frontier.returns, strict=True))
+    assert oracle.success_rate == 1.0 and oracle.collisions_per_episode == 0
+
+
+def test_frontier_explores_from_its_window_only():
+    # The fruit is out of sight behind a corridor; the planner is never bound to the env (no hidden map).
+    planner = FrontierPlanner()
+    text = "B..#F\n##.#.\n...#.\n.##..\n....F"
+    total, info, _ = play_single(planner, text)
+    assert info["is_success"] and info["collisions"] == 0
+    # The same map with a different, unseen far corner gives the same first moves: only what was seen counts.
+    other = "B..#F\n##.#F\n...#.\n.##..\n....F"
+    _, _, first = play_single(FrontierPlanner(), text)
+    _, _, second = play_single(FrontierPlanner(), other)
+    assert first[:6] == second[:6]
+
+
+def test_frontier_gets_a_fruit_seen_behind_an_obstacle_by_exploring():
+    total, info, _ = play_single(FrontierPlanner(), "B#F.\n..#.\n....\nF...")
+    assert info["is_success"]
+
+
+def test_frontier_and_random_levels_on_table_i_layouts():
+    frontier, random = evaluate(FrontierPlanner(), 200), evaluate(RandomPlanner(seed=0), 200)
+    assert frontier.success_rate >= 0.97 and frontier.collisions_per_episode == 0 and frontier.mean_return > 1000
+    assert random.mean_return < -5000 < frontier.mean_return
+
+
+def test_random_planner_is_reproducible():
+    first, second = evaluate(RandomPlanner(seed=3), 20), evaluate(RandomPlanner(seed=3), 20)
+    assert first.returns == second.returns
+
+
+def test_make_planner_names():
+    assert isinstance(make_planner("frontier"), FrontierPlanner)
+    with pytest.raises(ValueError, match="frontier"):
+        make_planner("greedy")
+
+
+def test_oracle_needs_the_env():
+    env = HarvestEnv()
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(RuntimeError, match="bind"):
+        OraclePlanner().predict(obs[None])
