@@ -1,0 +1,109 @@
+"""``gh-harvest tune``: an Optuna study of the rewards, the epsilon schedule and the network, against Table I.
+
+Importing this module is cheap (Optuna, torch and SB3 load when the command runs), so the CLI starts fast.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from gh_harvest.errors import UserError
+
+TUNE_RECORD = "tune.yaml"
+
+
+def tune(
+    n_trials: Annotated[int, typer.Option(help="Trials this worker runs (other workers add their own).")] = 20,
+    timeout: Annotated[
+        float | None, typer.Option(help="Stop starting trials after this many seconds (this worker).")
+    ] = None,
+    episodes: Annotated[int, typer.Option(help="Training episodes per trial and seed.")] = 500,
+    seeds: Annotated[int, typer.Option(help="Training seeds per trial; the objective is their mean.")] = 1,
+    sampler: Annotated[str, typer.Option(help="tpe or random.")] = "tpe",
+    pruner: Annotated[str, typer.Option(help="median, halving or none.")] = "median",
+    storage: Annotated[
+        str | None,
+        typer.Option(help="A journal file (default OUT/study.journal) or a database URL (postgresql://...)."),
+    ] = None,
+    study_name: Annotated[str, typer.Option(help="Workers with the same storage and name share the study.")] = "drqn",
+    out: Annotated[Path, typer.Option(help="Directory for the journal, best.yaml, report.md and plots.")] = Path(
+        "runs/tune"
+    ),
+    n_jobs: Annotated[int, typer.Option(help="Trials run in parallel threads by this worker.")] = 1,
+    space: Annotated[Path | None, typer.Option(help="Search space YAML (default: tuning/space.yaml).")] = None,
+    config: Annotated[Path | None, typer.Option(help="Base training config (default: the paper preset).")] = None,
+    n_evals: Annotated[int, typer.Option(help="Evaluations per seed during a trial (reported to the pruner).")] = 4,
+    eval_episodes: Annotated[int, typer.Option(help="Held-out layouts per evaluation.")] = 100,
+    seed: Annotated[
+        int | None, typer.Option(help="First training seed (default: the base config's); trial n's sampler: seed + n.")
+    ] = None,
+    heartbeat: Annotated[
+        int, typer.Option(help="Database storage: seconds between heartbeats (dead after twice that).")
+    ] = 60,
+) -> None:
+    """Search the rewards (relative to r_f), the epsilon schedule, learning rate, alpha and the LSTM.
+
+    Trial 0 replays the base config (the paper's Table I). Each trial trains DRQN on --seeds seeds and is
+    scored by the mean return, with the base config's fixed rewards, of its greedy agent on held-out
+    layouts. Run the same command again (or on other machines, with a database --storage) to add workers
+    or to resume an interrupted study.
+    """
+    for name, value, low in (
+        ("--n-trials", n_trials, 1),
+        ("--episodes", episodes, 1),
+        ("--seeds", seeds, 1),
+        ("--n-jobs", n_jobs, 1),
+        ("--n-evals", n_evals, 1),
+        ("--eval-episodes", eval_episodes, 1),
+        ("--heartbeat", heartbeat, 1),
+    ):
+        if value < low:
+            raise UserError(f"{name} must be at least {low}, got {value}")
+    if timeout is not None and timeout <= 0:
+        raise UserError(f"--timeout must be a positive number of seconds, got {timeout}")
+    if n_evals > episodes:
+        raise UserError(f"--n-evals ({n_evals}) cannot exceed --episodes ({episodes})")
+    if not study_name.strip():
+        raise UserError("--study-name must not be empty")
+    _check_out(out, storage)
+
+    from tuning.run import run_study
+
+    run_study(
+        out=out,
+        storage=storage,
+        study_name=study_name,
+        sampler=sampler,
+        pruner=pruner,
+        n_trials=n_trials,
+        timeout=timeout,
+        n_jobs=n_jobs,
+        episodes=episodes,
+        seeds=seeds,
+        n_evals=n_evals,
+        eval_episodes=eval_episodes,
+        seed=seed,
+        space_file=space,
+        config_file=config,
+        heartbeat=heartbeat,
+        command=shlex.join(sys.argv),
+        started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    )
+
+
+def _check_out(out: Path, storage: str | None) -> None:
+    """``--out`` must be new, empty, or a tuning directory: never a training run or other files to overwrite."""
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} is a file; give a directory")
+    if out.is_dir() and any(out.iterdir()) and not (out / TUNE_RECORD).exists():
+        if (out / "study.journal").exists() and storage is None:
+            return  # a study whose first worker was stopped before it wrote its record
+        raise UserError(
+            f"--out {out} holds files but no {TUNE_RECORD}: it is not a tuning directory; choose a new --out"
+        )

@@ -1,0 +1,167 @@
+"""The objective of a trial: train its config on K seeds, score the greedy agent on held-out layouts.
+
+Why this score: a trial's own shaped return cannot be compared across trials (a trial that scales
+its rewards up would win), so every trial is scored on the same held-out layouts
+(``gh_harvest.evaluation``) with the fixed rewards of the base config (Table I): the mean return
+there counts delivered fruit, the completed harvest, collisions and steps in the paper's own units,
+where success rate alone ties between agents that succeed equally often at very different cost.
+
+Intermediate values: seed k's evaluation after e of the trial's E episodes is reported at step
+``k * E + e``. Every trial trains the same seeds on the same schedule, so a pruner compares like
+with like at each step, and a bad trial is usually stopped during its first seed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+import optuna
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+
+from gh_harvest.evaluation import EVAL_SEED_START, evaluate
+from tuning.base import env_kwargs
+from tuning.report import CONFIG_ATTR, METRICS_ATTR, PRUNED_REASON_ATTR
+from tuning.space import SearchSpace
+from tuning.storage import FAIL_REASON_ATTR, WORKER_ATTR, enqueue_retry, worker_id
+
+PER_SEED_ATTR = "per_seed"
+SCORED_METRICS = ("mean_return", "success_rate", "collisions_per_episode", "fruits_per_100_steps", "steps_per_success")
+
+
+class Diverged(Exception):
+    """Training produced non-finite weights (a NaN or infinite loss)."""
+
+
+class Objective:
+    """Callable for ``study.optimize``: one trial trains ``seeds`` agents for ``episodes`` episodes each.
+
+    :param base_config: the training config the space modifies (the paper preset by default).
+    :param space: the search space.
+    :param build_model: ``build_model(config, seed) -> model`` (an SB3 algorithm with ``learn(total_episodes=)``).
+    :param episodes: training episodes per seed.
+    :param seeds: training seeds per trial (``seed .. seed + seeds - 1``, the same for every trial).
+    :param n_evals: evaluations per seed (the last one scores the seed).
+    :param eval_episodes: held-out layouts per evaluation.
+    :param seed: the first training seed.
+    """
+
+    def __init__(
+        self,
+        base_config: Mapping[str, Any],
+        space: SearchSpace,
+        build_model: Callable[[dict[str, Any], int], Any],
+        episodes: int,
+        seeds: int = 1,
+        n_evals: int = 4,
+        eval_episodes: int = 100,
+        seed: int = 0,
+    ):
+        self.base_config = dict(base_config)
+        self.space = space
+        self.build_model = build_model
+        self.episodes = episodes
+        self.seeds = seeds
+        self.eval_at = sorted({max(1, round(episodes * (i + 1) / n_evals)) for i in range(n_evals)})
+        self.eval_episodes = eval_episodes
+        self.seed = seed
+        # Scored with the base config's rewards, whatever rewards the trial trains with.
+        self.eval_env = env_kwargs(self.base_config)
+
+    def __call__(self, trial: optuna.Trial) -> float:
+        trial.set_user_attr(WORKER_ATTR, worker_id())
+        try:
+            return self._run(trial)
+        except KeyboardInterrupt:
+            # Finished trials are safe in the storage; this one is queued again so a rerun resumes it.
+            trial.set_user_attr(FAIL_REASON_ATTR, "interrupted (Ctrl-C)")
+            enqueue_retry(trial.study, trial.number, trial.params)
+            raise
+
+    def _run(self, trial: optuna.Trial) -> float:
+        values = self.space.suggest(trial)
+        config = self.space.apply(self.base_config, values)
+        config["episodes"] = self.episodes
+        trial.set_user_attr(CONFIG_ATTR, config)
+        started = time.perf_counter()
+        per_seed = []
+        for k in range(self.seeds):
+            seed = self.seed + k
+            config["seed"] = seed
+            model = self.build_model(config, seed)
+            callback = TrialEvalCallback(trial, self, step_offset=k * self.episodes, seed=seed)
+            try:
+                model.learn(total_timesteps=10**12, callback=callback, total_episodes=self.episodes)
+            except Diverged as error:
+                callback.prune_reason = f"diverged: {error}"
+            if callback.prune_reason is None and callback.pending:
+                callback.prune_reason = f"training stopped after {model._episode_num} of {self.episodes} episodes"
+            if callback.prune_reason is not None:
+                trial.set_user_attr(PRUNED_REASON_ATTR, callback.prune_reason)
+                raise optuna.TrialPruned(callback.prune_reason)
+            per_seed.append(callback.last)
+        metrics = {
+            key: _mean([result[key] for result in per_seed if result[key] is not None]) for key in SCORED_METRICS
+        }
+        trial.set_user_attr(PER_SEED_ATTR, per_seed)
+        trial.set_user_attr(METRICS_ATTR, metrics | {"seconds": round(time.perf_counter() - started, 1)})
+        return metrics["mean_return"]
+
+
+class TrialEvalCallback(BaseCallback):
+    """Evaluates the model at the objective's episode counts, reports to the trial, stops when pruned or diverged."""
+
+    def __init__(self, trial: optuna.Trial, objective: Objective, step_offset: int, seed: int, check_every: int = 500):
+        super().__init__()
+        self.trial = trial
+        self.objective = objective
+        self.step_offset = step_offset
+        self.seed = seed
+        self.check_every = check_every
+        self.pending = list(objective.eval_at)
+        self.last: dict[str, Any] | None = None
+        self.prune_reason: str | None = None
+
+    def _on_step(self) -> bool:
+        if self.n_calls % self.check_every == 0:
+            check_finite(self.model, self.model._episode_num, self.seed)
+        return self._evaluate_due()
+
+    def _on_rollout_end(self) -> None:
+        # The last episode ends a rollout without another on_step: evaluate it here.
+        self._evaluate_due()
+
+    def _evaluate_due(self) -> bool:
+        """Evaluate at each episode count reached; False once the trial should stop."""
+        while self.prune_reason is None and self.pending and self.model._episode_num >= self.pending[0]:
+            episodes = self.pending.pop(0)
+            check_finite(self.model, episodes, self.seed)
+            result = evaluate(
+                self.model, self.objective.eval_episodes, seed=EVAL_SEED_START, env_kwargs=self.objective.eval_env
+            )
+            self.last = {"seed": self.seed, "episodes": episodes} | {
+                key: getattr(result, key) for key in SCORED_METRICS
+            }
+            self.trial.report(result.mean_return, self.step_offset + episodes)
+            if self.trial.should_prune():
+                self.prune_reason = (
+                    f"pruned at seed {self.seed}, episode {episodes}: mean return {result.mean_return:.1f}"
+                )
+        return self.prune_reason is None
+
+
+def check_finite(model: Any, episodes: int, seed: int) -> None:
+    """Raise ``Diverged`` if any network weight is NaN or infinite (what a NaN loss leaves behind)."""
+    with th.no_grad():
+        for name, parameter in model.policy.named_parameters():
+            if not th.isfinite(parameter).all():
+                loss = model.logger.name_to_value.get("train/loss", math.nan)
+                raise Diverged(f"non-finite weights in {name} at episode {episodes} of seed {seed} (last loss {loss})")
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None

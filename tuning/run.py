@@ -1,0 +1,153 @@
+"""One worker of a study: open or join it, run its trials, write the results under ``--out``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import optuna
+import torch as th
+import typer
+import yaml
+from optuna.trial import FrozenTrial, TrialState
+from rich.console import Console
+
+from gh_harvest.config import HarvestConfig
+from gh_harvest.errors import UserError
+from gh_harvest.evaluation import EVAL_SEED_START
+from tuning.base import build_model, load_base_config
+from tuning.cli import TUNE_RECORD
+from tuning.objective import Diverged, Objective
+from tuning.report import PRUNED_REASON_ATTR, best_trial, write_results
+from tuning.space import SearchSpace, keyword_default
+from tuning.storage import (
+    FAIL_REASON_ATTR,
+    journal_path,
+    local_lock,
+    open_storage,
+    redacted_url,
+    retry_dead_local_workers,
+)
+from tuning.study import create_or_join, make_pruner, make_sampler
+
+console = Console(stderr=True)
+
+
+def run_study(
+    out: Path,
+    storage: str | None,
+    study_name: str,
+    sampler: str,
+    pruner: str,
+    n_trials: int,
+    timeout: float | None,
+    n_jobs: int,
+    episodes: int,
+    seeds: int,
+    n_evals: int,
+    eval_episodes: int,
+    seed: int | None,
+    space_file: Path | None,
+    config_file: Path | None,
+    heartbeat: int,
+    command: str,
+    started: str,
+) -> None:
+    """Run ``n_trials`` trials of study ``study_name`` in ``storage`` (created if new) and write ``out``'s results."""
+    th.set_num_threads(1)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    base_config = load_base_config(config_file)
+    space = SearchSpace.from_file(space_file)
+    space.check_config(base_config)
+    from gh_harvest.drqn import DRQN
+
+    _check_record(out, study_name)
+    seed = base_config["seed"] if seed is None else seed
+    base_params = space.base_values(base_config, lambda target: keyword_default(target, DRQN, HarvestConfig))
+    settings = {
+        "base_config": base_config,
+        "space": space.text,
+        "episodes": episodes,
+        "seeds": seeds,
+        "n_evals": n_evals,
+        "eval_episodes": eval_episodes,
+        "eval_seed": EVAL_SEED_START,
+        "seed": seed,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    study_storage = open_storage(storage, out, heartbeat)
+    journal = journal_path(storage, out)
+    lock_file = (journal.parent / f".{journal.name}.workers.lock") if journal else out / ".workers.lock"
+    with local_lock(lock_file):
+        study, created = create_or_join(
+            study_storage, study_name, settings, base_params, make_sampler(sampler, seed), make_pruner(pruner)
+        )
+        retried = retry_dead_local_workers(study) if journal else []
+    _record(out, study_name, storage, settings, command, started, created)
+    done_before = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
+    console.print(
+        f"{'created' if created else 'joined'} study [bold]{study_name}[/] "
+        f"({done_before} finished trial(s){f', retrying {retried}' if retried else ''}); "
+        f"this worker runs {n_trials} trial(s) of {episodes} episodes x {seeds} seed(s)"
+    )
+    objective = Objective(base_config, space, build_model, episodes, seeds, n_evals, eval_episodes, seed)
+    try:
+        study.optimize(
+            objective,
+            n_trials=n_trials,
+            timeout=timeout,
+            n_jobs=n_jobs,
+            catch=(Diverged, RuntimeError, ValueError, FloatingPointError),
+            callbacks=[_print_trial],
+            gc_after_trial=True,
+        )
+    except KeyboardInterrupt:
+        write_results(study, out)
+        console.print(
+            f"interrupted: finished trials are kept in the study and the interrupted one is queued again; "
+            f"run the same command to resume. Results so far: {out / 'report.md'}"
+        )
+        raise typer.Exit(130) from None
+    write_results(study, out)
+    best = best_trial(study)
+    summary = f"best: trial {best.number}, objective {best.value:.1f}" if best else "no complete trial yet"
+    console.print(f"{summary}; wrote {out / 'report.md'}" + (f" and {out / 'best.yaml'}" if best else ""))
+
+
+def _check_record(out: Path, study_name: str) -> None:
+    record = out / TUNE_RECORD
+    if record.exists():
+        recorded = yaml.safe_load(record.read_text()) or {}
+        if recorded.get("study_name") != study_name:
+            raise UserError(
+                f"--out {out} belongs to study {recorded.get('study_name')!r}; use another --out for {study_name!r}"
+            )
+
+
+def _print_trial(study: optuna.Study, trial: FrozenTrial) -> None:
+    if trial.state == TrialState.COMPLETE:
+        note = f"objective {trial.value:.1f}"
+    elif trial.state == TrialState.PRUNED:
+        note = trial.user_attrs.get(PRUNED_REASON_ATTR, "pruned")
+    else:
+        note = trial.user_attrs.get(FAIL_REASON_ATTR, "failed")
+    console.print(f"trial {trial.number} {trial.state.name.lower()}: {note}")
+
+
+def _record(
+    out: Path,
+    study_name: str,
+    storage: str | None,
+    settings: dict[str, Any],
+    command: str,
+    started: str,
+    created: bool,
+) -> None:
+    """``tune.yaml`` (what the study is, written by its first worker here) and ``commands.txt`` (every worker)."""
+    record = out / TUNE_RECORD
+    if not record.exists():
+        shown_storage = storage if storage else str(out / "study.journal")
+        header = {"study_name": study_name, "storage": redacted_url(shown_storage), "command": command}
+        record.write_text(yaml.safe_dump(header | settings, sort_keys=False))
+    with open(out / "commands.txt", "a") as handle:
+        handle.write(f"{started} {'created' if created else 'joined'}: {command}\n")

@@ -1,0 +1,233 @@
+"""The search space: a YAML file of Optuna distributions, each naming the training-config entry it sets."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import inspect
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from gh_harvest.errors import UserError
+
+DEFAULT_SPACE = "space.yaml"
+_KEYS = {
+    "float": {"target", "relative_to", "type", "low", "high", "log", "step"},
+    "int": {"target", "type", "low", "high", "log", "step"},
+    "categorical": {"target", "type", "choices"},
+}
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One searched value: an Optuna suggestion written to ``target`` (times ``relative_to``'s base value)."""
+
+    name: str
+    target: str
+    kind: str
+    low: float | None = None
+    high: float | None = None
+    log: bool = False
+    step: float | None = None
+    choices: tuple[Any, ...] = ()
+    relative_to: str | None = None
+
+    def suggest(self, trial: Any) -> Any:
+        """Ask ``trial`` (an ``optuna.Trial``) for this parameter's value."""
+        if self.kind == "categorical":
+            return trial.suggest_categorical(self.name, list(self.choices))
+        if self.kind == "int":
+            return trial.suggest_int(self.name, int(self.low), int(self.high), step=int(self.step or 1), log=self.log)
+        return trial.suggest_float(self.name, self.low, self.high, step=self.step, log=self.log)
+
+    def contains(self, value: Any) -> bool:
+        """Whether ``value`` is a point of this parameter's distribution."""
+        if self.kind == "categorical":
+            return value in self.choices
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            return False
+        return self.low - 1e-12 * abs(self.low) <= value <= self.high + 1e-12 * abs(self.high)
+
+
+class SearchSpace:
+    """The parameters of a study, read from a YAML file (``tuning/space.yaml`` by default).
+
+    Parameters are ``name: {target, type, ...}``: ``type`` is ``float`` (``low``, ``high``,
+    optional ``log``, ``step``, ``relative_to``), ``int`` (``low``, ``high``, optional ``log``,
+    ``step``) or ``categorical`` (``choices``). ``target`` is a dotted path into the training
+    config; ``relative_to`` makes the value a multiple of another, fixed, config entry.
+    """
+
+    def __init__(self, params: list[Parameter], text: str, source: str):
+        self.params = tuple(params)
+        self.text = text
+        self.source = source
+
+    @classmethod
+    def from_file(cls, path: str | Path | None = None) -> SearchSpace:
+        """Read and validate a space file; ``None`` reads the default ``tuning/space.yaml``."""
+        if path is None:
+            text = (Path(__file__).parent / DEFAULT_SPACE).read_text()
+            source = f"tuning/{DEFAULT_SPACE}"
+        else:
+            try:
+                text = Path(path).read_text()
+            except OSError as error:
+                raise UserError(f"cannot read the search space {path}: {error.strerror}") from None
+            source = str(path)
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise UserError(f"{source} is not valid YAML: {str(error).splitlines()[0]}") from None
+        if not isinstance(data, dict) or not isinstance(data.get("params"), dict) or not data["params"]:
+            raise UserError(f"{source} must hold a mapping 'params' of name: {{target, type, ...}}")
+        params = [_parse_parameter(source, name, spec) for name, spec in data["params"].items()]
+        _check_targets(source, params)
+        return cls(params, text, source)
+
+    def suggest(self, trial: Any) -> dict[str, Any]:
+        """Sample every parameter from ``trial``."""
+        return {p.name: p.suggest(trial) for p in self.params}
+
+    def apply(self, config: Mapping[str, Any], values: Mapping[str, Any]) -> dict[str, Any]:
+        """A copy of the training ``config`` with each parameter's value written to its target."""
+        result = copy.deepcopy(dict(config))
+        for p in self.params:
+            value = values[p.name]
+            if p.relative_to is not None:
+                value = float(value * get_path(config, p.relative_to))
+            set_path(result, p.target, value)
+        return result
+
+    def base_values(self, config: Mapping[str, Any], default: Callable[[str], Any]) -> dict[str, Any]:
+        """The parameter values that reproduce ``config`` (trial 0); ``default(target)`` fills unset targets.
+
+        Raises ``UserError`` when a base value lies outside its parameter's range: trial 0 must be
+        a point of the space, or the study's comparison with the base config would be meaningless.
+        """
+        values = {}
+        for p in self.params:
+            try:
+                value = get_path(config, p.target)
+            except KeyError:
+                value = default(p.target)
+            if p.relative_to is not None:
+                value = value / get_path(config, p.relative_to)
+            if not p.contains(value):
+                allowed = list(p.choices) if p.kind == "categorical" else f"[{p.low}, {p.high}]"
+                raise UserError(
+                    f"{self.source}: {p.name} = {value!r} in the base config is outside {allowed}; "
+                    "widen the range (trial 0 replays the base config)"
+                )
+            values[p.name] = value
+        return values
+
+    def check_config(self, config: Mapping[str, Any]) -> None:
+        """Reject targets that cannot apply to ``config`` (another algorithm's section, a zero base)."""
+        sections = {"env", config.get("algo")}
+        for p in self.params:
+            section = p.target.split(".", 1)[0]
+            if section not in sections:
+                raise UserError(
+                    f"{self.source}: {p.name} targets {p.target} but the base config trains algo "
+                    f"{config.get('algo')!r}; target env.* or {config.get('algo')}.*"
+                )
+            if p.relative_to is not None:
+                try:
+                    base = get_path(config, p.relative_to)
+                except KeyError:
+                    raise UserError(f"{self.source}: {p.name}: the base config has no {p.relative_to}") from None
+                if not isinstance(base, (int, float)) or base == 0:
+                    raise UserError(f"{self.source}: {p.name}: relative_to {p.relative_to} must be a non-zero number")
+
+
+def _parse_parameter(source: str, name: str, spec: Any) -> Parameter:
+    where = f"{source}: parameter {name}"
+    if not isinstance(spec, dict):
+        raise UserError(f"{where} must be a mapping {{target, type, ...}}")
+    kind = spec.get("type")
+    if kind not in _KEYS:
+        raise UserError(f"{where}: type must be one of {', '.join(_KEYS)}, got {kind!r}")
+    unknown = sorted(set(spec) - _KEYS[kind])
+    if unknown:
+        raise UserError(f"{where}: unknown key(s) {', '.join(unknown)}; valid keys: {', '.join(sorted(_KEYS[kind]))}")
+    target = spec.get("target")
+    if not isinstance(target, str) or not target:
+        raise UserError(f"{where}: target must be a dotted config path such as env.reward_goal")
+    if kind == "categorical":
+        choices = spec.get("choices")
+        if not isinstance(choices, list) or not choices or len(set(map(repr, choices))) != len(choices):
+            raise UserError(f"{where}: choices must be a non-empty list of distinct values")
+        return Parameter(name, target, kind, choices=tuple(choices))
+    low, high = spec.get("low"), spec.get("high")
+    for key, value in (("low", low), ("high", high)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise UserError(f"{where}: {key} must be a finite number, got {value!r}")
+        if kind == "int" and not isinstance(value, int):
+            raise UserError(f"{where}: {key} must be an integer for type int, got {value!r}")
+    if low > high:
+        raise UserError(f"{where}: low ({low}) must not exceed high ({high})")
+    log = spec.get("log", False)
+    if not isinstance(log, bool) or (log and low <= 0):
+        raise UserError(f"{where}: log must be true or false, and true needs low > 0")
+    step = spec.get("step")
+    if step is not None and (log or isinstance(step, bool) or not isinstance(step, (int, float)) or step <= 0):
+        raise UserError(f"{where}: step must be a positive number and cannot be combined with log")
+    return Parameter(name, target, kind, float(low), float(high), log, step, relative_to=spec.get("relative_to"))
+
+
+def _check_targets(source: str, params: list[Parameter]) -> None:
+    targets = [p.target for p in params]
+    duplicated = sorted({t for t in targets if targets.count(t) > 1})
+    if duplicated:
+        raise UserError(f"{source}: several parameters set {', '.join(duplicated)}; keep one")
+    for p in params:
+        if p.relative_to is not None and p.relative_to in targets:
+            raise UserError(f"{source}: {p.name} is relative to {p.relative_to}, which is searched too; fix it")
+
+
+def get_path(config: Mapping[str, Any], path: str) -> Any:
+    """``config["a"]["b"]`` for ``path = "a.b"``; ``KeyError`` if any part is missing."""
+    node: Any = config
+    for key in path.split("."):
+        if not isinstance(node, Mapping) or key not in node:
+            raise KeyError(path)
+        node = node[key]
+    return node
+
+
+def set_path(config: dict[str, Any], path: str, value: Any) -> None:
+    """Set ``config["a"]["b"] = value`` for ``path = "a.b"``, creating missing mappings."""
+    *parents, last = path.split(".")
+    node = config
+    for key in parents:
+        node = node.setdefault(key, {})
+    node[last] = value
+
+
+def keyword_default(target: str, algo_class: type, env_defaults: object) -> Any:
+    """The value a config leaves ``target`` at when it does not set it: the constructor's default.
+
+    ``env.*`` reads the default of the env config dataclass ``env_defaults``; ``<algo>.x`` the
+    default of ``algo_class(x=...)``; ``<algo>.policy_kwargs.x`` the default of its policy's ``x``.
+    """
+    section, _, rest = target.partition(".")
+    if section == "env":
+        fields = {f.name: f for f in dataclasses.fields(env_defaults)}
+        if rest in fields:
+            return fields[rest].default
+        raise UserError(f"{target} is not an env setting; valid: {', '.join(sorted(fields))}")
+    owner: Any = algo_class
+    if rest.startswith("policy_kwargs."):
+        rest = rest.removeprefix("policy_kwargs.")
+        aliases = getattr(algo_class, "policy_aliases", {})
+        owner = aliases.get("LstmQPolicy") or next(iter(aliases.values()), None)
+    parameters = inspect.signature(owner).parameters if owner is not None else {}
+    if rest in parameters and parameters[rest].default is not inspect.Parameter.empty:
+        return parameters[rest].default
+    raise UserError(f"{target}: the base config does not set it and {getattr(owner, '__name__', owner)} has no default")

@@ -1,0 +1,148 @@
+"""Where a study lives: a JournalStorage file on one machine, or a database (RDBStorage) across machines.
+
+A worker that dies leaves its trial RUNNING. On a database, heartbeats find such a trial: Optuna
+marks it FAIL once its worker has been silent for the grace period, and a
+``RetryHeartbeatStaleTrialCallback`` enqueues its parameters again. A journal file has no
+heartbeats, so each trial records its worker (host, pid, process start time) and a worker that
+starts on the same host fails and re-enqueues the trials of local workers that no longer exist.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import socket
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import optuna
+from optuna.exceptions import UpdateFinishedTrialError
+from optuna.storages import RetryHeartbeatStaleTrialCallback
+from optuna.storages.journal import JournalFileBackend, JournalStorage
+from optuna.trial import TrialState
+
+from gh_harvest.errors import UserError
+
+JOURNAL_NAME = "study.journal"
+WORKER_ATTR = "worker"
+RETRY_ATTR = "retry_of"
+FAIL_REASON_ATTR = "fail_reason"
+
+
+def is_database_url(storage: str | None) -> bool:
+    """Whether ``--storage`` names a database (``postgresql://...``, ``sqlite:///...``) rather than a journal file."""
+    return storage is not None and "://" in storage
+
+
+def journal_path(storage: str | None, out: Path) -> Path | None:
+    """The journal file of ``--storage`` (``None``: ``OUT/study.journal``); ``None`` for a database URL."""
+    if is_database_url(storage):
+        return None
+    return Path(storage) if storage else out / JOURNAL_NAME
+
+
+def open_storage(storage: str | None, out: Path, heartbeat_interval: int = 60) -> Any:
+    """The Optuna storage for ``--storage``: a journal file (default ``OUT/study.journal``) or an RDBStorage URL."""
+    path = journal_path(storage, out)
+    if path is not None:
+        if path.exists() and not path.is_file():
+            raise UserError(f"--storage {path} is not a journal file; give a file path or a database URL")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return JournalStorage(JournalFileBackend(str(path)))
+    try:
+        return optuna.storages.RDBStorage(
+            storage,
+            heartbeat_interval=heartbeat_interval,
+            grace_period=2 * heartbeat_interval,
+            heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3),
+            engine_kwargs={"pool_pre_ping": True},
+        )
+    except ModuleNotFoundError as error:
+        raise UserError(
+            f"--storage {redacted_url(storage)} needs the database driver {error.name}; "
+            "install it with pip install 'gh-harvest[postgres]'"
+        ) from None
+    except Exception as error:  # SQLAlchemy raises many kinds (bad URL, refused connection, auth)
+        first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise UserError(
+            f"cannot open --storage {redacted_url(storage)}: {first_line}; check the URL and that the server is up"
+        ) from None
+
+
+def redacted_url(url: str) -> str:
+    """The URL without its password (for messages and records)."""
+    scheme, sep, rest = url.partition("://")
+    credentials, at, host = rest.rpartition("@")
+    if not at or ":" not in credentials:
+        return url
+    return f"{scheme}{sep}{credentials.split(':', 1)[0]}:***@{host}"
+
+
+def worker_id() -> str:
+    """This process as ``host:pid:start``; the start time tells a live process from a later one reusing its pid."""
+    return f"{socket.gethostname()}:{os.getpid()}:{_process_start(os.getpid())}"
+
+
+def _process_start(pid: int) -> str:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return "?"
+    return stat.rsplit(")", 1)[1].split()[19]  # field 22, starttime, counted after the command name
+
+
+def is_dead_local_worker(worker: str) -> bool:
+    """Whether ``worker`` (from ``worker_id``) ran on this host and that process no longer exists."""
+    host, _, rest = worker.partition(":")
+    pid_text, _, start = rest.partition(":")
+    if host != socket.gethostname() or not pid_text.isdigit():
+        return False
+    pid = int(pid_text)
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return start not in ("?", _process_start(pid))
+
+
+@contextlib.contextmanager
+def local_lock(path: Path) -> Iterator[None]:
+    """An exclusive lock between the workers of one machine (file ``path``)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def retry_dead_local_workers(study: Any) -> list[int]:
+    """Fail the RUNNING trials of dead workers of this host and enqueue their parameters again.
+
+    Returns the numbers of the trials retried. Call it under ``local_lock`` so that two workers
+    starting together do not both retry one trial.
+    """
+    retried = []
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        worker = trial.user_attrs.get(WORKER_ATTR)
+        if not worker or not is_dead_local_worker(worker):
+            continue
+        try:
+            study._storage.set_trial_user_attr(trial._trial_id, FAIL_REASON_ATTR, f"worker {worker} died")
+            if not study._storage.set_trial_state_values(trial._trial_id, state=TrialState.FAIL):
+                continue
+        except UpdateFinishedTrialError:
+            continue
+        enqueue_retry(study, trial.number, trial.params)
+        retried.append(trial.number)
+    return retried
+
+
+def enqueue_retry(study: Any, number: int, params: dict[str, Any]) -> None:
+    """Queue the parameters of unfinished trial ``number`` again, marked as its retry."""
+    study.enqueue_trial(params, user_attrs={RETRY_ATTR: number})

@@ -1,0 +1,130 @@
+"""Creating or joining a study: sampler, pruner, trial 0 (the base config) and the settings all workers share."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from typing import Any
+
+import optuna
+from optuna.trial import FrozenTrial
+
+from gh_harvest.errors import UserError
+
+SAMPLERS = ("tpe", "random")
+PRUNERS = ("median", "halving", "none")
+SETTINGS_ATTR = "settings"
+BASE_TRIAL_ATTR = "base_config"
+
+
+def make_sampler(name: str, seed: int) -> Any:
+    """``--sampler``: TPE (with the constant liar, for parallel workers) or random; trial n is seeded ``seed + n``."""
+    if name == "tpe":
+        return TrialSeededSampler(
+            lambda s: optuna.samplers.TPESampler(n_startup_trials=5, constant_liar=True, seed=s), seed
+        )
+    if name == "random":
+        return TrialSeededSampler(lambda s: optuna.samplers.RandomSampler(seed=s), seed)
+    raise UserError(f"--sampler must be one of {', '.join(SAMPLERS)}, got {name!r}")
+
+
+def make_pruner(name: str) -> Any:
+    """``--pruner``: median (after 3 trials), successive halving, or none."""
+    if name == "median":
+        return optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=0)
+    if name == "halving":
+        return optuna.pruners.SuccessiveHalvingPruner(reduction_factor=3)
+    if name == "none":
+        return optuna.pruners.NopPruner()
+    raise UserError(f"--pruner must be one of {', '.join(PRUNERS)}, got {name!r}")
+
+
+class TrialSeededSampler(optuna.samplers.BaseSampler):
+    """A fresh sampler per trial, built by ``factory(seed + trial.number)``.
+
+    One seed per study would make two workers that start together sample identical parameters;
+    the trial number, unique in the storage, keeps workers apart and a single worker reproducible.
+    """
+
+    def __init__(self, factory: Callable[[int], optuna.samplers.BaseSampler], seed: int):
+        self._factory = factory
+        self._seed = seed
+        self._samplers: dict[int, optuna.samplers.BaseSampler] = {}
+
+    def _for(self, trial: FrozenTrial) -> optuna.samplers.BaseSampler:
+        if trial.number not in self._samplers:
+            self._samplers[trial.number] = self._factory(self._seed + trial.number)
+        return self._samplers[trial.number]
+
+    def infer_relative_search_space(self, study: optuna.Study, trial: FrozenTrial) -> dict[str, Any]:
+        return self._for(trial).infer_relative_search_space(study, trial)
+
+    def sample_relative(self, study: optuna.Study, trial: FrozenTrial, search_space: dict[str, Any]) -> dict[str, Any]:
+        return self._for(trial).sample_relative(study, trial, search_space)
+
+    def sample_independent(self, study: optuna.Study, trial: FrozenTrial, param_name: str, distribution: Any) -> Any:
+        return self._for(trial).sample_independent(study, trial, param_name, distribution)
+
+    def before_trial(self, study: optuna.Study, trial: FrozenTrial) -> None:
+        self._for(trial).before_trial(study, trial)
+
+    def after_trial(self, study: optuna.Study, trial: FrozenTrial, state: Any, values: Any) -> None:
+        self._for(trial).after_trial(study, trial, state, values)
+        self._samplers.pop(trial.number, None)
+
+    def reseed_rng(self) -> None:
+        self._samplers.clear()
+        self._seed += 1
+
+
+def create_or_join(
+    storage: Any,
+    study_name: str,
+    settings: dict[str, Any],
+    base_params: dict[str, Any],
+    sampler: Any,
+    pruner: Any,
+) -> tuple[Any, bool]:
+    """Open study ``study_name`` (maximised), creating it if new; returns ``(study, created)``.
+
+    The worker that creates the study (the storage's unique study name settles races) records
+    ``settings`` and enqueues trial 0 with ``base_params``. A joining worker must bring the same
+    settings: trials trained on other budgets or spaces would not be comparable.
+    """
+    try:
+        study = optuna.create_study(
+            storage=storage, study_name=study_name, direction="maximize", sampler=sampler, pruner=pruner
+        )
+    except optuna.exceptions.DuplicatedStudyError:
+        study = None
+    if study is not None:
+        study.set_user_attr(SETTINGS_ATTR, _plain(settings))
+        study.enqueue_trial(base_params, user_attrs={BASE_TRIAL_ATTR: True})
+        return study, True
+    study = optuna.load_study(storage=storage, study_name=study_name, sampler=sampler, pruner=pruner)
+    _check_settings(study, settings)
+    return study, False
+
+
+def _plain(value: Any) -> Any:
+    """``value`` as the storage returns it (JSON round trip), so settings compare equal across workers."""
+    return json.loads(json.dumps(value))
+
+
+def _check_settings(study: Any, settings: dict[str, Any]) -> None:
+    recorded = study.user_attrs.get(SETTINGS_ATTR)
+    if recorded is None or study.direction != optuna.study.StudyDirection.MAXIMIZE:
+        raise UserError(f"study {study.study_name!r} was not made by gh-harvest tune; pick another --study-name")
+    mine = _plain(settings)
+    differing = sorted(key for key in set(recorded) | set(mine) if recorded.get(key) != mine.get(key))
+    if differing:
+        shown = ", ".join(f"{k} (study: {_short(recorded.get(k))}, here: {_short(mine.get(k))})" for k in differing)
+        raise UserError(
+            f"study {study.study_name!r} was started with other settings: {shown}; "
+            "rerun with the study's settings or choose a new --study-name"
+        )
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."
