@@ -7,7 +7,7 @@ gymnasium 1.x has no plugin entry points for environments).
 from gymnasium.envs.registration import register
 
 from gh_harvest.config import ConfigError, HarvestConfig
-from gh_harvest.env import HarvestEnv
+from gh_harvest.env import VARIANTS, HarvestEnv
 from gh_harvest.layout import Layout, LayoutError, random_layout
 from gh_harvest.vec_env import HarvestVecEnv
 
@@ -18,6 +18,13 @@ register(
     entry_point="gh_harvest.env:HarvestEnv",
     vector_entry_point="gh_harvest.vector:HarvestVectorEnv",
 )
+for _env_id, _kwargs in VARIANTS.items():
+    register(
+        id=_env_id,
+        entry_point="gh_harvest.env:HarvestEnv",
+        vector_entry_point="gh_harvest.vector:HarvestVectorEnv",
+        kwargs=_kwargs,
+    )
 
 __all__ = [
     "ConfigError",
@@ -26,5 +33,6 @@ __all__ = [
     "HarvestVecEnv",
     "Layout",
     "LayoutError",
+    "VARIANTS",
     "random_layout",
 ]

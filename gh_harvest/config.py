@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
+
+from gh_harvest.layout import NAMED_LAYOUTS, Layout, LayoutError, rows_free_cells
+
+LAYOUT_KINDS = ("random", "rows")
 
 
 class ConfigError(ValueError):
@@ -16,7 +21,9 @@ class HarvestConfig:
     """Every setting of the greenhouse; each field is a keyword argument of ``gymnasium.make``.
 
     The defaults are Table I of the paper: a 10x10 field, 2-10 fruit plants, 5-20 obstacles,
-    a carrying capacity of 2, at most 200 steps, and the rewards r_g, r_f, r_o, r_m.
+    a carrying capacity of 2, at most 200 steps, and the rewards r_g, r_f, r_o, r_m. The fields
+    after ``layout`` are the paper's future work (Section IV); their defaults switch each one off,
+    so the defaults play exactly the paper's greenhouse.
     """
 
     height: int = 10
@@ -32,8 +39,27 @@ class HarvestConfig:
     reward_fruit: float = 250.0
     reward_collision: float = -300.0
     reward_move: float = -10.0
-    # Fixed greenhouse map (text, see ``Layout.from_string``) played every episode instead of a random one.
+    # Fixed greenhouse played every episode instead of a random one: a map text (see ``Layout.from_string``),
+    # the name of one of ``NAMED_LAYOUTS`` or the path of a map file; stored as the map text it names,
+    # so a run's recorded config replays the same greenhouse.
     layout: str | None = field(default=None, repr=False)
+    # How random greenhouses are drawn: "random" scatters fruit and obstacles (the paper), "rows" lays
+    # out a commercial pipe-rail greenhouse (plant rows, aisles, a headland path; see ``rows_layout``).
+    layout_kind: str = "random"
+    # A persistent greenhouse carries over between episodes: a reset without a seed (and without a
+    # layout option) keeps the field as the last episode left it; only the robot goes back to the base.
+    persistent: bool = False
+    # Steps after its last fruit is picked until a plant bears ``fruits_per_plant`` fruits again (0: never).
+    regrow_steps: int = 0
+    # Fruits on a fruit plant (the paper's k; 1 in the paper).
+    fruits_per_plant: int = 1
+    # An explicit pick action (action 4) collects one fruit from the plant the robot stands on;
+    # entering a plant then collects nothing, so the robot decides how many fruits to take.
+    pick_action: bool = False
+    # Ripeness stages of a fruit; only the last (ripe) can be picked. 1: all fruit is ripe (the paper).
+    ripeness_levels: int = 1
+    # Chance per step that an unripe fruit advances one ripeness stage.
+    ripen_prob: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("height", "width", "min_fruits", "max_fruits", "min_obstacles", "max_obstacles"):
@@ -43,11 +69,23 @@ class HarvestConfig:
         _check_int("capacity", self.capacity, low=1, high=100)
         _check_int("max_steps", self.max_steps, low=1)
         _check_int("view_radius", self.view_radius, low=1, high=10)
+        _check_int("fruits_per_plant", self.fruits_per_plant, low=1, high=9)
         cells = self.height * self.width
-        _check_int("min_fruits", self.min_fruits, low=self.capacity, high=cells - 1, why="at least capacity")
+        k = self.fruits_per_plant
+        fewest, why = (self.capacity, "at least capacity") if k == 1 else (-(-self.capacity // k), "capacity / k")
+        _check_int("min_fruits", self.min_fruits, low=fewest, high=cells - 1, why=why)
         _check_int("max_fruits", self.max_fruits, low=self.min_fruits, high=cells - 1, why="at least min_fruits")
         _check_int("max_obstacles", self.max_obstacles, low=self.min_obstacles, why="at least min_obstacles")
-        if 1 + self.max_fruits + self.max_obstacles > cells:
+        if self.layout_kind not in LAYOUT_KINDS:
+            raise ConfigError(f"layout_kind must be one of {', '.join(LAYOUT_KINDS)}, got {self.layout_kind!r}")
+        if self.layout_kind == "rows":
+            free = rows_free_cells(self.height, self.width)
+            if self.max_fruits + self.max_obstacles > free:
+                raise ConfigError(
+                    f"max_fruits + max_obstacles = {self.max_fruits + self.max_obstacles} does not fit in the {free} "
+                    f"aisle cells of a {self.height}x{self.width} rows greenhouse; lower them or enlarge the field"
+                )
+        elif 1 + self.max_fruits + self.max_obstacles > cells:
             raise ConfigError(
                 f"max_fruits + max_obstacles + 1 (the base) = {1 + self.max_fruits + self.max_obstacles} "
                 f"does not fit on a {self.height}x{self.width} field of {cells} cells; lower them or enlarge the field"
@@ -56,8 +94,57 @@ class HarvestConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
                 raise ConfigError(f"{name} must be a number, got {value!r}")
-        if self.layout is not None and not isinstance(self.layout, str):
-            raise ConfigError(f"layout must be a map text or None, got {type(self.layout).__name__}")
+        for name in ("persistent", "pick_action"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        _check_int("regrow_steps", self.regrow_steps, low=0)
+        if self.persistent and self.regrow_steps == 0:
+            raise ConfigError(
+                "a persistent greenhouse with regrow_steps=0 runs out of fruit for good; set regrow_steps >= 1"
+            )
+        _check_int("ripeness_levels", self.ripeness_levels, low=1, high=16)
+        prob = self.ripen_prob
+        if isinstance(prob, bool) or not isinstance(prob, (int, float)) or not 0.0 <= prob <= 1.0:
+            raise ConfigError(f"ripen_prob must be a probability between 0 and 1, got {prob!r}")
+        if self.layout is not None:
+            object.__setattr__(self, "layout", self._check_layout(self.layout))
+
+    def _check_layout(self, spec: Any) -> str:
+        """The map text ``spec`` names, checked to be playable under this config."""
+        if not isinstance(spec, str):
+            raise ConfigError(f"layout must be a map text, a layout name or a map file, got {type(spec).__name__}")
+        if spec in NAMED_LAYOUTS:
+            text = NAMED_LAYOUTS[spec]
+        elif "\n" in spec.strip() or not _is_file(spec):
+            text = spec
+        else:
+            text = Path(spec).read_text()
+        try:
+            layout = Layout.from_string(text)
+        except LayoutError as error:
+            if text is spec and "\n" not in spec.strip():
+                raise ConfigError(
+                    f"layout {spec!r} is neither a named layout ({', '.join(NAMED_LAYOUTS)}) nor an existing map "
+                    f"file, and as a map text: {error}"
+                ) from None
+            raise ConfigError(f"layout: {error}") from None
+        if layout.fruit.max(initial=0) > self.fruits_per_plant:
+            raise ConfigError(
+                f"the layout has a plant with {layout.fruit.max()} fruits, more than fruits_per_plant="
+                f"{self.fruits_per_plant}; raise fruits_per_plant or draw fewer"
+            )
+        if layout.unripe.any() and self.ripeness_levels == 1:
+            raise ConfigError("the layout has unripe fruit 'f' but ripeness_levels is 1; set ripeness_levels >= 2")
+        # A plant that regrows can fill the robot on its own, given time.
+        needed = 1 if self.regrow_steps else self.capacity
+        reachable = int(layout.fruit[layout.reachable()].sum())
+        if reachable < needed:
+            raise ConfigError(
+                f"the layout has {reachable} fruit(s) reachable from the base, fewer than {needed} "
+                f"(capacity={self.capacity}, regrow_steps={self.regrow_steps}), so no episode can end; "
+                "add fruit, lower capacity or let plants regrow"
+            )
+        return text
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> HarvestConfig:
@@ -75,6 +162,13 @@ class HarvestConfig:
     def replace(self, **changes: Any) -> HarvestConfig:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+
+def _is_file(path: str) -> bool:
+    try:
+        return Path(path).is_file()
+    except (OSError, ValueError):  # a name too long, or a NUL byte: not a file
+        return False
 
 
 def _check_int(name: str, value: Any, low: int, high: int | None = None, why: str = "") -> None:

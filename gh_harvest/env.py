@@ -9,9 +9,34 @@ import numpy as np
 from gymnasium import spaces
 
 from gh_harvest.config import HarvestConfig
-from gh_harvest.layout import Layout, random_layout
+from gh_harvest.layout import Layout, as_layout
 from gh_harvest.render import render_ansi, render_rgb
-from gh_harvest.world import ACTION_NAMES, World
+from gh_harvest.world import World, action_names
+
+# The paper's future work (Section IV) as registered variants of ``GreenhouseHarvest-v0``: each is the
+# same environment under these keyword arguments, so ``gym.spec(env_id).kwargs`` builds any of them,
+# batched too (``HarvestVecEnv(n, **gym.spec(env_id).kwargs)``).
+VARIANTS: dict[str, dict[str, Any]] = {
+    # The greenhouse stays put: fixed benches and posts, fruit left unpicked stays for the next
+    # episode, and a picked plant bears again 100 steps later.
+    "GreenhouseHarvest-Static-v0": {"layout": "greenhouse-10x10", "persistent": True, "regrow_steps": 100},
+    # Fruit ripens in 4 stages, a stage per step with chance 0.1, and only ripe fruit can be picked;
+    # the observation shades fruit from pale (unripe) to green (ripe).
+    "GreenhouseHarvest-Ripening-v0": {"ripeness_levels": 4, "ripen_prob": 0.1},
+    # Three fruits per plant, room for four, and a pick action: the robot decides how many to take.
+    "GreenhouseHarvest-MultiFruit-v0": {"fruits_per_plant": 3, "capacity": 4, "pick_action": True},
+    # A commercial pipe-rail greenhouse: 10 aisles between long plant rows off a headland path.
+    "GreenhouseHarvest-Rows-v0": {
+        "layout_kind": "rows",
+        "height": 20,
+        "width": 40,
+        "min_fruits": 10,
+        "max_fruits": 40,
+        "min_obstacles": 0,
+        "max_obstacles": 10,
+        "max_steps": 800,
+    },
+}
 
 
 def observation_space(config: HarvestConfig) -> spaces.Box:
@@ -27,6 +52,9 @@ class HarvestEnv(gym.Env):
     ``reset(options={"layout": text_or_layout})`` plays exactly that map, of any size.
     ``info`` holds ``fruits_collected``, ``fruits_total``, ``load``, ``collisions``, ``steps``
     and ``is_success`` (True on the final step of a completed harvest).
+
+    With ``persistent=True`` a reset without a seed or a layout option goes on in the greenhouse as
+    the last episode left it; a seeded reset starts it afresh.
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
@@ -37,7 +65,7 @@ class HarvestEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
         self.observation_space = observation_space(self.config)
-        self.action_space = spaces.Discrete(len(ACTION_NAMES))
+        self.action_space = spaces.Discrete(len(action_names(self.config)))
         self._fixed_layout = Layout.from_string(self.config.layout) if self.config.layout else None
         self.world = World(self.config, 1)
 
@@ -48,16 +76,13 @@ class HarvestEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        layout = (options or {}).get("layout", self._fixed_layout)
-        if layout is None:
-            layout = random_layout(self.config, self.np_random)
-        elif isinstance(layout, str):
-            layout = Layout.from_string(layout)
-        elif not isinstance(layout, Layout):
-            raise TypeError(f"options['layout'] must be a map text or a Layout, got {type(layout).__name__}")
-        if layout.shape != (self.world.height, self.world.width):
-            self.world = World(self.config, 1, *layout.shape)
-        self.world.load_layout(0, layout)
+        option = (options or {}).get("layout")
+        layout = self._fixed_layout if option is None else as_layout(option)
+        fresh = seed is not None or option is not None
+        shape = (self.config.height, self.config.width) if layout is None else layout.shape
+        if not self.world.continues(0, fresh) and shape != (self.world.height, self.world.width):
+            self.world = World(self.config, 1, *shape)
+        self.world.new_episode(0, self.np_random, layout, fresh)
         return self.world.observe()[0], self.world.info(0, success=False)
 
     def step(self, action):

@@ -5,24 +5,46 @@ Layouts are data. ``Layout.from_string`` reads the text map users draw their gre
 
 Text map characters, one row per line::
 
-    B  the base (the robot starts and delivers here)
-    F  a plant with fruit
-    .  a plant without fruit
-    #  an obstacle
+    B    the base (the robot starts and delivers here)
+    F    a plant with (one) ripe fruit
+    2-9  a plant with that many ripe fruits (``fruits_per_plant`` > 1)
+    f    a plant with unripe fruit, one ripeness stage short of ripe (``ripeness_levels`` > 1)
+    .    a plant without fruit
+    #    an obstacle
 """
 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from gh_harvest.config import HarvestConfig
+if TYPE_CHECKING:
+    from gh_harvest.config import HarvestConfig
 
-BASE, FRUIT, PLANT, OBSTACLE = "B", "F", ".", "#"
-MAP_CHARS = (BASE, FRUIT, PLANT, OBSTACLE)
+BASE, FRUIT, PLANT, OBSTACLE, UNRIPE = "B", "F", ".", "#", "f"
+COUNTS = "23456789"
+MAP_CHARS = (BASE, FRUIT, PLANT, OBSTACLE, UNRIPE, *COUNTS)
+
+# Greenhouses that ``HarvestConfig(layout=NAME)`` plays by name.
+NAMED_LAYOUTS = {
+    # A small greenhouse with fixed benches and posts, for the persistent (Static) variant.
+    "greenhouse-10x10": """
+        F...#....F
+        .##.#.##..
+        .F#...#F..
+        ..#.F.#...
+        B...##...F
+        ..#....#..
+        .F#.F..#F.
+        ..##..##..
+        .........F
+        F..#..F...
+    """,
+}
 
 
 class LayoutError(ValueError):
@@ -34,17 +56,22 @@ class Layout:
     """One greenhouse: ``obstacles`` and ``fruit`` are (height, width) arrays, ``base`` is (row, col).
 
     ``fruit[r, c]`` is the number of fruits on the plant at (r, c); 0 is a plant without fruit.
+    ``unripe[r, c]`` is how many ripeness stages the plant's fruit still lacks (0: ripe, or no fruit).
     """
 
     obstacles: np.ndarray
     fruit: np.ndarray
     base: tuple[int, int]
+    unripe: np.ndarray | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         obstacles = np.asarray(self.obstacles, dtype=bool)
         fruit = np.asarray(self.fruit, dtype=np.int16)
         if obstacles.ndim != 2 or obstacles.shape != fruit.shape:
             raise LayoutError(f"obstacles {obstacles.shape} and fruit {fruit.shape} must be 2-D arrays of one shape")
+        unripe = np.zeros(fruit.shape, np.uint8) if self.unripe is None else np.asarray(self.unripe, dtype=np.uint8)
+        if unripe.shape != fruit.shape or (unripe[fruit == 0] > 0).any():
+            raise LayoutError(f"unripe {unripe.shape} must match fruit {fruit.shape} and be 0 where there is no fruit")
         row, col = (int(v) for v in self.base)
         if not (0 <= row < obstacles.shape[0] and 0 <= col < obstacles.shape[1]):
             raise LayoutError(f"base {self.base} lies outside the {obstacles.shape[0]}x{obstacles.shape[1]} field")
@@ -55,6 +82,7 @@ class Layout:
         object.__setattr__(self, "obstacles", obstacles)
         object.__setattr__(self, "fruit", fruit)
         object.__setattr__(self, "base", (row, col))
+        object.__setattr__(self, "unripe", unripe)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -67,8 +95,15 @@ class Layout:
         return int(self.fruit.sum())
 
     def to_string(self) -> str:
-        """The text map (see the module docstring), one row per line."""
-        grid = np.where(self.obstacles, OBSTACLE, np.where(self.fruit > 0, FRUIT, PLANT))
+        """The text map (see the module docstring), one row per line.
+
+        Unripe fruit is written ``f`` whatever its stage and count, so only maps of ripe fruit
+        (or unripe fruit one stage short, single fruits) read back exactly.
+        """
+        if self.fruit.max(initial=0) > 9:
+            raise LayoutError(f"a plant with {self.fruit.max()} fruits cannot be written as a map character (1-9)")
+        counts = np.array([PLANT, FRUIT, *COUNTS])[np.clip(self.fruit, 0, 9)]
+        grid = np.where(self.obstacles, OBSTACLE, np.where(self.unripe > 0, UNRIPE, counts))
         grid[self.base] = BASE
         return "\n".join("".join(row) for row in grid)
 
@@ -86,12 +121,21 @@ class Layout:
         if unknown:
             raise LayoutError(
                 f"the map has unknown character(s) {', '.join(map(repr, unknown))}; "
-                "use B (base), F (fruit plant), '.' (plant without fruit) and '#' (obstacle)"
+                "use B (base), F (fruit plant), 2-9 (plant with that many fruits), f (unripe fruit), "
+                "'.' (plant without fruit) and '#' (obstacle)"
             )
         bases = np.argwhere(grid == BASE)
         if len(bases) != 1:
             raise LayoutError(f"the map must have exactly one base 'B', it has {len(bases)}")
-        return cls(obstacles=grid == OBSTACLE, fruit=(grid == FRUIT).astype(np.int16), base=tuple(bases[0]))
+        fruit = (grid == FRUIT) | (grid == UNRIPE)
+        for count in COUNTS:
+            fruit = np.where(grid == count, int(count), fruit)
+        return cls(
+            obstacles=grid == OBSTACLE,
+            fruit=fruit.astype(np.int16),
+            base=tuple(bases[0]),
+            unripe=(grid == UNRIPE).astype(np.uint8),
+        )
 
     @classmethod
     def from_file(cls, path: str | Path) -> Layout:
@@ -112,6 +156,7 @@ class Layout:
             and self.base == other.base
             and np.array_equal(self.obstacles, other.obstacles)
             and np.array_equal(self.fruit, other.fruit)
+            and np.array_equal(self.unripe, other.unripe)
         )
 
 
@@ -138,15 +183,42 @@ def reachable_from(passable: np.ndarray, start: tuple[int, int]) -> np.ndarray:
     return np.array(seen).reshape(height, width)
 
 
+def as_layout(layout: Layout | str) -> Layout:
+    """A ``Layout`` from a layout or its map text (a reset option, say)."""
+    if isinstance(layout, Layout):
+        return layout
+    if isinstance(layout, str):
+        return Layout.from_string(layout)
+    raise TypeError(f"a layout must be a map text or a Layout, got {type(layout).__name__}")
+
+
 def random_layout(config: HarvestConfig, rng: np.random.Generator) -> Layout:
-    """Draw a random greenhouse as in the paper's Section IV, resampling until it is solvable.
+    """Draw a random greenhouse of ``config.layout_kind``, resampling until it is solvable.
+
+    A layout is solvable when at least ``capacity`` fruits can be reached from the base (moves are
+    reversible, so the way back exists too). Each fruit plant bears ``fruits_per_plant`` fruits;
+    with ripening, each plant's fruit starts at a uniformly drawn ripeness stage. Every draw comes
+    from ``rng``, so the same generator state gives the same layout.
+    """
+    draw = rows_layout if config.layout_kind == "rows" else scattered_layout
+    layout = draw(config, rng)
+    if config.fruits_per_plant == 1 and config.ripeness_levels == 1:
+        return layout
+    fruit = layout.fruit * config.fruits_per_plant
+    unripe = None
+    if config.ripeness_levels > 1:
+        unripe = np.where(fruit > 0, rng.integers(0, config.ripeness_levels, fruit.shape), 0)
+    return Layout(obstacles=layout.obstacles, fruit=fruit, base=layout.base, unripe=unripe)
+
+
+def scattered_layout(config: HarvestConfig, rng: np.random.Generator) -> Layout:
+    """The paper's random greenhouse (Section IV): fruit plants, obstacles and the base on random cells.
 
     Fruit and obstacle counts are uniform integers in Table I's ranges, placed with the base on
-    distinct cells. A layout is solvable when at least ``capacity`` fruits can be reached from the
-    base (moves are reversible, so the way back exists too). Every draw comes from ``rng``, so the
-    same generator state gives the same layout.
+    distinct cells, until at least ``capacity`` fruits are reachable (one fruit per plant here).
     """
     height, width = config.height, config.width
+    k = config.fruits_per_plant
     while True:
         n_fruits = int(rng.integers(config.min_fruits, config.max_fruits + 1))
         n_obstacles = int(rng.integers(config.min_obstacles, config.max_obstacles + 1))
@@ -157,5 +229,45 @@ def random_layout(config: HarvestConfig, rng: np.random.Generator) -> Layout:
         fruit[cells[1 : 1 + n_fruits]] = 1
         obstacles, fruit = obstacles.reshape(height, width), fruit.reshape(height, width)
         base = divmod(int(cells[0]), width)
-        if fruit[reachable_from(~obstacles, base)].sum() >= config.capacity:
+        if k * fruit[reachable_from(~obstacles, base)].sum() >= config.capacity:
+            return Layout(obstacles=obstacles, fruit=fruit, base=base)
+
+
+def plant_rows(height: int, width: int) -> np.ndarray:
+    """The plant rows of a pipe-rail greenhouse: every odd row but its first column (the headland path)."""
+    rows = np.zeros((height, width), dtype=bool)
+    rows[1::2, 1:] = True
+    return rows
+
+
+def rows_free_cells(height: int, width: int) -> int:
+    """Aisle cells of a ``height`` x ``width`` rows greenhouse, where fruit and loose obstacles go."""
+    return ((height + 1) // 2) * (width - 1)
+
+
+def rows_layout(config: HarvestConfig, rng: np.random.Generator) -> Layout:
+    """A commercial (pipe-rail) greenhouse: long plant rows, an aisle between each two, a headland path.
+
+    The plant rows run along the field (every odd row) and block the robot; the aisles between
+    them are the pipe rails the robot drives on, open only at the headland path along the first
+    column, and the fruit hangs into the aisles (a fruit on an aisle cell is picked from there).
+    The base is at the end of the headland path, the bottom-left cell. Fruit and loose obstacles
+    (trolleys, crates) are drawn onto aisle cells in Table I's count ranges, resampled until at
+    least ``capacity`` fruits are reachable.
+    """
+    height, width = config.height, config.width
+    rows = plant_rows(height, width)
+    base = (height - 1, 0)
+    aisle = np.flatnonzero(~rows.ravel() & (np.arange(height * width) % width != 0))
+    k = config.fruits_per_plant
+    while True:
+        n_fruits = int(rng.integers(config.min_fruits, config.max_fruits + 1))
+        n_obstacles = int(rng.integers(config.min_obstacles, config.max_obstacles + 1))
+        cells = rng.choice(aisle, size=n_fruits + n_obstacles, replace=False)
+        obstacles = rows.ravel().copy()
+        obstacles[cells[n_fruits:]] = True
+        fruit = np.zeros(height * width, dtype=np.int16)
+        fruit[cells[:n_fruits]] = 1
+        obstacles, fruit = obstacles.reshape(height, width), fruit.reshape(height, width)
+        if k * fruit[reachable_from(~obstacles, base)].sum() >= config.capacity:
             return Layout(obstacles=obstacles, fruit=fruit, base=base)

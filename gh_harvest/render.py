@@ -4,32 +4,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from gh_harvest.layout import BASE, FRUIT, OBSTACLE, PLANT
-from gh_harvest.world import BASE as BASE_CODE
-from gh_harvest.world import FRUIT as FRUIT_CODE
-from gh_harvest.world import OBSTACLE as OBSTACLE_CODE
-from gh_harvest.world import PALETTE, ROBOT_COLOR, ROBOT_FULL_COLOR
-
 YELLOW = np.array((255, 215, 0), dtype=np.uint8)
 GRID_LINE = np.array((60, 60, 60), dtype=np.uint8)
 ROBOT_CHAR, ROBOT_FULL_CHAR = "R", "r"
 
 
 def render_rgb(world, i: int, cell: int = 24) -> np.ndarray:
-    """The field of greenhouse ``i`` as an RGB image: cells in the observation palette, the robot's
-    observed window outlined in yellow, the robot as a blue disc (black at full load)."""
-    grid = world.grid(i)
-    height, width = grid.shape
-    image = np.repeat(np.repeat(PALETTE[grid], cell, axis=0), cell, axis=1)
+    """The field of greenhouse ``i`` as an RGB image: cells in the observation's colours, the robot's
+    observed window outlined in yellow, the robot as a disc in its observed colour (blue, black at full load)."""
+    height, width = world.height, world.width
+    image = np.repeat(np.repeat(world.field_colours(i), cell, axis=0), cell, axis=1)
     image[::cell, :] = GRID_LINE
     image[:, ::cell] = GRID_LINE
     row, col = world.to_row_col(world.position[i])
 
     yy, xx = np.mgrid[0:cell, 0:cell]
     disc = (yy - cell / 2 + 0.5) ** 2 + (xx - cell / 2 + 0.5) ** 2 <= (cell * 0.38) ** 2
-    full = world.load[i] >= world.config.capacity
+    flat = world.env_starts[i : i + 1] + world.position[i : i + 1]
     robot = image[row * cell : (row + 1) * cell, col * cell : (col + 1) * cell]
-    robot[disc] = ROBOT_FULL_COLOR if full else ROBOT_COLOR
+    robot[disc] = world.robot_colours(flat, world.load[i : i + 1])[0]
 
     radius, thickness = world.pad, max(2, cell // 10)
     top, left = max(0, (row - radius) * cell), max(0, (col - radius) * cell)
@@ -44,11 +37,7 @@ def render_rgb(world, i: int, cell: int = 24) -> np.ndarray:
 def render_ansi(world, i: int) -> str:
     """The text map of greenhouse ``i`` (``Layout.to_string`` characters) with the robot as ``R``
     (``r`` at full load); a last line gives the step, the load and the fruits collected."""
-    grid = world.grid(i)
-    chars = np.full(grid.shape, PLANT)
-    chars[grid == FRUIT_CODE] = FRUIT
-    chars[grid == OBSTACLE_CODE] = OBSTACLE
-    chars[grid == BASE_CODE] = BASE
+    chars = np.array([list(row) for row in world.layout(i).to_string().splitlines()])
     full = world.load[i] >= world.config.capacity
     chars[world.to_row_col(world.position[i])] = ROBOT_FULL_CHAR if full else ROBOT_CHAR
     status = (

@@ -13,9 +13,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from gh_harvest.config import HarvestConfig
 from gh_harvest.env import observation_space
-from gh_harvest.layout import Layout, random_layout
+from gh_harvest.layout import Layout, as_layout
 from gh_harvest.render import render_rgb
-from gh_harvest.world import ACTION_NAMES, World
+from gh_harvest.world import World, action_names
 
 
 class HarvestVecEnv(VecEnv):
@@ -38,17 +38,16 @@ class HarvestVecEnv(VecEnv):
         self.world = World(self.config, n_envs, *shape)
         self._rngs = [seeding.np_random(None if seed is None else seed + i)[0] for i in range(n_envs)]
         self._actions = np.zeros(n_envs, dtype=np.int64)
-        super().__init__(n_envs, observation_space(self.config), spaces.Discrete(len(ACTION_NAMES)))
+        n_actions = len(action_names(self.config))
+        super().__init__(n_envs, observation_space(self.config), spaces.Discrete(n_actions))
 
     def _new_episode(self, i: int) -> None:
-        if self._seeds[i] is not None:
-            self._rngs[i] = seeding.np_random(self._seeds[i])[0]
-        layout = self._options[i].get("layout", self._fixed_layout)
-        if layout is None:
-            layout = random_layout(self.config, self._rngs[i])
-        elif isinstance(layout, str):
-            layout = Layout.from_string(layout)
-        self.world.load_layout(i, layout)
+        seed = self._seeds[i]
+        if seed is not None:
+            self._rngs[i] = seeding.np_random(seed)[0]
+        option = self._options[i].get("layout")
+        layout = self._fixed_layout if option is None else as_layout(option)
+        self.world.new_episode(i, self._rngs[i], layout, fresh=seed is not None or option is not None)
 
     def reset(self) -> np.ndarray:
         for i in range(self.num_envs):
