@@ -10,6 +10,12 @@ So ``gh_harvest.evaluation.evaluate`` plays models and planners alike.
   drives to the nearest known fruit, else to the nearest frontier of the unexplored, and home when full.
 - ``OraclePlanner``: reads the whole hidden map and drives the shortest route that collects
   ``capacity`` fruits and returns to the base (the upper bound).
+
+On the variants (``gh_harvest.env.VARIANTS``): the static and rows greenhouses need nothing new. With
+ripening, both pick only ripe fruit; the frontier planner waits by the unripe fruit it saw once nothing
+else is left, and the oracle replans as fruit ripens but does not foresee it. With the pick action
+(several fruits per plant), both pick as long as the plant under the robot has ripe fruit and the load
+has room: the frontier planner reads both from the robot pixel, the oracle's route search picks too.
 """
 
 from __future__ import annotations
@@ -22,13 +28,23 @@ from typing import Any
 import numpy as np
 
 from gh_harvest.config import HarvestConfig
-from gh_harvest.world import FRUIT, GRAY, GREEN, MOVES, OBSTACLE, RED, ROBOT_FULL_COLOR, WHITE
+from gh_harvest.world import FRUIT, GRAY, GREEN, MOVES, OBSTACLE, PICK, RED, ROBOT_FULL_COLOR, WHITE
 
 # What the frontier planner believes of a cell it has seen.
-FREE, FRUIT_CELL, HOME, BLOCKED = "free", "fruit", "home", "blocked"
-PASSABLE = (FREE, FRUIT_CELL, HOME)
+FREE, FRUIT_CELL, HOME, BLOCKED, UNRIPE_CELL = "free", "fruit", "home", "blocked", "unripe"
+PASSABLE = (FREE, FRUIT_CELL, HOME, UNRIPE_CELL)
 _COLOUR_TO_BELIEF = {WHITE: FREE, GREEN: FRUIT_CELL, GRAY: HOME, RED: BLOCKED}
 _STEPS = [(int(dr), int(dc)) for dr, dc in MOVES]
+
+
+def _belief(colour: tuple[int, ...]) -> str:
+    """What a window pixel shows; the variants shade plants (``world.fruit_colours``): red = blue < green."""
+    if colour in _COLOUR_TO_BELIEF:
+        return _COLOUR_TO_BELIEF[colour]
+    red, green, blue = colour
+    if red == blue < green:
+        return FRUIT_CELL if red == 0 else UNRIPE_CELL
+    return FREE  # an unknown colour is taken as passable ground without fruit
 
 
 class Planner:
@@ -103,6 +119,7 @@ class FrontierPlanner(Planner):
         config = config or HarvestConfig()
         self.capacity = config.capacity
         self.radius = config.view_radius
+        self.pick_action = config.pick_action
 
     def initial_memory(self, i: int) -> FrontierMemory:
         return FrontierMemory()
@@ -110,6 +127,8 @@ class FrontierPlanner(Planner):
     def act(self, i: int, observation: np.ndarray, memory: FrontierMemory) -> int:
         self._remember(observation, memory)
         known = memory.known
+        if self.pick_action and memory.load < self.capacity and known[memory.position] == FRUIT_CELL:
+            return PICK
 
         def passable(cell: tuple[int, int]) -> bool:
             return known.get(cell) in PASSABLE
@@ -120,6 +139,8 @@ class FrontierPlanner(Planner):
             action = _first_step(memory.position, passable, _is(known, FRUIT_CELL))
             if action is None:
                 action = _first_step(memory.position, passable, self._frontier(known))
+            if action is None:  # all explored: wait by the unripe fruit (stepping on and off it to see it)
+                action = _first_step(memory.position, passable, _is(known, UNRIPE_CELL))
         if action is None:  # nothing left to find: pace between two free cells rather than hit anything
             action = next((a for a, step in enumerate(_STEPS) if passable(_add(memory.position, step))), 0)
         self._move(memory, action)
@@ -133,10 +154,13 @@ class FrontierPlanner(Planner):
                 if dr == dc == self.radius:
                     continue  # the robot's own pixel hides its cell
                 colour = tuple(int(v) for v in observation[dr, dc])
-                # An unknown colour (a variant's new cell kind) is taken as passable ground without fruit.
-                memory.known[(row + dr - self.radius, col + dc - self.radius)] = _COLOUR_TO_BELIEF.get(colour, FREE)
+                memory.known[(row + dr - self.radius, col + dc - self.radius)] = _belief(colour)
         centre = tuple(int(v) for v in observation[self.radius, self.radius])
-        if centre == ROBOT_FULL_COLOR:
+        if self.pick_action:  # the robot pixel shows the ripe fruit under it (red) and the load (green)
+            if memory.position != (0, 0):
+                memory.known[memory.position] = FRUIT_CELL if centre[0] > 0 else FREE
+            memory.load = round(centre[1] * self.capacity / 255)
+        elif centre == ROBOT_FULL_COLOR:
             memory.load = max(memory.load, self.capacity)
 
     def _move(self, memory: FrontierMemory, action: int) -> None:
@@ -144,7 +168,7 @@ class FrontierPlanner(Planner):
         if memory.known.get(target) not in PASSABLE:
             return  # only the pacing fallback can choose a blocked cell, and then the robot stays
         memory.position = target
-        if memory.known[target] == FRUIT_CELL and memory.load < self.capacity:
+        if memory.known[target] == FRUIT_CELL and memory.load < self.capacity and not self.pick_action:
             memory.load += 1
             memory.known[target] = FREE  # seen again (a plant may hold more) once the robot steps off it
 
@@ -170,9 +194,10 @@ class OraclePlanner(Planner):
     """Reads the hidden map and drives a shortest route that collects ``capacity`` fruits and returns.
 
     The search runs over (cell, fruits picked from each plant) states with the environment's rules
-    (entering a plant below capacity always picks a fruit), so the route is exact, also when a shortest
-    path crosses other fruit. The search is exhaustive, so it suits Table I's capacity of 2; states grow
-    combinatorially with ``capacity`` and the number of fruit plants.
+    (entering a plant below capacity always picks a fruit; with the pick action, picking does), so the
+    route is exact, also when a shortest path crosses other fruit. The search is exhaustive, so it suits
+    Table I's capacity of 2; states grow combinatorially with ``capacity`` and the number of fruit plants.
+    Only ripe fruit counts, and fruit that ripens or regrows later is not foreseen (it replans then).
     """
 
     def __init__(self) -> None:
@@ -191,7 +216,7 @@ class OraclePlanner(Planner):
         now = (int(world.position[i]), int(world.load[i]), int(world.fruit_grid(i).sum()), int(world.steps[i]))
         if not memory.route or memory.expected != now:
             memory.route = deque(oracle_route(world, i))
-        action = memory.route.popleft() if memory.route else 0
+        action = memory.route.popleft() if memory.route else _idle_action(world, i)
         memory.expected = self._predict_next(world, i, action, now)
         return action
 
@@ -203,6 +228,8 @@ class OraclePlanner(Planner):
         if code >= OBSTACLE:
             return (position, load, fruits, steps + 1)
         picked = code == FRUIT and load < world.config.capacity
+        if world.config.pick_action:
+            picked = picked and action == PICK
         return (target, load + picked, fruits - picked, steps + 1)
 
 
@@ -217,15 +244,28 @@ def oracle_route(world: Any, i: int) -> list[int]:
     start = world.to_row_col(world.position[i])
     base = world.to_row_col(world.base[i])
     capacity, load = world.config.capacity, int(world.load[i])
-    plants = [tuple(int(v) for v in cell) for cell in np.argwhere(fruit > 0)]
+    plants = [tuple(int(v) for v in cell) for cell in np.argwhere((fruit > 0) & (grid == FRUIT))]  # ripe fruit
     plant_index = {cell: j for j, cell in enumerate(plants)}
     counts = [int(fruit[cell]) for cell in plants]
+    pick_action = world.config.pick_action
 
     def neighbours(cell: tuple[int, int]) -> Iterable[tuple[int, tuple[int, int]]]:
         for action, (dr, dc) in enumerate(_STEPS):
             row, col = cell[0] + dr, cell[1] + dc
             if 0 <= row < height and 0 <= col < width and passable[row, col]:
                 yield action, (row, col)
+
+    def moves(cell: tuple[int, int], picks: tuple[int, ...]) -> Iterable[tuple[int, tuple[int, int], tuple]]:
+        """(action, cell, picks) after each action from a search state: entering picks, or picking does."""
+        for action, neighbour in neighbours(cell):
+            j = plant_index.get(neighbour)
+            if not pick_action and j is not None and picks[j] < counts[j]:
+                yield action, neighbour, picks[:j] + (picks[j] + 1,) + picks[j + 1 :]
+            else:
+                yield action, neighbour, picks
+        j = plant_index.get(cell)
+        if pick_action and j is not None and picks[j] < counts[j]:
+            yield PICK, cell, picks[:j] + (picks[j] + 1,) + picks[j + 1 :]
 
     # Paths home at full load: a BFS from the base (moves are reversible) gives each cell's next step.
     home_step: dict[tuple[int, int], int | None] = {base: None}
@@ -249,11 +289,7 @@ def oracle_route(world: Any, i: int) -> list[int]:
     while queue:
         state = queue.popleft()
         cell, picks = state
-        for action, neighbour in neighbours(cell):
-            new_picks = picks
-            j = plant_index.get(neighbour)
-            if j is not None and picks[j] < counts[j]:
-                new_picks = picks[:j] + (picks[j] + 1,) + picks[j + 1 :]
+        for action, neighbour, new_picks in moves(cell, picks):
             if load + sum(new_picks) >= capacity:
                 if neighbour in distance_home:
                     cost = depth[state] + 1 + distance_home[neighbour]
@@ -274,6 +310,13 @@ def oracle_route(world: Any, i: int) -> list[int]:
         route.append(action)
     route.reverse()
     return route + _walk_home(filled_at, home_step)
+
+
+def _idle_action(world: Any, i: int) -> int:
+    """A move that hits nothing, for waiting (for fruit to ripen or regrow) without collisions."""
+    position = world.env_starts[i] + world.position[i]
+    codes = world.cells[position + world.move_offsets[: len(_STEPS)]]
+    return int(np.argmax(codes < OBSTACLE))
 
 
 def _distances(home_step: dict[tuple[int, int], int | None], base: tuple[int, int]) -> dict[tuple[int, int], int]:

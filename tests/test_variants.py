@@ -324,3 +324,37 @@ def test_text_maps_write_fruit_counts_and_unripe_fruit():
     assert layout.fruit.tolist() == [[0, 3, 1], [0, 1, 0]] and layout.unripe.tolist() == [[0, 0, 1], [0, 0, 0]]
     assert layout.to_string() == "B3f\n.F#" and Layout.from_string(layout.to_string()) == layout
     assert gh_harvest.HarvestConfig().layout is None
+
+
+# --- planners -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("env_id", sorted(VARIANTS))
+def test_the_planners_harvest_every_variant(env_id):
+    from gh_harvest.evaluation import evaluate
+    from gh_harvest.planners import make_planner
+
+    kwargs = VARIANTS[env_id]
+    config = HarvestConfig(**kwargs)
+    frontier = evaluate(make_planner("frontier", config), 8, env_kwargs=kwargs)
+    oracle = evaluate(make_planner("oracle", config), 8, env_kwargs=kwargs)
+    random = evaluate(make_planner("random", config, seed=0), 8, env_kwargs=kwargs)
+    assert frontier.success_rate == oracle.success_rate == 1.0
+    assert frontier.collisions_per_episode == oracle.collisions_per_episode == 0
+    assert oracle.mean_return >= frontier.mean_return > random.mean_return
+
+
+def test_the_frontier_planner_picks_as_much_as_fits_with_the_pick_action():
+    from gh_harvest.planners import FrontierPlanner
+
+    env = HarvestEnv(**MULTI)
+    obs, _ = env.reset(seed=0, options={"layout": "B3.\n..."})
+    planner, state, start, actions = FrontierPlanner(env.config), None, np.ones(1, dtype=bool), []
+    for _ in range(20):
+        action, state = planner.predict(obs[None], state, start)
+        start[:] = False
+        actions.append(int(action[0]))
+        obs, _, terminated, _, info = env.step(int(action[0]))
+        if terminated or info["fruits_collected"] == 3:
+            break
+    assert actions[:4] == [RIGHT, PICK, PICK, PICK] and env.layout.to_string() == "B..\n..."
