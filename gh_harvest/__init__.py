@@ -7,6 +7,7 @@ gymnasium 1.x has no plugin entry points for environments).
 from gymnasium.envs.registration import register
 
 from gh_harvest.config import ConfigError, HarvestConfig
+from gh_harvest.drqn import DRQN
 from gh_harvest.env import VARIANTS, HarvestEnv
 from gh_harvest.layout import Layout, LayoutError, random_layout
 from gh_harvest.vec_env import HarvestVecEnv
@@ -28,6 +29,7 @@ for _env_id, _kwargs in VARIANTS.items():
 
 __all__ = [
     "ConfigError",
+    "DRQN",
     "HarvestConfig",
     "HarvestEnv",
     "HarvestVecEnv",

@@ -1,0 +1,72 @@
+"""Training throughput, side by side in one run: DRQN vs SB3 DQN vs sb3-contrib RecurrentPPO, all with defaults.
+
+Each algorithm trains on its own ``HarvestVecEnv(n_envs)`` (Table I greenhouse) for ``--steps`` env steps after a
+warm-up past its ``learning_starts`` / first rollout, so the figure is the steady training rate, learning included.
+The algorithms run interleaved, ``--repeats`` rounds, and the table shows each one's median rate.
+
+    python benchmarks/bench_algorithms.py            # ~1-2 minutes on 2 cores
+    python benchmarks/bench_algorithms.py --steps 20000 --repeats 3
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import torch as th
+from sb3_contrib import RecurrentPPO
+from stable_baselines3 import DQN
+
+from gh_harvest import DRQN, HarvestVecEnv
+
+ALGORITHMS = {
+    "DRQN (LstmQPolicy)": lambda env, seed: DRQN("LstmQPolicy", env, seed=seed),
+    "DQN (MlpPolicy)": lambda env, seed: DQN("MlpPolicy", env, seed=seed),
+    "RecurrentPPO (MlpLstmPolicy)": lambda env, seed: RecurrentPPO("MlpLstmPolicy", env, seed=seed),
+}
+
+
+def steps_per_second(name: str, n_envs: int, steps: int, warmup: int, seed: int) -> float:
+    """Env steps per second of ``learn`` (collection and gradient steps), after ``warmup`` env steps."""
+    model = ALGORITHMS[name](HarvestVecEnv(n_envs, seed=seed), seed)
+    model.learn(warmup)
+    start_steps, start = model.num_timesteps, time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return (model.num_timesteps - start_steps) / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n-envs", type=int, default=8)
+    parser.add_argument("--steps", type=int, default=10_000, help="timed env steps per algorithm and round")
+    parser.add_argument("--warmup", type=int, default=3_000, help="untimed env steps first (past learning_starts)")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    th.set_num_threads(1)  # all three alike; more threads made DQN ~25x slower on this 2-core machine
+
+    rates: dict[str, list[float]] = {name: [] for name in ALGORITHMS}
+    load_before = os.getloadavg()[0]
+    for _ in range(args.repeats):
+        for name in ALGORITHMS:
+            rates[name].append(steps_per_second(name, args.n_envs, args.steps, args.warmup, args.seed))
+    load_after = os.getloadavg()[0]
+
+    median = {name: statistics.median(values) for name, values in rates.items()}
+    drqn, dqn, ppo = (median[name] for name in ALGORITHMS)
+    print(f"HarvestVecEnv({args.n_envs}), {args.steps} timed env steps x {args.repeats} rounds, torch threads 1")
+    print(f"load average (1 min) before {load_before:.2f}, after {load_after:.2f} on {os.cpu_count()} cores")
+    print(f"{'algorithm':<30} {'env steps/s (median)':>22} {'all rounds':>28} {'DRQN / this':>12}")
+    for name, value in median.items():
+        rounds = ", ".join(f"{v:,.0f}" for v in rates[name])
+        print(f"{name:<30} {value:>22,.0f} {rounds:>28} {drqn / value:>12.2f}")
+    print(
+        f"goal: DRQN >= DQN ({'met' if drqn >= dqn else 'NOT met'}), "
+        f"DRQN >= 10x RecurrentPPO ({'met' if drqn >= 10 * ppo else 'NOT met'})"
+    )
+
+
+if __name__ == "__main__":
+    main()

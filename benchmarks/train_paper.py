@@ -1,0 +1,168 @@
+"""The learning benchmark: DRQN with the paper's protocol, then the greedy agent on 1,000 held-out layouts.
+
+Protocol: the ``paper`` preset (Table I greenhouse, 20,000 training episodes, its ``drqn`` section and
+``n_envs``/``seed``), training timed on this machine; evaluation episode k plays the layout of
+``HarvestEnv.reset(seed=1_000_000 + k)``, never trained on. Goal: success >= 95 %, collisions <= 0.05 per
+episode, mean return >= 700, within 20 minutes of training.
+
+    python benchmarks/train_paper.py --out models/drqn-paper          # writes .zip and .json
+    python benchmarks/train_paper.py --out /tmp/try --set seq_len=60 --set n_steps=5 --eval-every 2000
+
+``--set key=value`` (YAML values) overrides a ``drqn`` keyword argument: for experiments; the shipped model
+is made with the preset alone. Nothing is overwritten: an existing ``--out`` is an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch as th
+import yaml
+from stable_baselines3.common.callbacks import BaseCallback
+
+from gh_harvest import DRQN, HarvestVecEnv
+from gh_harvest.evaluation import EVAL_SEED_START, evaluate
+
+PRESET = Path(__file__).resolve().parents[1] / "gh_harvest" / "presets" / "paper.yaml"
+GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}
+
+
+class ProgressPrinter(BaseCallback):
+    """Prints training progress every ``every`` episodes, and evaluates on held-out layouts if asked.
+
+    Evaluation time is excluded from the training time (``eval_seconds`` keeps it).
+    """
+
+    def __init__(self, every: int, eval_every: int, eval_episodes: int, env_kwargs: dict[str, Any]):
+        super().__init__()
+        self.every, self.eval_every, self.eval_episodes, self.env_kwargs = every, eval_every, eval_episodes, env_kwargs
+        self.next_print, self.next_eval = every, eval_every or None
+        self.eval_seconds = 0.0
+        self.curve: list[dict[str, Any]] = []
+        self.start = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        model: DRQN = self.model  # type: ignore[assignment]
+        episodes = model._episode_num
+        if episodes >= self.next_print:
+            self.next_print += self.every
+            returns = list(model._ep_returns)
+            elapsed = time.perf_counter() - self.start - self.eval_seconds
+            success = sum(model.ep_success_buffer) / max(1, len(model.ep_success_buffer))
+            print(
+                f"episodes {episodes:>6}  steps {model.num_timesteps:>9,}  train {elapsed:7.1f}s  "
+                f"eps {model.exploration_rate:.3f}  recent return {sum(returns) / max(1, len(returns)):8.1f}  "
+                f"success {success:.2f}  load {os.getloadavg()[0]:.2f}",
+                flush=True,
+            )
+        if self.next_eval is not None and episodes >= self.next_eval:
+            self.next_eval += self.eval_every
+            start = time.perf_counter()
+            result = evaluate(model, self.eval_episodes, env_kwargs=self.env_kwargs)
+            self.eval_seconds += time.perf_counter() - start
+            point = {"episodes": episodes, **result.summary()}
+            self.curve.append(point)
+            print(f"  held-out ({self.eval_episodes}): {json.dumps(result.summary())}", flush=True)
+        return True
+
+
+def git_commit() -> str:
+    """The current commit, with ``-dirty`` if tracked files changed."""
+    root = Path(__file__).resolve().parents[1]
+    run = lambda *cmd: subprocess.run(cmd, cwd=root, capture_output=True, text=True).stdout.strip()  # noqa: E731
+    commit = run("git", "rev-parse", "HEAD") or "unknown"
+    return commit + ("-dirty" if run("git", "status", "--porcelain", "--untracked-files=no") else "")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", required=True, help="output path without suffix: writes OUT.zip and OUT.json")
+    parser.add_argument("--preset", default=str(PRESET))
+    parser.add_argument("--seed", type=int, default=None, help="default: the preset's")
+    parser.add_argument("--episodes", type=int, default=None, help="default: the preset's (20000)")
+    parser.add_argument("--n-envs", type=int, default=None, help="default: the preset's")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a drqn kwarg")
+    parser.add_argument("--eval-episodes", type=int, default=1000)
+    parser.add_argument("--eval-every", type=int, default=0, help="episodes between held-out checks (0: none)")
+    parser.add_argument("--print-every", type=int, default=1000)
+    args = parser.parse_args()
+
+    out = Path(args.out)
+    for path in (out.with_suffix(".zip"), out.with_suffix(".json")):
+        if path.exists():
+            print(f"error: {path} exists; choose another --out or move it away", file=sys.stderr)
+            return 2
+    preset = yaml.safe_load(Path(args.preset).read_text())
+    kwargs = dict(preset["drqn"])
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            print(f"error: --set takes KEY=VALUE, got {item!r}", file=sys.stderr)
+            return 2
+        kwargs[key] = yaml.safe_load(value)
+    seed = preset["seed"] if args.seed is None else args.seed
+    episodes = preset["episodes"] if args.episodes is None else args.episodes
+    n_envs = preset["n_envs"] if args.n_envs is None else args.n_envs
+    env_kwargs = dict(preset["env"])
+
+    th.set_num_threads(1)
+    policy = kwargs.pop("policy")
+    env = HarvestVecEnv(n_envs, seed=seed, **env_kwargs)
+    model = DRQN(policy, env, seed=seed, device=preset.get("device", "cpu"), **kwargs)
+    progress = ProgressPrinter(args.print_every, args.eval_every, 200, env_kwargs)
+    load_before = os.getloadavg()
+    start = time.perf_counter()
+    model.learn(episodes * env_kwargs["max_steps"], callback=progress, total_episodes=episodes, log_interval=None)
+    train_seconds = time.perf_counter() - start - progress.eval_seconds
+    load_after = os.getloadavg()
+    print(f"trained {model._episode_num} episodes, {model.num_timesteps:,} steps in {train_seconds:.0f}s", flush=True)
+
+    result = evaluate(model, args.eval_episodes, seed=EVAL_SEED_START, env_kwargs=env_kwargs)
+    metrics = {**result.summary(), "train_minutes": train_seconds / 60.0}
+    met = {
+        "success_rate": metrics["success_rate"] >= GOALS["success_rate"],
+        "collisions_per_episode": metrics["collisions_per_episode"] <= GOALS["collisions_per_episode"],
+        "mean_return": metrics["mean_return"] >= GOALS["mean_return"],
+        "train_minutes": metrics["train_minutes"] <= GOALS["train_minutes"],
+    }
+    out.parent.mkdir(parents=True, exist_ok=True)
+    model.save(out.with_suffix(".zip"))
+    record = {
+        "command": shlex.join([Path(sys.executable).name, *sys.argv]),
+        "git_commit": git_commit(),
+        "seed": seed,
+        "episodes": episodes,
+        "n_envs": n_envs,
+        "timesteps": model.num_timesteps,
+        "policy": policy,
+        "drqn_kwargs": kwargs,
+        "env": env_kwargs,
+        "evaluation": f"{args.eval_episodes} held-out layouts: episode k = HarvestEnv.reset(seed={EVAL_SEED_START}+k)",
+        "metrics": metrics,
+        "goals": GOALS,
+        "goals_met": met,
+        "curve": progress.curve,
+        "machine": {
+            "cores": os.cpu_count(),
+            "load_before": load_before,
+            "load_after": load_after,
+            "python": platform.python_version(),
+            "torch": th.__version__,
+        },  # fmt: skip
+    }
+    out.with_suffix(".json").write_text(json.dumps(record, indent=2) + "\n")
+    print(json.dumps({"metrics": metrics, "goals_met": met}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

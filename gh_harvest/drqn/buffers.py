@@ -1,0 +1,189 @@
+"""``SequenceReplayBuffer``: stores transitions with the LSTM state that acted on them, samples windows of them."""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import BaseBuffer
+
+
+class SequenceSamples(NamedTuple):
+    """A batch of ``batch`` windows of ``window = burn_in + seq_len`` steps, time first.
+
+    ``observations`` has ``window + 1`` rows: the window's first observation, then each step's next
+    observation (inside an episode that is the following step's observation; at the episode's end it is
+    the terminal observation, so a truncated last step bootstraps from the right state). Rows after
+    ``valid`` turns False belong to another episode or to unwritten memory: they never reach the loss.
+    """
+
+    observations: th.Tensor  # (window + 1, batch, *obs_shape), raw dtype
+    actions: th.Tensor  # (window, batch) int64
+    rewards: th.Tensor  # (window, batch) float32
+    terminated: th.Tensor  # (window, batch) float32: the episode ended in a terminal state (no bootstrap)
+    episode_end: th.Tensor  # (window, batch) bool: the episode ended here (terminated or truncated)
+    valid: th.Tensor  # (window, batch) bool: the step is stored and belongs to the window's episode
+    loss_mask: th.Tensor  # (window, batch) float32: valid steps that are trained on (after the burn-in)
+    state: tuple[th.Tensor, th.Tensor]  # (h, c), each (n_layers, batch, hidden): the stored state before step 0
+
+
+class SequenceReplayBuffer(BaseBuffer):
+    """A circular replay memory per env, sampled as fixed-length windows for a recurrent Q-network.
+
+    Each stored step keeps the recurrent state that chose its action (zero at an episode's start) and its
+    index within the episode. Two ways to cut windows:
+
+    * ``episode_windows=False`` (R2D2): a training start is drawn uniformly over all stored steps; the window
+      opens up to ``burn_in`` steps earlier (never before the episode's start) from the stored state there, and
+      only the ``seq_len`` steps from the training start on are trained; the burn-in only refreshes the state.
+    * ``episode_windows=True``: windows open at an episode's first step, from the zero state, and cover
+      ``seq_len`` steps (set it to the episode limit to cover whole episodes).
+
+    A window stops at its episode's last step and at the newest stored step (the write pointer), so it never
+    mixes two episodes nor reads overwritten memory.
+
+    :param buffer_size: total transitions kept, over all envs.
+    :param observation_space: observation space.
+    :param action_space: ``Discrete`` action space.
+    :param device: torch device of the samples.
+    :param n_envs: number of parallel envs writing to the buffer.
+    :param seq_len: trained steps per window.
+    :param burn_in: steps before the trained part that only warm up the stored state.
+    :param episode_windows: cut windows at episode starts instead of anywhere.
+    :param optimize_memory_usage: unsupported (accepted for SB3's constructor call); must be False.
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        seq_len: int = 40,
+        burn_in: int = 20,
+        episode_windows: bool = False,
+        optimize_memory_usage: bool = False,
+    ):
+        super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
+        self.buffer_size = max(buffer_size // n_envs, 1)  # steps per env, as SB3's ReplayBuffer counts them
+        if optimize_memory_usage:
+            raise ValueError("SequenceReplayBuffer keeps next observations anyway; use optimize_memory_usage=False")
+        if seq_len < 1 or burn_in < 0:
+            raise ValueError(f"seq_len must be >= 1 and burn_in >= 0, got seq_len={seq_len}, burn_in={burn_in}")
+        self.seq_len = seq_len
+        self.burn_in = 0 if episode_windows else burn_in
+        self.episode_windows = episode_windows
+        shape = (self.buffer_size, self.n_envs)
+        self.observations = np.zeros((*shape, *self.obs_shape), dtype=observation_space.dtype)
+        self.next_observations = np.zeros_like(self.observations)
+        self.actions = np.zeros(shape, dtype=np.int64)
+        self.rewards = np.zeros(shape, dtype=np.float32)
+        self.terminated = np.zeros(shape, dtype=bool)
+        self.episode_end = np.zeros(shape, dtype=bool)
+        self.episode_step = np.zeros(shape, dtype=np.int64)
+        # The LSTM state arrays take their size from the first state stored.
+        self.hidden: np.ndarray | None = None
+        self.cell: np.ndarray | None = None
+
+    @property
+    def window(self) -> int:
+        """Steps per sampled window: burn-in plus trained steps."""
+        return self.burn_in + self.seq_len
+
+    def add(  # type: ignore[override]
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+        state: tuple[np.ndarray, np.ndarray],
+        episode_step: np.ndarray,
+    ) -> None:
+        """Store one step of every env.
+
+        :param state: (h, c), each (n_layers, n_envs, hidden): the state that chose ``action``.
+        :param episode_step: index of this step within its episode, per env (0 at the first step).
+        """
+        h, c = (np.asarray(s, dtype=np.float32).transpose(1, 0, 2) for s in state)
+        if self.hidden is None:
+            self.hidden = np.zeros((self.buffer_size, *h.shape), dtype=np.float32)
+            self.cell = np.zeros_like(self.hidden)
+        assert self.cell is not None
+        timeout = np.array([info.get("TimeLimit.truncated", False) for info in infos], dtype=bool)
+        done = np.asarray(done, dtype=bool).reshape(self.n_envs)
+        p = self.pos
+        self.observations[p] = np.asarray(obs).reshape(self.n_envs, *self.obs_shape)
+        self.next_observations[p] = np.asarray(next_obs).reshape(self.n_envs, *self.obs_shape)
+        self.actions[p] = np.asarray(action).reshape(self.n_envs)
+        self.rewards[p] = np.asarray(reward).reshape(self.n_envs)
+        self.terminated[p] = done & ~timeout
+        self.episode_end[p] = done
+        self.episode_step[p] = episode_step
+        self.hidden[p] = h
+        self.cell[p] = c
+        self.pos += 1
+        if self.pos == self.buffer_size:
+            self.full = True
+            self.pos = 0
+
+    def _window_starts(self, batch_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per window: env, logical index (0 = oldest stored step) of its first step, and of its first trained step."""
+        count = self.size()
+        oldest = self.pos if self.full else 0
+        if self.episode_windows:
+            # Logical positions of stored episode starts (an episode whose start was overwritten is never drawn).
+            starts = np.flatnonzero(np.roll(self.episode_step[:count], -oldest, axis=0).ravel() == 0)
+            if len(starts) == 0:
+                raise RuntimeError("the replay buffer holds no episode start yet; raise learning_starts")
+            pick = starts[np.random.randint(0, len(starts), size=batch_size)]
+            first, env = np.divmod(pick, self.n_envs)
+            return env, first, first
+        env = np.random.randint(0, self.n_envs, size=batch_size)
+        train_start = np.random.randint(0, count, size=batch_size)
+        steps_into_episode = self.episode_step[(oldest + train_start) % self.buffer_size, env]
+        first = np.maximum.reduce([train_start - self.burn_in, train_start - steps_into_episode, np.zeros_like(env)])
+        return env, first, train_start
+
+    def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> SequenceSamples:  # type: ignore[override]
+        raise NotImplementedError("SequenceReplayBuffer samples windows, not single steps: use sample()")
+
+    def sample(self, batch_size: int, env: Any = None) -> SequenceSamples:  # type: ignore[override]
+        """``batch_size`` windows, drawn uniformly (see the class docstring for where they open)."""
+        if self.size() == 0:
+            raise RuntimeError("cannot sample from an empty replay buffer")
+        assert self.hidden is not None and self.cell is not None
+        env_idx, first, train_start = self._window_starts(batch_size)
+        count, oldest = self.size(), (self.pos if self.full else 0)
+        offsets = np.arange(self.window)
+        logical = first[:, None] + offsets[None, :]  # (batch, window)
+        physical = (oldest + logical) % self.buffer_size
+        envs = env_idx[:, None]
+        stored = logical < count
+        episode_end = self.episode_end[physical, envs] & stored
+        # A step is valid while no earlier step of the window ended the episode (and it is stored).
+        ended_before = np.cumsum(episode_end, axis=1) - episode_end
+        valid = stored & (ended_before == 0)
+        trained = (logical >= train_start[:, None]) & (logical < train_start[:, None] + self.seq_len)
+
+        first_obs = self.observations[physical[:, 0], env_idx][:, None]
+        observations = np.concatenate([first_obs, self.next_observations[physical, envs]], axis=1)
+        state = (self.hidden[physical[:, 0], env_idx], self.cell[physical[:, 0], env_idx])  # (batch, layers, hidden)
+
+        def time_first(x: np.ndarray) -> th.Tensor:
+            return th.as_tensor(np.ascontiguousarray(np.swapaxes(x, 0, 1)), device=self.device)
+
+        return SequenceSamples(
+            observations=time_first(observations),
+            actions=time_first(self.actions[physical, envs]),
+            rewards=time_first(self.rewards[physical, envs]),
+            terminated=time_first(self.terminated[physical, envs].astype(np.float32)),
+            episode_end=time_first(episode_end),
+            valid=time_first(valid),
+            loss_mask=time_first((valid & trained).astype(np.float32)),
+            state=(time_first(state[0]), time_first(state[1])),
+        )

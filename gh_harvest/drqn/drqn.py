@@ -1,0 +1,520 @@
+"""Deep Recurrent Q-Network (DRQN): DQN whose Q-network carries an LSTM state through each episode.
+
+Paper: Hausknecht & Stone 2015 (https://arxiv.org/abs/1507.06527); stored states and burn-in from R2D2
+(Kapturowski et al. 2019). The greenhouse paper's method (Section III-B, Eq. 6, Fig. 3) is this learner.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from copy import deepcopy
+from importlib.metadata import EntryPoint, distributions
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.utils import polyak_update, safe_mean, should_collect_more_steps
+from stable_baselines3.common.vec_env import VecEnv
+from torch.nn import functional as F
+
+from gh_harvest.drqn.buffers import SequenceReplayBuffer, SequenceSamples
+from policies.lstm_q import LstmQNetwork, LstmQPolicy
+
+SelfDRQN = TypeVar("SelfDRQN", bound="DRQN")
+
+POLICY_ENTRY_POINT_GROUP = "gh_harvest.policies"
+EXPLORATION_DECAYS = ("linear", "exponential")
+# The exponential decay falls by e^-5 (to 0.7 % of the way) before snapping to the final value.
+_EXPONENTIAL_RATE = 5.0
+
+
+def policy_entry_points() -> list[EntryPoint]:
+    """Every entry point of the ``gh_harvest.policies`` group, first of each name first.
+
+    Walks all distributions rather than ``entry_points(group=...)``, which keeps only the first metadata found per
+    distribution name: a stale ``*.egg-info`` in the working directory would hide the installed declarations.
+    """
+    seen: dict[str, EntryPoint] = {}
+    for dist in distributions():
+        for entry_point in dist.entry_points:
+            if entry_point.group == POLICY_ENTRY_POINT_GROUP:
+                seen.setdefault(entry_point.name, entry_point)
+    return list(seen.values())
+
+
+def resolve_policy(name: str, aliases: dict[str, type[BasePolicy]]) -> type[BasePolicy]:
+    """A policy class by name: the algorithm's ``policy_aliases`` first, then the ``gh_harvest.policies`` entry points.
+
+    Another package adds a policy by declaring ``[project.entry-points."gh_harvest.policies"] MyPolicy = "pkg:Cls"``.
+    """
+    if name in aliases:
+        return aliases[name]
+    found = policy_entry_points()
+    for entry_point in found:
+        if entry_point.name == name:
+            policy_class = entry_point.load()
+            if not (isinstance(policy_class, type) and issubclass(policy_class, BasePolicy)):
+                raise ValueError(f"entry point {name!r} ({entry_point.value}) is not an SB3 BasePolicy subclass")
+            return policy_class
+    known = sorted(set(aliases) | {entry_point.name for entry_point in found})
+    raise ValueError(
+        f"unknown policy {name!r}; known policies: {', '.join(known)} "
+        f"(add one through the {POLICY_ENTRY_POINT_GROUP!r} entry-point group, or pass the class)"
+    )
+
+
+class DRQN(OffPolicyAlgorithm):
+    """Deep Recurrent Q-Network with stored-state sequence replay, Double-DQN targets and n-step returns.
+
+    The shared settings mean what they mean in SB3's ``DQN`` (``train_freq`` and ``target_update_interval``
+    count env steps; ``batch_size`` counts sampled *windows*, each of ``burn_in + seq_len`` steps).
+
+    :param policy: ``"LstmQPolicy"``, another name in the ``gh_harvest.policies`` entry-point group, or a class.
+    :param env: the environment (a gymnasium env, its id, or a ``VecEnv`` such as ``HarvestVecEnv``).
+    :param learning_rate: optimiser learning rate (or schedule).
+    :param buffer_size: transitions kept in replay, over all envs.
+    :param learning_starts: env steps of uniformly random actions before learning begins.
+    :param batch_size: windows per gradient step.
+    :param tau: polyak coefficient of each target-network update (1 = hard copy). The paper's alpha = 0.3
+        maps here (see the README): each update moves the target alpha of the way toward the online network.
+    :param gamma: discount factor.
+    :param train_freq: collect this many env steps (per env) between trainings, or ``(n, "episode")``.
+    :param gradient_steps: gradient steps per training (-1: as many as env steps collected).
+    :param n_steps: n-step returns (1: plain one-step TD targets); a return never runs past its episode's end.
+    :param target_update_interval: env steps between target-network updates.
+    :param exploration_fraction: fraction of the training (of ``total_episodes`` when given to ``learn``,
+        else of ``total_timesteps``) over which epsilon decays.
+    :param exploration_initial_eps: initial epsilon (the paper: 0.99).
+    :param exploration_final_eps: final epsilon (the paper: 0).
+    :param exploration_decay: ``"linear"`` or ``"exponential"``.
+    :param seq_len: trained steps per sampled window.
+    :param burn_in: steps before each window's trained part that refresh its stored LSTM state.
+    :param episode_windows: windows open at episode starts from the zero state instead of anywhere.
+    :param double_q: Double-DQN target (the online network picks the next action, the target network values it).
+    :param reward_scale: rewards are multiplied by this inside the learner (Q-values are in scaled units).
+    :param max_grad_norm: gradient clipping norm.
+    :param n_torch_threads: torch intra-op threads set on construction (None leaves torch's setting alone);
+        one thread is much faster for these small networks on a shared CPU.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"LstmQPolicy": LstmQPolicy}
+    policy: LstmQPolicy
+    q_net: LstmQNetwork
+    q_net_target: LstmQNetwork
+    replay_buffer: SequenceReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[LstmQPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
+        buffer_size: int = 100_000,
+        learning_starts: int = 1000,
+        batch_size: int = 16,
+        tau: float = 1.0,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 16,
+        gradient_steps: int = 1,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        n_steps: int = 1,
+        target_update_interval: int = 2000,
+        exploration_fraction: float = 0.8,
+        exploration_initial_eps: float = 0.99,
+        exploration_final_eps: float = 0.0,
+        exploration_decay: str = "linear",
+        seq_len: int = 40,
+        burn_in: int = 20,
+        episode_windows: bool = False,
+        double_q: bool = True,
+        reward_scale: float = 1.0,
+        max_grad_norm: float = 10.0,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        n_torch_threads: int | None = 1,
+        _init_setup_model: bool = True,
+    ) -> None:
+        if n_torch_threads is not None:
+            th.set_num_threads(n_torch_threads)
+        if exploration_decay not in EXPLORATION_DECAYS:
+            raise ValueError(f"exploration_decay must be one of {EXPLORATION_DECAYS}, got {exploration_decay!r}")
+        if not 0.0 <= exploration_fraction <= 1.0:
+            raise ValueError(f"exploration_fraction must be between 0 and 1, got {exploration_fraction}")
+        if n_steps < 1:
+            raise ValueError(f"n_steps must be >= 1, got {n_steps}")
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size,
+            learning_starts,
+            batch_size,
+            tau,
+            gamma,
+            train_freq,
+            gradient_steps,
+            action_noise=None,
+            replay_buffer_class=SequenceReplayBuffer,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=(spaces.Discrete,),
+            support_multi_env=True,
+        )
+        self.n_steps = n_steps
+        self.target_update_interval = target_update_interval
+        self.exploration_fraction = exploration_fraction
+        self.exploration_initial_eps = exploration_initial_eps
+        self.exploration_final_eps = exploration_final_eps
+        self.exploration_decay = exploration_decay
+        self.seq_len = seq_len
+        self.burn_in = burn_in
+        self.episode_windows = episode_windows
+        self.double_q = double_q
+        self.reward_scale = reward_scale
+        self.max_grad_norm = max_grad_norm
+        self.n_torch_threads = n_torch_threads
+        self.exploration_rate = exploration_initial_eps
+        self._n_calls = 0
+        self._total_episodes: int | None = None
+        self._episodes_at_learn_start = 0
+        if _init_setup_model:
+            self._setup_model()
+
+    def _get_policy_from_name(self, policy_name: str) -> type[BasePolicy]:
+        return resolve_policy(policy_name, self.policy_aliases)
+
+    def _setup_model(self) -> None:
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        if self.replay_buffer is None:
+            self.replay_buffer = SequenceReplayBuffer(
+                self.buffer_size,
+                self.observation_space,
+                self.action_space,
+                device=self.device,
+                n_envs=self.n_envs,
+                **{"seq_len": self.seq_len, "burn_in": self.burn_in, "episode_windows": self.episode_windows}
+                | self.replay_buffer_kwargs,
+            )
+        self.policy = self.policy_class(
+            self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
+        )
+        self.policy = self.policy.to(self.device)
+        self._convert_train_freq()
+        self.q_net = self.policy.q_net
+        self.q_net_target = self.policy.q_net_target
+        self._reset_rollout_state()
+
+    def _reset_rollout_state(self) -> None:
+        """Per-env collection state: the LSTM state, the step within the episode, and episode statistics."""
+        self._lstm_state = self.policy.initial_state(self.n_envs)
+        self._acting_state = self.policy.initial_state(self.n_envs)
+        self._episode_step = np.zeros(self.n_envs, dtype=np.int64)
+        self._episode_return = np.zeros(self.n_envs, dtype=np.float64)
+        self._episode_collisions = np.zeros(self.n_envs, dtype=np.int64)
+        self._ep_returns: deque[float] = deque(maxlen=self._stats_window_size)
+        self._ep_lengths: deque[int] = deque(maxlen=self._stats_window_size)
+        self._ep_collisions: deque[float] = deque(maxlen=self._stats_window_size)
+
+    # --- exploration -------------------------------------------------------------------------------------------
+
+    def exploration_progress(self) -> float:
+        """How far epsilon has decayed, 0 to 1: by episodes when ``learn`` got ``total_episodes``, else by steps."""
+        if self.exploration_fraction == 0.0:
+            return 1.0
+        if self._total_episodes:
+            done = (self._episode_num - self._episodes_at_learn_start) / self._total_episodes
+        else:
+            done = 1.0 - self._current_progress_remaining
+        return min(1.0, done / self.exploration_fraction)
+
+    def epsilon(self, progress: float) -> float:
+        """Epsilon after ``progress`` (0 to 1) of the decay, linear or exponential, ending at the final value."""
+        start, end = self.exploration_initial_eps, self.exploration_final_eps
+        if progress >= 1.0:
+            return end
+        if self.exploration_decay == "linear":
+            return start + (end - start) * progress
+        shrink = (math.exp(-_EXPONENTIAL_RATE * progress) - math.exp(-_EXPONENTIAL_RATE)) / (
+            1.0 - math.exp(-_EXPONENTIAL_RATE)
+        )
+        return end + (start - end) * shrink
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Actions and the next ``(h, c)`` state; non-deterministic calls explore epsilon-greedily per env.
+
+        The state advances on every call, whether the action taken is greedy or random.
+        """
+        actions, state = self.policy.predict(observation, state, episode_start, deterministic)
+        if not deterministic and self.exploration_rate > 0.0:
+            flat = np.atleast_1d(actions)
+            explore = np.random.rand(len(flat)) < self.exploration_rate
+            flat[explore] = np.random.randint(0, int(self.action_space.n), size=int(explore.sum()))
+            actions = flat.reshape(np.shape(actions))
+        return actions, state
+
+    # --- collection --------------------------------------------------------------------------------------------
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        # Zero the state of the envs whose episode begins, and remember it: it is the state stored with this step.
+        keep = ~np.asarray(self._last_episode_starts, dtype=bool)
+        self._acting_state = (self._lstm_state[0] * keep[None, :, None], self._lstm_state[1] * keep[None, :, None])
+        actions, _, self._lstm_state, _ = self.policy.predict_with_q(self._last_obs, self._acting_state)  # type: ignore[arg-type]
+        rate = 1.0 if self.num_timesteps < learning_starts else self.exploration_rate
+        explore = np.random.rand(n_envs) < rate
+        actions[explore] = np.random.randint(0, int(self.action_space.n), size=int(explore.sum()))
+        return actions, actions
+
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        if self._vec_normalize_env is not None:
+            new_obs_ = self._vec_normalize_env.get_original_obs()
+            reward_ = self._vec_normalize_env.get_original_reward()
+        else:
+            self._last_original_obs, new_obs_, reward_ = self._last_obs, new_obs, reward
+        next_obs = deepcopy(new_obs_)
+        # The VecEnv has already reset finished envs: their true next observation is the terminal one.
+        for i in np.flatnonzero(dones):
+            terminal = infos[i].get("terminal_observation")
+            if terminal is not None:
+                if self._vec_normalize_env is not None:
+                    terminal = self._vec_normalize_env.unnormalize_obs(terminal)
+                next_obs[i] = terminal  # type: ignore[index]
+        replay_buffer.add(  # type: ignore[call-arg]
+            self._last_original_obs,  # type: ignore[arg-type]
+            next_obs,  # type: ignore[arg-type]
+            buffer_action,
+            reward_,
+            dones,
+            infos,
+            state=self._acting_state,
+            episode_step=self._episode_step,
+        )
+        self._last_obs = new_obs
+        if self._vec_normalize_env is not None:
+            self._last_original_obs = new_obs_
+        self._last_episode_starts = np.asarray(dones, dtype=bool)
+        self._episode_step = np.where(dones, 0, self._episode_step + 1)
+
+    def _record_episode_ends(self, rewards: np.ndarray, dones: np.ndarray, infos: list[dict[str, Any]]) -> int:
+        """Add this step to each env's running return; log the finished episodes. Returns how many finished."""
+        if self._vec_normalize_env is not None:
+            rewards = self._vec_normalize_env.get_original_reward()
+        self._episode_return += rewards
+        finished = np.flatnonzero(dones)
+        for i in finished:
+            self._ep_returns.append(float(self._episode_return[i]))
+            self._ep_lengths.append(int(self._episode_step[i]) + 1)
+            if "collisions" in infos[i]:
+                self._ep_collisions.append(float(infos[i]["collisions"]))
+        self._episode_return[finished] = 0.0
+        return len(finished)
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        """SB3's collection loop, carrying the LSTM state and stopping after ``total_episodes``."""
+        self.policy.set_training_mode(False)
+        num_collected_steps, num_collected_episodes = 0, 0
+        assert train_freq.frequency > 0, "Should at least collect one step or episode."
+        if env.num_envs > 1 and train_freq.unit.value != "step":
+            raise ValueError("train_freq in episodes needs a single env; count it in steps with several envs")
+        callback.on_rollout_start()
+        while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
+            actions, buffer_actions = self._sample_action(learning_starts, action_noise, env.num_envs)
+            new_obs, rewards, dones, infos = env.step(actions)
+            self.num_timesteps += env.num_envs
+            num_collected_steps += 1
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return RolloutReturn(
+                    num_collected_steps * env.num_envs, num_collected_episodes, continue_training=False
+                )
+            self._update_info_buffer(infos, dones)
+            finished = self._record_episode_ends(rewards, dones, infos)
+            self._store_transition(replay_buffer, buffer_actions, new_obs, rewards, dones, infos)  # type: ignore[arg-type]
+            self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
+            if finished:
+                before = self._episode_num
+                num_collected_episodes += finished
+                self._episode_num += finished
+                if log_interval is not None and self._episode_num // log_interval > before // log_interval:
+                    self.dump_logs()
+            self._on_step()
+            if self._total_episodes and self._episode_num - self._episodes_at_learn_start >= self._total_episodes:
+                callback.on_rollout_end()
+                return RolloutReturn(
+                    num_collected_steps * env.num_envs, num_collected_episodes, continue_training=False
+                )
+        callback.on_rollout_end()
+        return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training=True)
+
+    def _on_step(self) -> None:
+        """Update the target network every ``target_update_interval`` env steps, and epsilon."""
+        self._n_calls += 1
+        if self._n_calls % max(self.target_update_interval // self.n_envs, 1) == 0:
+            polyak_update(self.q_net.parameters(), self.q_net_target.parameters(), self.tau)
+        self.exploration_rate = self.epsilon(self.exploration_progress())
+        self.logger.record("rollout/exploration_rate", self.exploration_rate)
+
+    # --- learning ----------------------------------------------------------------------------------------------
+
+    def n_step_targets(self, data: SequenceSamples, next_values: th.Tensor) -> th.Tensor:
+        """TD targets (window, batch): up to ``n_steps`` scaled rewards, then the discounted bootstrap value.
+
+        ``next_values[j]`` is the value of the observation after step ``j``. A return stops early at its
+        episode's end (bootstrapping only when the episode was truncated, not terminated) and at the last
+        valid step of the window (the next observation of that step is stored, so it bootstraps there).
+        """
+        window, batch = data.rewards.shape
+        rewards = data.rewards * self.reward_scale
+        valid_next = th.cat([data.valid[1:], th.zeros(1, batch, dtype=th.bool, device=self.device)])
+        stop = (data.episode_end | ~valid_next).float()
+
+        def ahead(x: th.Tensor, k: int, fill: float) -> th.Tensor:
+            return th.cat([x[k:], th.full((k, batch), fill, device=self.device)]) if k else x
+
+        targets = th.zeros_like(rewards)
+        running = th.ones_like(rewards)
+        discount = 1.0
+        for k in range(self.n_steps):  # a loop over the n-step horizon; time is vectorised
+            targets += running * discount * ahead(rewards, k, 0.0)
+            discount *= self.gamma
+            ends = running * (ahead(stop, k, 1.0) if k < self.n_steps - 1 else th.ones_like(stop))
+            targets += ends * discount * (1.0 - ahead(data.terminated, k, 1.0)) * ahead(next_values, k, 0.0)
+            running = running - ends
+        return targets
+
+    def train(self, gradient_steps: int, batch_size: int = 16) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        losses, accuracies, q_means = [], [], []
+        for _ in range(gradient_steps):
+            data = self.replay_buffer.sample(batch_size)
+            # One LSTM call per network over the whole window: rows 0..W-1 are the steps, rows 1..W their next obs.
+            q_values, _ = self.q_net(data.observations, data.state)
+            with th.no_grad():
+                target_q, _ = self.q_net_target(data.observations, data.state)
+                if self.double_q:
+                    next_actions = q_values[1:].argmax(dim=2, keepdim=True)
+                    next_values = target_q[1:].gather(2, next_actions).squeeze(2)
+                else:
+                    next_values = target_q[1:].max(dim=2).values
+                targets = self.n_step_targets(data, next_values)
+            step_q = q_values[:-1]
+            taken_q = step_q.gather(2, data.actions.unsqueeze(2)).squeeze(2)
+            mask = data.loss_mask
+            n_trained = mask.sum().clamp(min=1.0)
+            loss = (F.smooth_l1_loss(taken_q, targets, reduction="none") * mask).sum() / n_trained
+
+            self.policy.optimizer.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(self.policy.q_net.parameters(), self.max_grad_norm)
+            self.policy.optimizer.step()
+
+            with th.no_grad():
+                # Keras' accuracy of a Q-regression: the target vector is the prediction with the taken
+                # action's entry replaced by its TD target; a hit when both vectors' argmax agree.
+                target_vector = step_q.detach().scatter(2, data.actions.unsqueeze(2), targets.unsqueeze(2))
+                hits = (step_q.argmax(dim=2) == target_vector.argmax(dim=2)).float()
+                accuracies.append(((hits * mask).sum() / n_trained).item())
+                q_means.append(((taken_q.detach() * mask).sum() / n_trained).item())
+            losses.append(loss.item())
+
+        self._n_updates += gradient_steps
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/loss", float(np.mean(losses)))
+        self.logger.record("train/accuracy", float(np.mean(accuracies)))
+        self.logger.record("train/q_mean", float(np.mean(q_means)))
+
+    def learn(
+        self: SelfDRQN,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "DRQN",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+        total_episodes: int | None = None,
+    ) -> SelfDRQN:
+        """Train for ``total_timesteps`` env steps or until ``total_episodes`` episodes finished, whichever is first.
+
+        With ``total_episodes`` (the paper counts episodes), epsilon decays over
+        ``exploration_fraction * total_episodes`` episodes; ``log_interval`` counts episodes, as in SB3.
+        """
+        if total_episodes is not None and total_episodes < 1:
+            raise ValueError(f"total_episodes must be a positive number of episodes, got {total_episodes}")
+        self._total_episodes = total_episodes
+        if reset_num_timesteps or self._last_obs is None:
+            self._reset_rollout_state()
+        self._episodes_at_learn_start = 0 if reset_num_timesteps else self._episode_num
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def dump_logs(self) -> None:
+        """SB3's rollout logs plus the paper's Figs. 5-7 (max, min, mean return) and collisions per episode."""
+        if self._ep_returns:
+            self.logger.record("rollout/ep_rew_mean", safe_mean(list(self._ep_returns)))
+            self.logger.record("rollout/ep_rew_max", float(np.max(self._ep_returns)))
+            self.logger.record("rollout/ep_rew_min", float(np.min(self._ep_returns)))
+            self.logger.record("rollout/ep_len_mean", safe_mean(list(self._ep_lengths)))
+        if self._ep_collisions:
+            self.logger.record("rollout/ep_collisions_mean", safe_mean(list(self._ep_collisions)))
+        # Hide Monitor's episode infos so SB3 keeps our ep_rew_mean (counted the same way, with or without Monitor).
+        saved = self.ep_info_buffer
+        self.ep_info_buffer = deque(maxlen=1)
+        try:
+            super().dump_logs()
+        finally:
+            self.ep_info_buffer = saved
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "q_net", "q_net_target"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "policy.optimizer"], []

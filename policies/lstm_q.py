@@ -1,0 +1,247 @@
+"""``LstmQPolicy``: the paper's Fig. 3 network (encoder, LSTM, fully connected Q head) as an SB3 policy."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import Schedule
+from torch import nn
+
+LstmState = tuple[np.ndarray, np.ndarray]
+
+
+class LstmQNetwork(nn.Module):
+    """Observation -> MLP encoder -> LSTM -> MLP -> one Q-value per action, over a whole sequence at once.
+
+    :param observation_space: any ``Box``; uint8 observations are scaled to [0, 1].
+    :param n_actions: size of the ``Discrete`` action space.
+    :param net_arch: hidden sizes of the encoder before the LSTM.
+    :param lstm_hidden_size: units of each LSTM layer.
+    :param n_lstm_layers: stacked LSTM layers.
+    :param q_net_arch: hidden sizes of the Q head after the LSTM (empty: one linear layer).
+    :param activation_fn: activation of the encoder and of the Q head.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        n_actions: int,
+        net_arch: list[int],
+        lstm_hidden_size: int,
+        n_lstm_layers: int,
+        q_net_arch: list[int],
+        activation_fn: type[nn.Module],
+    ):
+        super().__init__()
+        self.obs_shape = observation_space.shape
+        self.scale_uint8 = observation_space.dtype == np.uint8
+        encoder: list[nn.Module] = []
+        in_size = int(np.prod(self.obs_shape))
+        for size in net_arch:
+            encoder += [nn.Linear(in_size, size), activation_fn()]
+            in_size = size
+        self.encoder = nn.Sequential(*encoder)
+        self.lstm = nn.LSTM(in_size, lstm_hidden_size, num_layers=n_lstm_layers)
+        head: list[nn.Module] = []
+        in_size = lstm_hidden_size
+        for size in q_net_arch:
+            head += [nn.Linear(in_size, size), activation_fn()]
+            in_size = size
+        head.append(nn.Linear(in_size, n_actions))
+        self.q_head = nn.Sequential(*head)
+
+    def forward(
+        self, obs: th.Tensor, state: tuple[th.Tensor, th.Tensor]
+    ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        """Q-values of a batch of sequences.
+
+        :param obs: (seq_len, batch, *obs_shape) raw observations.
+        :param state: (h, c), each (n_lstm_layers, batch, lstm_hidden_size): the state before the first step.
+        :return: Q-values (seq_len, batch, n_actions) and the state after the last step.
+        """
+        seq_len, batch = obs.shape[:2]
+        x = obs.reshape(seq_len, batch, -1).float()
+        if self.scale_uint8:
+            x = x / 255.0
+        # One cuDNN/ATen LSTM call over the whole sequence: no Python loop over time.
+        out, state = self.lstm(self.encoder(x), state)
+        return self.q_head(out), state
+
+    def step(self, obs: th.Tensor, state: tuple[th.Tensor, th.Tensor]) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        """``forward`` for a single step, (batch, *obs_shape) -> (batch, n_actions), about twice as fast.
+
+        Acting calls this once per env step; ``nn.LSTM``'s sequence machinery costs more than the math there.
+        """
+        x = obs.reshape(obs.shape[0], -1).float()
+        if self.scale_uint8:
+            x = x / 255.0
+        x = self.encoder(x)
+        hs, cs = [], []
+        for layer in range(self.lstm.num_layers):
+            weights = [
+                getattr(self.lstm, f"{name}_l{layer}") for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")
+            ]
+            x, c = th.lstm_cell(x, (state[0][layer], state[1][layer]), *weights)
+            hs.append(x)
+            cs.append(c)
+        return self.q_head(x), (th.stack(hs), th.stack(cs))
+
+
+class LstmQPolicy(BasePolicy):
+    """A recurrent Q-policy for ``DRQN``: an online ``q_net``, its ``q_net_target`` copy and their optimiser.
+
+    ``predict`` follows sb3-contrib's ``RecurrentPPO``: the state is ``(h, c)``, each a numpy array of shape
+    ``(n_lstm_layers, n_envs, lstm_hidden_size)``, and ``episode_start`` zeroes it for the envs that begin anew.
+    It always returns greedy actions; ``DRQN.predict`` adds the epsilon-greedy exploration.
+
+    :param observation_space: any ``Box`` observation space.
+    :param action_space: a ``Discrete`` action space.
+    :param lr_schedule: learning rate schedule (from the algorithm).
+    :param net_arch: encoder sizes before the LSTM (default ``[64]``).
+    :param lstm_hidden_size: LSTM units.
+    :param n_lstm_layers: stacked LSTM layers.
+    :param q_net_arch: Q-head sizes after the LSTM (default ``[]``: linear head).
+    :param activation_fn: activation function.
+    :param optimizer_class: torch optimiser class.
+    :param optimizer_kwargs: its keyword arguments besides the learning rate.
+    """
+
+    q_net: LstmQNetwork
+    q_net_target: LstmQNetwork
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        net_arch: list[int] | None = None,
+        lstm_hidden_size: int = 64,
+        n_lstm_layers: int = 1,
+        q_net_arch: list[int] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ):
+        if not isinstance(observation_space, spaces.Box):
+            raise ValueError(f"LstmQPolicy needs a Box observation space, got {type(observation_space).__name__}")
+        if not isinstance(action_space, spaces.Discrete):
+            raise ValueError(f"LstmQPolicy needs a Discrete action space, got {type(action_space).__name__}")
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            normalize_images=False,  # the network itself scales uint8 pixels
+        )
+        self.net_arch = [64] if net_arch is None else list(net_arch)
+        self.lstm_hidden_size = lstm_hidden_size
+        self.n_lstm_layers = n_lstm_layers
+        self.q_net_arch = [] if q_net_arch is None else list(q_net_arch)
+        self.activation_fn = activation_fn
+        self._build(lr_schedule)
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        self.q_net = self.make_q_net()
+        self.q_net_target = self.make_q_net()
+        self.q_net_target.load_state_dict(self.q_net.state_dict())
+        self.q_net_target.train(False)
+        self.optimizer = self.optimizer_class(self.q_net.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    def make_q_net(self) -> LstmQNetwork:
+        """A fresh network with this policy's sizes."""
+        assert isinstance(self.observation_space, spaces.Box) and isinstance(self.action_space, spaces.Discrete)
+        return LstmQNetwork(
+            self.observation_space,
+            int(self.action_space.n),
+            self.net_arch,
+            self.lstm_hidden_size,
+            self.n_lstm_layers,
+            self.q_net_arch,
+            self.activation_fn,
+        ).to(self.device)
+
+    @property
+    def lstm_hidden_state_shape(self) -> tuple[int, int, int]:
+        """Shape of h (and of c) for one env: ``(n_lstm_layers, 1, lstm_hidden_size)``."""
+        return (self.n_lstm_layers, 1, self.lstm_hidden_size)
+
+    def initial_state(self, n_envs: int) -> LstmState:
+        """The zero state for ``n_envs`` envs, as numpy arrays."""
+        zeros = np.zeros((self.n_lstm_layers, n_envs, self.lstm_hidden_size), dtype=np.float32)
+        return zeros, zeros.copy()
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            lr_schedule=self._dummy_schedule,
+            net_arch=self.net_arch,
+            lstm_hidden_size=self.lstm_hidden_size,
+            n_lstm_layers=self.n_lstm_layers,
+            q_net_arch=self.q_net_arch,
+            activation_fn=self.activation_fn,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+        )
+        return data
+
+    def set_training_mode(self, mode: bool) -> None:
+        self.q_net.train(mode)
+        self.training = mode
+
+    def step_q_values(
+        self, obs: th.Tensor, state: tuple[th.Tensor, th.Tensor], episode_start: th.Tensor
+    ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        """Online Q-values (n_envs, n_actions) of one step for every env, zeroing the state where an episode starts."""
+        keep = (1.0 - episode_start.float()).view(1, -1, 1)
+        return self.q_net.step(obs, (state[0] * keep, state[1] * keep))
+
+    def _predict(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
+        # Memoryless call (zero state), for SB3 code paths that ignore the state.
+        state = self.initial_state(observation.shape[0])
+        start = th.ones(observation.shape[0], device=self.device)
+        q_values, _ = self.step_q_values(observation, tuple(th.as_tensor(s, device=self.device) for s in state), start)
+        return q_values.argmax(dim=1)
+
+    def predict_with_q(
+        self,
+        observation: np.ndarray,
+        state: LstmState | None = None,
+        episode_start: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, LstmState, bool]:
+        """Greedy actions, their Q-values (n_envs, n_actions), the next state, and whether the input was batched."""
+        if self.training:
+            self.set_training_mode(False)
+        if isinstance(observation, np.ndarray) and observation.shape[1:] == self.observation_space.shape:
+            # Already a batch in the policy's layout (the collection loop's case): skip SB3's per-call checks.
+            obs_tensor, vectorized = th.as_tensor(observation, device=self.device), True
+        else:
+            obs_tensor, vectorized = self.obs_to_tensor(observation)
+        n_envs = obs_tensor.shape[0]
+        if state is None:
+            state = self.initial_state(n_envs)
+        if episode_start is None:
+            episode_start = np.zeros(n_envs, dtype=bool)
+        device = obs_tensor.device  # BasePolicy.device walks the parameters: once per call is enough
+        with th.no_grad():
+            h, c = (th.as_tensor(np.asarray(s), dtype=th.float32, device=device) for s in state)
+            starts = th.as_tensor(np.asarray(episode_start).reshape(n_envs), dtype=th.float32, device=device)
+            q_values, (h, c) = self.step_q_values(obs_tensor, (h, c), starts)
+        actions = q_values.argmax(dim=1).cpu().numpy()
+        return actions, q_values.cpu().numpy(), (h.cpu().numpy(), c.cpu().numpy()), vectorized
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Greedy actions and the next ``(h, c)`` state, as sb3-contrib's recurrent policies."""
+        actions, _, state, vectorized = self.predict_with_q(observation, state, episode_start)  # type: ignore[arg-type]
+        if not vectorized:
+            actions = actions.squeeze(axis=0)
+        return actions, state

@@ -1,0 +1,191 @@
+"""DRQN: the SB3 algorithm API, the recurrent state in collection, targets, exploration, logging, and memory."""
+
+from __future__ import annotations
+
+import csv
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
+from gh_harvest.drqn.buffers import SequenceSamples
+
+TINY = {"net_arch": [16], "lstm_hidden_size": 16}
+
+
+class CueEnv(gym.Env):
+    """A memory task: a cue bit shown at the first step must be reported at the last, after blank steps.
+
+    The last step's observation is the same whatever the cue, so a memoryless policy scores 0 on average
+    (+1 right, -1 wrong); only a policy that remembers the cue scores 1.
+    """
+
+    observation_space = spaces.Box(0.0, 1.0, (3,), np.float32)
+    action_space = spaces.Discrete(2)
+
+    def __init__(self, delay: int = 3):
+        self.delay = delay
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.cue, self.t = int(self.np_random.integers(2)), 0
+        return np.array([1.0, self.cue, 0.0], np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        if self.t <= self.delay:
+            query = self.t == self.delay
+            return np.array([0.0, 0.0, float(query)], np.float32), 0.0, False, False, {}
+        reward = 1.0 if int(action) == self.cue else -1.0
+        return np.zeros(3, np.float32), reward, True, False, {"is_success": reward > 0}
+
+
+def small_drqn(env, **kwargs) -> DRQN:
+    settings = dict(learning_starts=100, batch_size=8, seq_len=8, burn_in=4, train_freq=4, policy_kwargs=TINY, seed=0)
+    return DRQN("LstmQPolicy", env, **(settings | kwargs))
+
+
+def test_cue_env_defeats_memoryless_policies():
+    env = CueEnv()
+    last = set()
+    for seed in range(20):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(env.delay):
+            obs, *_ = env.step(0)
+        last.add((tuple(obs), env.cue))
+    assert {cue for _, cue in last} == {0, 1} and len({obs for obs, _ in last}) == 1
+
+
+def test_drqn_learns_to_remember_a_cue():
+    env = DummyVecEnv([CueEnv for _ in range(4)])
+    model = DRQN("LstmQPolicy", env, learning_rate=3e-3, learning_starts=200, batch_size=32, seq_len=4,
+                 episode_windows=True, train_freq=1, target_update_interval=200, exploration_fraction=0.6,
+                 policy_kwargs=TINY, seed=0)  # fmt: skip
+    model.learn(6000)
+    mean_reward, _ = evaluate_policy(model, DummyVecEnv([CueEnv]), n_eval_episodes=100, deterministic=True)
+    assert mean_reward >= 0.9, f"a memoryless policy averages 0; DRQN got {mean_reward}"
+
+
+def test_predict_api_and_state_shapes():
+    model = small_drqn(HarvestVecEnv(3, seed=0))
+    venv = HarvestVecEnv(3, seed=5)
+    obs = venv.reset()
+    actions, state = model.predict(obs, deterministic=True)
+    assert actions.shape == (3,) and len(state) == 2
+    assert all(s.shape == (1, 3, 16) for s in state)
+    again, next_state = model.predict(obs, state=state, episode_start=np.zeros(3, bool), deterministic=True)
+    assert not np.allclose(next_state[0], state[0]), "the state advances"
+    # episode_start zeroes the state: same as starting from no state at all.
+    fresh, fresh_state = model.predict(obs, state=state, episode_start=np.ones(3, bool), deterministic=True)
+    np.testing.assert_array_equal(fresh, actions)
+    np.testing.assert_allclose(fresh_state[0], state[0], atol=1e-6)
+    # A single unbatched observation gives a single action.
+    single, single_state = model.predict(HarvestEnv().reset(seed=1)[0], deterministic=True)
+    assert np.shape(single) == () and single_state[0].shape == (1, 1, 16)
+
+
+def test_collection_stores_the_state_that_acted_even_on_random_steps():
+    model = small_drqn(HarvestVecEnv(2, seed=0), learning_starts=10_000)  # every step random
+    model.learn(300)
+    buffer = model.replay_buffer
+    for env in range(2):
+        starts = np.flatnonzero(buffer.episode_step[:150, env] == 0)
+        first, last = starts[0], starts[1] if len(starts) > 1 else 150
+        obs = th.as_tensor(buffer.observations[first:last, env][:, None])
+        zero = th.zeros(1, 1, 16)
+        with th.no_grad():
+            # Run the network over the episode from the zero state: the state before step k is the stored one.
+            _, (h, c) = model.q_net(obs[:1], (zero, zero))
+            for k in range(1, last - first):
+                np.testing.assert_allclose(buffer.hidden[first + k, env], h[:, 0].numpy(), atol=1e-5)
+                np.testing.assert_allclose(buffer.cell[first + k, env], c[:, 0].numpy(), atol=1e-5)
+                _, (h, c) = model.q_net(obs[k : k + 1], (h, c))
+        assert (buffer.hidden[first, env] == 0).all()
+
+
+def test_n_step_targets_bootstrap_on_truncation_not_on_termination():
+    model = small_drqn(HarvestVecEnv(1, seed=0), gamma=0.5, n_steps=2)
+    # One window of 4 steps: steps 0-1 end a truncated episode... encoded as two windows (batch 2).
+    rewards = th.tensor([[1.0, 1.0], [2.0, 2.0], [4.0, 4.0], [8.0, 8.0]])
+    episode_end = th.tensor([[False, False], [True, True], [False, False], [False, False]])
+    terminated = th.tensor([[0.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])  # window 0 truncated, window 1 not
+    valid = th.tensor([[True, True], [True, True], [False, False], [False, False]])
+    data = SequenceSamples(None, None, rewards, terminated, episode_end, valid, valid.float(), None)  # type: ignore[arg-type]
+    next_values = th.tensor([[10.0, 10.0], [20.0, 20.0], [99.0, 99.0], [99.0, 99.0]])
+    targets = model.n_step_targets(data, next_values)
+    # Step 0: r0 + g r1 + g^2 V(after step 1) when truncated; no bootstrap when terminated.
+    assert targets[0, 0].item() == pytest.approx(1 + 0.5 * 2 + 0.25 * 20)
+    assert targets[0, 1].item() == pytest.approx(1 + 0.5 * 2)
+    # Step 1 ends the episode: one reward, then bootstrap (truncated) or not.
+    assert targets[1, 0].item() == pytest.approx(2 + 0.5 * 20)
+    assert targets[1, 1].item() == pytest.approx(2)
+    model.n_steps = 1
+    targets = model.n_step_targets(data, next_values)
+    assert targets[0, 0].item() == pytest.approx(1 + 0.5 * 10)
+
+
+def test_save_load_gives_identical_deterministic_actions(tmp_path):
+    model = small_drqn(HarvestVecEnv(2, seed=0))
+    model.learn(600)
+    model.save(tmp_path / "model.zip")
+    loaded = DRQN.load(tmp_path / "model.zip")
+    venv = HarvestVecEnv(4, seed=123)
+    obs = venv.reset()
+    state_a = state_b = None
+    starts = np.ones(4, bool)
+    for _ in range(50):
+        a, state_a = model.predict(obs, state_a, starts, deterministic=True)
+        b, state_b = loaded.predict(obs, state_b, starts, deterministic=True)
+        np.testing.assert_array_equal(a, b)
+        obs, _, starts, _ = venv.step(a)
+
+
+def test_epsilon_decays_by_episodes_and_learning_stops_at_total_episodes():
+    model = small_drqn(HarvestVecEnv(4, seed=0), exploration_fraction=0.5)
+    assert model.epsilon(0.0) == pytest.approx(0.99) and model.epsilon(0.5) == pytest.approx(0.495)
+    assert model.epsilon(1.0) == 0.0
+    model.exploration_decay = "exponential"
+    values = [model.epsilon(p) for p in np.linspace(0, 1, 11)]
+    assert values[0] == pytest.approx(0.99) and values[-1] == 0.0 and all(np.diff(values) < 0)
+    assert values[5] < 0.495, "exponential decays faster early"
+    model.exploration_decay = "linear"
+    model.learn(10**7, total_episodes=6)
+    assert 6 <= model._episode_num < 6 + 4
+    assert model.exploration_rate == 0.0, "half of 6 episodes done: epsilon reached its final value"
+
+
+def test_logs_the_papers_figures(tmp_path):
+    model = small_drqn(HarvestVecEnv(4, seed=0))
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(3000, log_interval=4)
+    with open(tmp_path / "progress.csv") as f:
+        header = next(csv.reader(f))
+    for key in ("rollout/ep_rew_mean", "rollout/ep_rew_max", "rollout/ep_rew_min", "rollout/success_rate",
+                "rollout/ep_collisions_mean", "rollout/exploration_rate", "train/loss", "train/accuracy"):  # fmt: skip
+        assert key in header
+
+
+def test_callbacks_and_evaluate_policy_with_single_and_batched_envs(tmp_path):
+    for env in (HarvestEnv(), HarvestVecEnv(3, seed=0)):
+        model = small_drqn(env)
+        eval_callback = EvalCallback(HarvestVecEnv(2, seed=99), n_eval_episodes=2, eval_freq=100, verbose=0)
+        checkpoints = CheckpointCallback(save_freq=200, save_path=str(tmp_path / "ckpt"), name_prefix="drqn")
+        model.learn(600, callback=[eval_callback, checkpoints])
+        assert eval_callback.last_mean_reward > -np.inf
+        assert any((tmp_path / "ckpt").glob("drqn_*_steps.zip"))
+        mean, _ = evaluate_policy(model, HarvestVecEnv(2, seed=7), n_eval_episodes=2)
+        assert mean <= 1000 + 250 * 10
+
+
+def test_bad_settings_are_clear_errors():
+    with pytest.raises(ValueError, match="exploration_decay"):
+        DRQN("LstmQPolicy", HarvestEnv(), exploration_decay="cosine")
+    with pytest.raises(ValueError, match="n_steps"):
+        DRQN("LstmQPolicy", HarvestEnv(), n_steps=0)
