@@ -24,7 +24,6 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
 from gh_harvest.evaluation import EVAL_SEED_START, evaluate
-from tuning.base import env_kwargs
 from tuning.report import CONFIG_ATTR, METRICS_ATTR, PRUNED_REASON_ATTR
 from tuning.space import SearchSpace
 from tuning.storage import FAIL_REASON_ATTR, WORKER_ATTR, enqueue_retry, worker_id
@@ -70,7 +69,7 @@ class Objective:
         self.eval_episodes = eval_episodes
         self.seed = seed
         # Scored with the base config's rewards, whatever rewards the trial trains with.
-        self.eval_env = env_kwargs(self.base_config)
+        self.eval_env = dict(self.base_config["env"])
 
     def __call__(self, trial: optuna.Trial) -> float:
         trial.set_user_attr(WORKER_ATTR, worker_id())
@@ -80,6 +79,11 @@ class Objective:
             # Finished trials are safe in the storage; this one is queued again so a rerun resumes it.
             trial.set_user_attr(FAIL_REASON_ATTR, "interrupted (Ctrl-C)")
             enqueue_retry(trial.study, trial.number, trial.params)
+            raise
+        except optuna.TrialPruned:
+            raise
+        except Exception as error:
+            trial.set_user_attr(FAIL_REASON_ATTR, _one_line(error))
             raise
 
     def _run(self, trial: optuna.Trial) -> float:
@@ -98,6 +102,11 @@ class Objective:
                 model.learn(total_timesteps=10**12, callback=callback, total_episodes=self.episodes)
             except Diverged as error:
                 callback.prune_reason = f"diverged: {error}"
+            except (RuntimeError, FloatingPointError, OverflowError) as error:
+                # torch's optimiser can overflow before the weights turn NaN; anything else is a real failure.
+                if not _is_numeric_blowup(error, model):
+                    raise
+                callback.prune_reason = f"diverged at seed {seed}: {_one_line(error)}"
             if callback.prune_reason is None and callback.pending:
                 callback.prune_reason = f"training stopped after {model._episode_num} of {self.episodes} episodes"
             if callback.prune_reason is not None:
@@ -161,6 +170,22 @@ def check_finite(model: Any, episodes: int, seed: int) -> None:
             if not th.isfinite(parameter).all():
                 loss = model.logger.name_to_value.get("train/loss", math.nan)
                 raise Diverged(f"non-finite weights in {name} at episode {episodes} of seed {seed} (last loss {loss})")
+
+
+def _is_numeric_blowup(error: BaseException, model: Any) -> bool:
+    message = str(error).lower()
+    if "overflow" in message or "nan" in message.split() or "inf" in message.split():
+        return True
+    try:
+        check_finite(model, model._episode_num, -1)
+    except Diverged:
+        return True
+    return False
+
+
+def _one_line(error: BaseException) -> str:
+    lines = str(error).strip().splitlines()
+    return f"{type(error).__name__}: {lines[0]}" if lines else type(error).__name__
 
 
 def _mean(values: list[float]) -> float | None:

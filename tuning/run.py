@@ -17,7 +17,7 @@ from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START
 from tuning.base import build_model, load_base_config
 from tuning.cli import TUNE_RECORD
-from tuning.objective import Diverged, Objective
+from tuning.objective import Objective
 from tuning.report import PRUNED_REASON_ATTR, best_trial, write_results
 from tuning.space import SearchSpace, keyword_default
 from tuning.storage import (
@@ -55,7 +55,7 @@ def run_study(
 ) -> None:
     """Run ``n_trials`` trials of study ``study_name`` in ``storage`` (created if new) and write ``out``'s results."""
     th.set_num_threads(1)
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    optuna.logging.set_verbosity(optuna.logging.ERROR)  # trials are reported by _print_trial
     base_config = load_base_config(config_file)
     space = SearchSpace.from_file(space_file)
     space.check_config(base_config)
@@ -97,7 +97,7 @@ def run_study(
             n_trials=n_trials,
             timeout=timeout,
             n_jobs=n_jobs,
-            catch=(Diverged, RuntimeError, ValueError, FloatingPointError),
+            catch=(RuntimeError, ValueError, FloatingPointError),
             callbacks=[_print_trial],
             gc_after_trial=True,
         )

@@ -1,0 +1,234 @@
+"""``gh-harvest tune``: the search space, a tiny real study, its report and best config, bad input."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from pathlib import Path
+
+import optuna
+import pytest
+import yaml
+from optuna.storages.journal import JournalFileBackend, JournalStorage
+from optuna.trial import TrialState
+from tuning_helpers import TINY_TRIAL, load_study, run_tune, write_tiny_config
+
+from gh_harvest.errors import UserError
+from gh_harvest.run_config import resolve
+from tuning.base import load_base_config
+from tuning.cli import tune
+from tuning.space import SearchSpace, keyword_default
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _base_values(config):
+    from gh_harvest.config import HarvestConfig
+    from gh_harvest.drqn import DRQN
+
+    return SearchSpace.from_file(None).base_values(config, lambda t: keyword_default(t, DRQN, HarvestConfig))
+
+
+def test_default_space_replays_table_one_with_rewards_relative_to_r_f():
+    config = load_base_config(None)
+    values = _base_values(config)
+    assert values["r_g/r_f"] == pytest.approx(1000 / 250)
+    assert values["r_o/r_f"] == pytest.approx(-300 / 250)
+    assert values["r_m/r_f"] == pytest.approx(-10 / 250)
+    assert values["eps_initial"] == pytest.approx(0.99)
+    assert values["eps_final"] == 0.0
+    space = SearchSpace.from_file(None)
+    # Applying the base values gives the base config back; other values never move r_f.
+    replayed = space.apply(config, values)
+    assert replayed["env"] == pytest.approx(config["env"])
+    assert _contains(replayed["drqn"], config["drqn"])  # plus the defaults the preset leaves unset
+    changed = space.apply(config, values | {"r_g/r_f": 2.0, "r_o/r_f": -1.0})
+    assert changed["env"]["reward_fruit"] == 250.0
+    assert changed["env"]["reward_goal"] == 500.0 and changed["env"]["reward_collision"] == -250.0
+    assert config["env"]["reward_goal"] == 1000.0  # the base config is not modified
+
+
+def _contains(bigger: dict, smaller: dict) -> bool:
+    return all(
+        _contains(bigger[k], v) if isinstance(v, dict) else bigger.get(k) == pytest.approx(v)
+        for k, v in smaller.items()
+    )
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("params: {}", "must hold a mapping 'params'"),
+        ("params: {x: {target: drqn.tau, type: float, low: 0, high: 1, typo: 1}}", "unknown key(s) typo"),
+        ("params: {x: {target: drqn.tau, type: beta}}", "type must be one of"),
+        ("params: {x: {target: drqn.tau, type: float, low: 2, high: 1}}", "must not exceed high"),
+        ("params: {x: {target: drqn.learning_rate, type: float, low: 0, high: 1, log: true}}", "needs low > 0"),
+        (
+            "params: {a: {target: env.reward_goal, relative_to: env.reward_fruit, type: float, low: 1, high: 2},"
+            " b: {target: env.reward_fruit, type: float, low: 1, high: 2}}",
+            "which is searched too",
+        ),
+        ("params: [", "is not valid YAML"),
+    ],
+)
+def test_bad_space_files_are_one_line_errors(tmp_path, text, message):
+    path = tmp_path / "space.yaml"
+    path.write_text(text)
+    with pytest.raises(UserError, match=None) as error:
+        SearchSpace.from_file(path)
+    assert message in str(error.value) and "\n" not in str(error.value)
+
+
+def test_a_base_value_outside_the_space_is_refused(tmp_path):
+    path = tmp_path / "space.yaml"
+    path.write_text("params: {lr: {target: drqn.learning_rate, type: float, low: 0.1, high: 0.5}}")
+    with pytest.raises(UserError, match=r"lr = 0.001 in the base config is outside \[0.1, 0.5\]"):
+        SearchSpace.from_file(path).base_values(load_base_config(None), lambda t: None)
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    """A real 3-trial study of the tiny config: (out dir, completed process)."""
+    root = tmp_path_factory.mktemp("tiny_study")
+    config = write_tiny_config(root)
+    out = root / "out"
+    result = run_tune("--config", config, "--out", out, "--n-trials", "3", "--sampler", "random", *TINY_TRIAL)
+    assert result.returncode == 0, result.stderr
+    return out, result
+
+
+def _journal(out: Path) -> JournalStorage:
+    return JournalStorage(JournalFileBackend(str(out / "study.journal")))
+
+
+def test_tiny_study_starts_from_the_base_config_and_scores_every_trial(tiny_study):
+    out, _ = tiny_study
+    study = load_study(_journal(out))
+    trials = study.get_trials()
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 3
+    base = load_base_config(out.parent / "tiny.yaml")
+    assert trials[0].params == pytest.approx(_base_values(base))
+    assert trials[0].user_attrs["base_config"] is True
+    for trial in trials:
+        # The objective is the held-out Table I return, not the trial's own shaped return.
+        assert trial.value == trial.user_attrs["metrics"]["mean_return"]
+        assert trial.user_attrs["config"]["env"]["reward_fruit"] == 250.0
+        assert sorted(trial.intermediate_values) == [6, 12]  # two evaluations of seed 0
+        assert trial.intermediate_values[12] == trial.value
+    assert len({json.dumps(t.params, sort_keys=True) for t in trials}) == 3
+
+
+def test_best_yaml_is_a_training_config_of_the_best_trial(tiny_study):
+    out, _ = tiny_study
+    study = load_study(_journal(out))
+    best = max(study.trials, key=lambda t: t.value)
+    written = yaml.safe_load((out / "best.yaml").read_text())
+    resolved = resolve("paper", out / "best.yaml")  # exactly what `gh-harvest train --config best.yaml` reads
+    assert resolved["drqn"] == best.user_attrs["config"]["drqn"]
+    assert resolved["env"] == best.user_attrs["config"]["env"]
+    assert written["episodes"] == load_base_config(out.parent / "tiny.yaml")["episodes"]
+    assert f"Best trial {best.number}" in (out / "best.yaml").read_text()
+
+
+def test_report_puts_the_base_config_beside_the_best_trial(tiny_study):
+    out, _ = tiny_study
+    study = load_study(_journal(out))
+    best = max(study.trials, key=lambda t: t.value)
+    report = (out / "report.md").read_text()
+    assert "base config (Table I), trial 0" in report
+    if best.number != 0:
+        assert f"best, trial {best.number}" in report
+    assert f"**{best.value:.1f}**" in report and f"**{study.trials[0].value:.1f}**" in report
+    assert "| r_g/r_f | 4 |" in report
+    for png in ("optimization_history.png", "param_importances.png"):
+        assert f"]({png})" in report
+        assert (out / png).read_bytes()[:8] == PNG_MAGIC
+    record = yaml.safe_load((out / "tune.yaml").read_text())
+    assert record["study_name"] == "drqn" and record["episodes"] == 12 and "--n-trials" in record["command"]
+
+
+def test_the_journal_opens_in_optuna_dashboard(tiny_study):
+    from optuna_dashboard import wsgi
+
+    out, _ = tiny_study
+    app = wsgi(_journal(out))
+    status, body = _get(app, "/api/studies")
+    assert status.startswith("200")
+    studies = json.loads(body)["study_summaries"]
+    assert [s["study_name"] for s in studies] == ["drqn"]
+    status, body = _get(app, f"/api/studies/{studies[0]['study_id']}")
+    assert status.startswith("200") and [t["state"] for t in json.loads(body)["trials"]] == ["Complete"] * 3
+
+
+def _get(app, path: str) -> tuple[str, bytes]:
+    from wsgiref.util import setup_testing_defaults
+
+    environ = {"PATH_INFO": path, "REQUEST_METHOD": "GET", "wsgi.input": io.BytesIO(), "wsgi.errors": io.StringIO()}
+    setup_testing_defaults(environ)
+    captured = {}
+    body = b"".join(app(environ, lambda status, headers, exc_info=None: captured.setdefault("status", status)))
+    return captured["status"], body
+
+
+def test_joining_with_other_settings_or_another_study_dir_is_refused(tiny_study):
+    out, _ = tiny_study
+    config = out.parent / "tiny.yaml"
+    result = run_tune("--config", config, "--out", out, "--n-trials", "1", "--episodes", "13", "--n-evals", "2")
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "episodes (study: 12, here: 13)" in lines[0] and "Traceback" not in result.stderr
+    assert len(load_study(_journal(out)).trials) == 3  # nothing was added or lost
+
+
+def test_a_diverging_trial_is_pruned_with_its_reason(tmp_path):
+    config = write_tiny_config(tmp_path, "  learning_rate: 1.0e+37\n")
+    space = tmp_path / "space.yaml"
+    space.write_text("params: {lr: {target: drqn.learning_rate, type: float, low: 1.0e+36, high: 1.0e+38, log: true}}")
+    out = tmp_path / "out"
+    result = run_tune("--config", config, "--space", space, "--out", out, "--n-trials", "1", *TINY_TRIAL)
+    assert result.returncode == 0, result.stderr
+    (trial,) = load_study(_journal(out)).get_trials()
+    assert trial.state == TrialState.PRUNED
+    assert trial.user_attrs["pruned_reason"].startswith("diverged")
+    assert "diverged" in (out / "report.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"n_trials": 0}, "--n-trials must be at least 1"),
+        ({"episodes": 2, "n_evals": 3}, "--n-evals (3) cannot exceed --episodes (2)"),
+        ({"sampler": "grid"}, "--sampler must be one of tpe, random"),
+        ({"pruner": "hyperband"}, "--pruner must be one of median, halving, none"),
+        ({"storage": "postgresql://user:secret@127.0.0.1:1/none"}, "cannot open --storage postgresql://user:***@"),
+        ({"timeout": -1.0}, "--timeout must be a positive number"),
+    ],
+)
+def test_bad_options_are_one_line_errors(tmp_path, options, message):
+    with pytest.raises(UserError) as error:
+        tune(**({"out": tmp_path / "out", "config": write_tiny_config(tmp_path)} | options))
+    assert message in str(error.value) and "\n" not in str(error.value)
+    assert "secret" not in str(error.value)
+
+
+def test_an_out_dir_that_is_not_a_study_is_left_alone(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "model.zip").write_bytes(b"a user's model")
+    with pytest.raises(UserError, match="not a tuning directory"):
+        tune(out=out, config=write_tiny_config(tmp_path))
+    assert sorted(p.name for p in out.iterdir()) == ["model.zip"]
+
+
+def test_trial_seeded_sampler_keeps_simultaneous_workers_apart():
+    from tuning.study import make_sampler
+
+    def first_params(sampler_seed: int) -> list[float]:
+        study = optuna.create_study(sampler=make_sampler("random", sampler_seed), direction="maximize")
+        study.optimize(lambda t: t.suggest_float("x", 0, 1), n_trials=3)
+        return [t.params["x"] for t in study.trials]
+
+    assert first_params(0) == first_params(0)  # one worker: reproducible
+    assert first_params(0) != first_params(1)
+    assert not math.isclose(first_params(0)[0], first_params(0)[1])  # each trial its own seed

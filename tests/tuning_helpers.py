@@ -1,0 +1,69 @@
+"""Shared by the ``test_tuning*`` files: a tiny base config and ``gh-harvest tune`` worker processes."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import optuna
+from optuna.trial import TrialState
+
+# A greenhouse and a network small enough that a 12-episode trial takes a second or two.
+TINY_CONFIG = """\
+env: {max_steps: 50}
+n_envs: 4
+drqn:
+  learning_starts: 100
+  batch_size: 4
+  seq_len: 20
+  burn_in: 4
+  buffer_size: 5000
+  policy_kwargs: {lstm_hidden_size: 32, net_arch: [16]}
+"""
+TINY_TRIAL = ["--episodes", "12", "--eval-episodes", "8", "--n-evals", "2"]
+
+
+def write_tiny_config(directory: Path, extra: str = "") -> Path:
+    """The tiny base config (plus ``extra`` YAML lines under ``drqn:``) as a file in ``directory``."""
+    path = directory / "tiny.yaml"
+    path.write_text(TINY_CONFIG + extra)
+    return path
+
+
+def tune_command(*args: str | Path) -> list[str]:
+    """The ``gh-harvest tune`` command line, run through the console script's ``main``."""
+    return [sys.executable, "-m", "gh_harvest.cli", "tune", *map(str, args)]
+
+
+def run_tune(*args: str | Path, timeout: float = 120) -> subprocess.CompletedProcess:
+    """Run one worker to the end."""
+    return subprocess.run(tune_command(*args), capture_output=True, text=True, timeout=timeout)
+
+
+def start_tune(*args: str | Path) -> subprocess.Popen:
+    """Start one worker in the background."""
+    return subprocess.Popen(tune_command(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def load_study(storage: object, name: str = "drqn") -> optuna.Study:
+    return optuna.load_study(study_name=name, storage=storage)
+
+
+def wait_for(condition, timeout: float = 60.0, what: str = "condition") -> None:
+    """Poll ``condition()`` until it is true; fail the test after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.2)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def trials_in(study_getter, *states: TrialState) -> list:
+    """The trials of the study in ``states`` (an empty list while the study does not exist yet)."""
+    try:
+        return study_getter().get_trials(deepcopy=False, states=states)
+    except KeyError:
+        return []
