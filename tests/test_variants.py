@@ -19,7 +19,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import gh_harvest
 from gh_harvest import VARIANTS, ConfigError, HarvestConfig, HarvestEnv, HarvestVecEnv, Layout
 from gh_harvest.layout import NAMED_LAYOUTS, plant_rows, random_layout
-from gh_harvest.world import PICK, counter_uniforms
+from gh_harvest.world import OBSTACLE, PICK, counter_uniforms
 
 GREEN, WHITE = (0, 255, 0), (255, 255, 255)
 
@@ -86,6 +86,28 @@ def test_each_variant_batches_in_lockstep_with_single_envs(env_id):
             np.testing.assert_array_equal(vec_obs[i], obs)
             assert vec.world.layout(i) == env.layout
     assert episodes >= 3 * n_envs
+
+
+@pytest.mark.parametrize("env_id", sorted(VARIANTS))
+def test_each_variant_keeps_the_invariants_on_every_step(env_id):
+    # Fruit is conserved (on the field + collected = present at the start + regrown), the robot never
+    # stands on an obstacle, and each reward is the sum of its events.
+    config = HarvestConfig(**{**VARIANTS[env_id], "max_steps": 50})
+    env = HarvestEnv(**config.to_dict())
+    rng = np.random.default_rng(1)
+    env.reset(seed=1)
+    load = collisions = 0
+    for _ in range(400):
+        _, reward, terminated, truncated, info = env.step(int(rng.integers(env.action_space.n)))
+        assert env.world.fruit_grid(0).sum() + info["fruits_collected"] == info["fruits_total"]
+        assert env.world.grid(0)[robot_cell(env)] != OBSTACLE
+        picked, collided = info["load"] - load, info["collisions"] - collisions
+        events = config.reward_collision * collided + config.reward_fruit * picked + config.reward_goal * terminated
+        assert reward == config.reward_move + events
+        load, collisions = info["load"], info["collisions"]
+        if terminated or truncated:
+            env.reset()
+            load = collisions = 0
 
 
 @pytest.mark.parametrize("env_id", sorted(VARIANTS))
