@@ -69,9 +69,12 @@ class Layout:
         fruit = np.asarray(self.fruit, dtype=np.int16)
         if obstacles.ndim != 2 or obstacles.shape != fruit.shape:
             raise LayoutError(f"obstacles {obstacles.shape} and fruit {fruit.shape} must be 2-D arrays of one shape")
-        unripe = np.zeros(fruit.shape, np.uint8) if self.unripe is None else np.asarray(self.unripe, dtype=np.uint8)
-        if unripe.shape != fruit.shape or (unripe[fruit == 0] > 0).any():
-            raise LayoutError(f"unripe {unripe.shape} must match fruit {fruit.shape} and be 0 where there is no fruit")
+        if self.unripe is None:
+            unripe = np.zeros(fruit.shape, np.uint8)
+        else:
+            unripe = np.asarray(self.unripe, dtype=np.uint8)
+            if unripe.shape != fruit.shape or (unripe[fruit == 0] > 0).any():
+                raise LayoutError(f"unripe {unripe.shape} must match fruit {fruit.shape}, 0 where there is no fruit")
         row, col = (int(v) for v in self.base)
         if not (0 <= row < obstacles.shape[0] and 0 <= col < obstacles.shape[1]):
             raise LayoutError(f"base {self.base} lies outside the {obstacles.shape[0]}x{obstacles.shape[1]} field")

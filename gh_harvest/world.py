@@ -155,15 +155,19 @@ class World:
         """Start a new episode in greenhouse ``i`` on ``layout``, the robot at the base, empty."""
         if layout.shape != (self.height, self.width):
             raise ValueError(f"layout is {layout.shape}, this world holds {(self.height, self.width)} greenhouses")
-        if layout.unripe.any() and self.config.ripeness_levels == 1:
+        config = self.config
+        ripe = layout.fruit > 0
+        if config.ripeness_levels > 1:
+            self._field(self.unripe, i)[...] = np.minimum(layout.unripe, config.ripeness_levels - 1)
+            ripe &= layout.unripe == 0
+        elif layout.unripe.any():
             raise ValueError("the map has unripe fruit 'f' but ripeness_levels is 1; set ripeness_levels >= 2")
-        grid, fruit = self.grid(i), self.fruit_grid(i)
-        ripe = (layout.fruit > 0) & (layout.unripe == 0)
+        if config.regrow_steps:
+            self._field(self.regrow_timer, i)[...] = 0
+        grid = self.grid(i)
         grid[...] = np.where(layout.obstacles, OBSTACLE, np.where(ripe, FRUIT, PLANT))
         grid[layout.base] = BASE
-        fruit[...] = layout.fruit
-        self._field(self.unripe, i)[...] = np.minimum(layout.unripe, self.config.ripeness_levels - 1)
-        self._field(self.regrow_timer, i)[...] = 0
+        self.fruit_grid(i)[...] = layout.fruit
         self.base[i] = self.to_flat(*layout.base)
         self.restart(i)
 
