@@ -23,6 +23,16 @@ from gh_harvest.world import OBSTACLE, PICK, counter_uniforms
 
 GREEN, WHITE = (0, 255, 0), (255, 255, 255)
 
+# Every variant's settings at once: they are independent fields of one config.
+ALL_AT_ONCE = {
+    **VARIANTS["GreenhouseHarvest-Rows-v0"],
+    **VARIANTS["GreenhouseHarvest-Ripening-v0"],
+    **VARIANTS["GreenhouseHarvest-MultiFruit-v0"],
+    "persistent": True,
+    "regrow_steps": 10,
+}
+SETTINGS = {**VARIANTS, "all-at-once": ALL_AT_ONCE}
+
 
 def centre(obs: np.ndarray) -> tuple[int, ...]:
     return tuple(int(v) for v in obs[1, 1])
@@ -50,20 +60,20 @@ def test_the_four_variants_are_registered_as_the_same_env_under_config_fields():
         assert env.config == HarvestConfig.from_kwargs(**kwargs)
 
 
-@pytest.mark.parametrize("env_id", sorted(VARIANTS))
-def test_each_variant_passes_both_env_checkers_without_warnings(env_id):
+@pytest.mark.parametrize("name", sorted(SETTINGS))
+def test_each_variant_passes_both_env_checkers_without_warnings(name):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(gym.make(env_id).unwrapped)
+        check_env(gym.make("GreenhouseHarvest-v0", **SETTINGS[name]).unwrapped)
         # SB3 only notes that its default CnnPolicy wants images of at least 36x36; ours is a 3x3 window.
         warnings.filterwarnings("ignore", message="The minimal resolution for an image")
-        sb3_check_env(gym.make(env_id).unwrapped)
+        sb3_check_env(gym.make("GreenhouseHarvest-v0", **SETTINGS[name]).unwrapped)
 
 
-@pytest.mark.parametrize("env_id", sorted(VARIANTS))
-def test_each_variant_batches_in_lockstep_with_single_envs(env_id):
+@pytest.mark.parametrize("name", sorted(SETTINGS))
+def test_each_variant_batches_in_lockstep_with_single_envs(name):
     # Short episodes so that every env resets several times (a persistent greenhouse carries over).
-    kwargs = {**VARIANTS[env_id], "max_steps": 40}
+    kwargs = {**SETTINGS[name], "max_steps": 40}
     n_envs, seed = 3, 5
     vec = HarvestVecEnv(n_envs, seed=seed, **kwargs)
     singles = [HarvestEnv(**kwargs) for _ in range(n_envs)]
@@ -88,11 +98,11 @@ def test_each_variant_batches_in_lockstep_with_single_envs(env_id):
     assert episodes >= 3 * n_envs
 
 
-@pytest.mark.parametrize("env_id", sorted(VARIANTS))
-def test_each_variant_keeps_the_invariants_on_every_step(env_id):
+@pytest.mark.parametrize("name", sorted(SETTINGS))
+def test_each_variant_keeps_the_invariants_on_every_step(name):
     # Fruit is conserved (on the field + collected = present at the start + regrown), the robot never
     # stands on an obstacle, and each reward is the sum of its events.
-    config = HarvestConfig(**{**VARIANTS[env_id], "max_steps": 50})
+    config = HarvestConfig(**{**SETTINGS[name], "max_steps": 50})
     env = HarvestEnv(**config.to_dict())
     rng = np.random.default_rng(1)
     env.reset(seed=1)
