@@ -25,13 +25,13 @@ from gh_harvest.planners import Planner
 EVAL_SEED_START = 1_000_000
 
 METRICS = {
-    "success_rate": "success rate",
+    "success_rate": "success",
     "mean_return": "mean return",
-    "min_return": "min return",
-    "max_return": "max return",
-    "collisions_per_episode": "collisions / episode",
-    "steps_per_success": "steps / success",
-    "fruits_per_100_steps": "fruits delivered / 100 steps",
+    "min_return": "min",
+    "max_return": "max",
+    "collisions_per_episode": "collisions/ep",
+    "steps_per_success": "steps/success",
+    "fruits_per_100_steps": "fruits/100 steps",
 }
 
 

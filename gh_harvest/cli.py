@@ -1,0 +1,253 @@
+"""``gh-harvest``: train, evaluate and tune greenhouse harvesting agents.
+
+Every bad input ends in ``main`` as one line on stderr and exit status 2 (no traceback).
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from gh_harvest.config import ConfigError
+from gh_harvest.errors import UserError
+from gh_harvest.evaluation import EVAL_SEED_START, METRICS, EvaluationResult, format_metric
+from gh_harvest.layout import Layout, LayoutError
+
+app = typer.Typer(
+    help="Deep recurrent Q-learning for fruit-harvesting robots in partially observable greenhouses.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+console = Console(stderr=True)
+BASELINES = ("random", "frontier", "oracle")
+_invocation: list[str] = []  # the arguments ``main`` was called with, recorded in a run's command.txt
+
+
+@app.command()
+def train(
+    algo: Annotated[str | None, typer.Option(help="drqn, recurrent-ppo or dqn (default: the config's, drqn).")] = None,
+    preset: Annotated[str, typer.Option(help="Base settings; 'paper' is Table I.")] = "paper",
+    config: Annotated[Path | None, typer.Option(help="YAML file overriding any env or algorithm setting.")] = None,
+    episodes: Annotated[int | None, typer.Option(help="Training episodes (the paper: 20,000).")] = None,
+    seed: Annotated[int | None, typer.Option(help="Seed of the envs and the learner.")] = None,
+    n_envs: Annotated[int | None, typer.Option(help="Greenhouses stepped together (HarvestVecEnv).")] = None,
+    device: Annotated[str | None, typer.Option(help="torch device (cpu, cuda).")] = None,
+    env_id: Annotated[str | None, typer.Option(help="A registered variant, e.g. GreenhouseHarvest-Static-v0.")] = None,
+    run_dir: Annotated[Path | None, typer.Option(help="Output directory (default runs/ALGO-seedSEED).")] = None,
+    resume: Annotated[Path | None, typer.Option(help="Continue the stopped run in this directory.")] = None,
+    force: Annotated[bool, typer.Option(help="Replace an existing run directory.")] = False,
+    eval_episodes: Annotated[int | None, typer.Option(help="Held-out layouts evaluated at the end.")] = None,
+    checkpoint_every: Annotated[int | None, typer.Option(help="Episodes between checkpoints.")] = None,
+    progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
+) -> None:
+    """Train an agent for N episodes; the run directory gets the model, config, curves and an evaluation."""
+    from gh_harvest import run_config
+    from gh_harvest.training import check_run_dir
+    from gh_harvest.training import train as run_training
+
+    flags = {"algo": algo, "episodes": episodes, "seed": seed, "n_envs": n_envs, "device": device, "env_id": env_id}
+    flags |= {"eval_episodes": eval_episodes, "checkpoint_every": checkpoint_every}
+    if resume is not None:
+        changed = [
+            f"--{key.replace('_', '-')}" for key in ("algo", "seed", "n_envs", "env_id") if flags[key] is not None
+        ]
+        if changed or config is not None or run_dir is not None:
+            given = ", ".join(changed + (["--config"] if config else []) + (["--run-dir"] if run_dir else []))
+            raise UserError(f"--resume continues the run with its own config.yaml; drop {given}")
+        saved = resume / "config.yaml"
+        if not saved.is_file():
+            raise UserError(f"{resume} is not a run directory (no config.yaml); pass the directory of a stopped run")
+        resolved = run_config.merge(run_config.read_yaml(saved), {k: v for k, v in flags.items() if v is not None})
+        run_config.validate(resolved)
+        target = resume
+    else:
+        resolved = run_config.resolve(preset, config, flags)
+        target = run_dir or Path("runs") / f"{resolved['algo']}-seed{resolved['seed']}"
+        check_run_dir(target, force)
+    command = shlex.join(["gh-harvest", *(_invocation or sys.argv[1:])])
+
+    with _progress() as bar:
+        task = bar.add_task(f"{resolved['algo']} training", total=resolved["episodes"], stats="", visible=progress)
+        evaluations: dict[str, Any] = {}
+
+        def on_progress(status: dict[str, Any]) -> None:
+            bar.update(task, completed=status["episodes"], stats=_training_stats(status))
+
+        def on_evaluation(name: str, n: int) -> None:
+            if name not in evaluations:
+                evaluations[name] = bar.add_task(f"evaluating {name}", total=resolved["eval_episodes"], stats="",
+                                                 visible=progress)  # fmt: skip
+            bar.advance(evaluations[name], n)
+
+        result = run_training(
+            resolved, target, command, force=force, resume=resume is not None,
+            on_progress=on_progress, on_evaluation=on_evaluation,
+        )  # fmt: skip
+    if result.interrupted:
+        console.print(f"stopped after {result.episodes} episodes; continue with: gh-harvest train --resume {target}")
+        raise typer.Exit(130)
+    console.print(
+        f"trained {result.episodes} episodes ({result.timesteps:,} steps) in {result.seconds:.0f} s -> {target}"
+    )
+    _print_table(result.evaluation, f"held-out layouts ({resolved['eval_episodes']} episodes)")
+
+
+@app.command()
+def evaluate(
+    model: Annotated[Path | None, typer.Option(help="A run's model.zip (drqn, recurrent-ppo or dqn).")] = None,
+    baseline: Annotated[str | None, typer.Option(help="Or a planner: random, frontier or oracle.")] = None,
+    episodes: Annotated[int, typer.Option(help="Episodes (held-out layouts).")] = 1000,
+    seed: Annotated[int, typer.Option(help="Episode k plays the layout of reset(seed=SEED + k).")] = EVAL_SEED_START,
+    layout: Annotated[Path | None, typer.Option(help="A text map (B F . #) played every episode.")] = None,
+    env_id: Annotated[str | None, typer.Option(help="Env id (default: the model's run config, else v0).")] = None,
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the figures as JSON here.")] = None,
+    gif: Annotated[Path | None, typer.Option(help="Write the first episode as an animated GIF here.")] = None,
+    compare: Annotated[bool, typer.Option(help="Add frontier and oracle rows on the same layouts.")] = True,
+    device: Annotated[str, typer.Option(help="torch device for the model.")] = "cpu",
+    progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
+) -> None:
+    """Measure a model or a planner on held-out layouts, beside the frontier and oracle planners."""
+    import torch
+
+    from gh_harvest import run_config
+    from gh_harvest.evaluation import evaluate as run_evaluation
+    from gh_harvest.evaluation import evaluation_layouts, frame_stack_of
+    from gh_harvest.make import DEFAULT_ENV_ID, registered_kwargs
+    from gh_harvest.planners import make_planner
+    from gh_harvest.training import load_model, write_evaluation
+
+    torch.set_num_threads(1)
+    if (model is None) == (baseline is None):
+        raise UserError("pass exactly one of --model RUN/model.zip or --baseline random|frontier|oracle")
+    if baseline is not None and baseline not in BASELINES:
+        raise UserError(f"unknown baseline {baseline!r}; choose one of {', '.join(BASELINES)}")
+    if episodes < 1:
+        raise UserError(f"--episodes must be a positive number of episodes, got {episodes}")
+    saved = model.parent / "config.yaml" if model is not None else None
+    if env_id is None and saved is not None and saved.is_file():
+        saved_config = run_config.read_yaml(saved)
+        env_id, env_kwargs = saved_config.get("env_id", DEFAULT_ENV_ID), dict(saved_config.get("env") or {})
+    else:
+        env_id = env_id or DEFAULT_ENV_ID
+        env_kwargs = registered_kwargs(env_id)
+    if layout is not None:
+        env_kwargs["layout"] = Layout.from_file(layout).to_string()
+    from gh_harvest.config import HarvestConfig
+
+    harvest_config = HarvestConfig.from_kwargs(**env_kwargs)
+
+    if model is not None:
+        from gh_harvest.training import detect_algorithm
+
+        name, agent = detect_algorithm(model), load_model(model, device=device)
+        frame_stack_of(agent, harvest_config)  # a model of another observation space fails here, in one line
+    else:
+        name, agent = baseline, make_planner(baseline, harvest_config, seed=seed)
+    agents = {name: agent}
+    if compare:
+        agents |= {planner: make_planner(planner, harvest_config) for planner in ("frontier", "oracle")}
+
+    rows: dict[str, EvaluationResult] = {}
+    with _progress() as bar:
+        for row, player in agents.items():
+            task = bar.add_task(f"evaluating {row}", total=episodes, stats="", visible=progress)
+            rows[row] = run_evaluation(player, episodes, seed=seed, env_kwargs=env_kwargs,
+                                       on_episodes=lambda n, task=task: bar.advance(task, n))  # fmt: skip
+    where = f"map {layout}" if layout else f"{env_id}, layouts reset(seed={seed} + k)"
+    _print_table(rows, f"{episodes} episodes on {where}")
+    if json_path is not None:
+        write_evaluation(rows, json_path, None, env_id)
+        console.print(f"figures written to {json_path}")
+    if gif is not None:
+        from gh_harvest.animation import play_frames, write_gif
+
+        first = Layout.from_string(env_kwargs["layout"]) if layout else evaluation_layouts(1, seed, **env_kwargs)[0]
+        frames, info = play_frames(agent, first, env_kwargs, frame_stack_of(agent, harvest_config))
+        write_gif(frames, gif)
+        outcome = "success" if info["is_success"] else "no success"
+        console.print(f"episode GIF ({len(frames) - 1} steps, {outcome}) written to {gif}")
+
+
+def _register_tune() -> None:
+    try:
+        from tuning.cli import tune
+    except ImportError as error:  # the tuning package is optional; say so instead of failing everything
+        reason = str(error)
+
+        @app.command("tune")
+        def tune_missing() -> None:
+            """Tune the DRQN's hyperparameters (unavailable: the tuning package failed to import)."""
+            raise UserError(f"gh-harvest tune is unavailable here ({reason}); reinstall gh-harvest with tuning/")
+
+        return
+    app.command("tune")(tune)
+
+
+_register_tune()
+
+
+def _progress() -> Progress:
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[stats]}"),
+        console=console,
+        transient=False,
+    )
+
+
+def _training_stats(status: dict[str, Any]) -> str:
+    epsilon = status["epsilon"]
+    parts = [f"ε {epsilon:.2f}" if epsilon == epsilon else "ε -"]
+    if status["mean"] == status["mean"]:
+        parts.append(f"return mean {status['mean']:.0f} max {status['max']:.0f} min {status['min']:.0f}")
+        parts.append(f"success {100 * status['success']:.0f} %")
+    parts.append(f"{status['steps_per_s']:,.0f} steps/s")
+    return " · ".join(parts)
+
+
+def _print_table(rows: dict[str, EvaluationResult] | None, title: str) -> None:
+    if not rows:
+        return
+    table = Table(title=title)
+    table.add_column("agent")
+    for label in METRICS.values():
+        table.add_column(label, justify="right")
+    for name, result in rows.items():
+        table.add_row(name, *(format_metric(key, getattr(result, key)) for key in METRICS))
+    Console(width=None if sys.stdout.isatty() else 130).print(table)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """The console script: run the app; a user's mistake is one line on stderr and exit status 2."""
+    _invocation[:] = sys.argv[1:] if argv is None else list(argv)
+    try:
+        code = app(args=argv, prog_name="gh-harvest", standalone_mode=False)
+    except (UserError, ConfigError, LayoutError) as error:
+        print(f"gh-harvest: error: {error}", file=sys.stderr)
+        sys.exit(2)
+    except typer.TyperException as error:  # typer's own usage errors: one line too, not a usage panel
+        if type(error).__name__ == "NoArgsIsHelpError":
+            error.show()
+            sys.exit(0)
+        print(f"gh-harvest: error: {error.format_message()}", file=sys.stderr)
+        sys.exit(getattr(error, "exit_code", 2) or 2)
+    except typer.Abort:
+        print("gh-harvest: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except typer.Exit as error:
+        sys.exit(error.exit_code)
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+if __name__ == "__main__":
+    main()

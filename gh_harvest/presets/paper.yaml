@@ -1,0 +1,65 @@
+# The paper's protocol (Table I). `gh-harvest train --config FILE.yaml` reads this same format: any key
+# given there overrides the preset, and a run directory's config.yaml is a complete, re-runnable copy.
+env_id: GreenhouseHarvest-v0
+env:                      # HarvestConfig fields (Table I); on top of the env id's registered settings
+  height: 10
+  width: 10
+  min_fruits: 2
+  max_fruits: 10
+  min_obstacles: 5
+  max_obstacles: 20
+  capacity: 2
+  max_steps: 200
+  reward_goal: 1000.0
+  reward_fruit: 250.0
+  reward_collision: -300.0
+  reward_move: -10.0
+episodes: 20000           # training length, counted in episodes as the paper does
+seed: 0
+n_envs: 16                # greenhouses stepped together in one HarvestVecEnv
+algo: drqn
+device: cpu
+eval_episodes: 1000       # held-out layouts played at the end of training
+checkpoint_every: 2000    # episodes between checkpoints (model, replay buffer, counters)
+frame_stack: 4            # observations stacked for the memoryless dqn baseline (other algorithms: 1)
+
+# Keyword arguments of each algorithm's constructor (``policy`` included).
+drqn:                     # values owned by the DRQN developer; the constructor's defaults otherwise
+  policy: LstmQPolicy
+  gamma: 0.99                 # Table I
+  exploration_initial_eps: 0.99   # Table I; decays to 0 by episodes
+  exploration_final_eps: 0.0
+  exploration_fraction: 0.8   # of the 20,000 episodes
+  tau: 0.3                    # Table I's alpha = 0.3, as the target network's step toward the online one
+  target_update_interval: 1000
+  learning_rate: 0.001
+  buffer_size: 200000
+  learning_starts: 2000
+  batch_size: 32              # windows per gradient step
+  seq_len: 40
+  burn_in: 20
+  episode_windows: false
+  n_steps: 3
+  reward_scale: 0.01
+  train_freq: 4
+  gradient_steps: 1
+  policy_kwargs:
+    net_arch: [64]
+    lstm_hidden_size: 64
+recurrent-ppo:            # sb3-contrib RecurrentPPO, the recurrent on-policy baseline
+  policy: MlpLstmPolicy
+  gamma: 0.99
+  n_steps: 128
+  batch_size: 256
+  learning_rate: 0.0003
+  ent_coef: 0.01
+dqn:                      # SB3 DQN on frame-stacked observations, the memoryless baseline
+  policy: MlpPolicy
+  gamma: 0.99
+  buffer_size: 100000
+  learning_starts: 1000
+  exploration_initial_eps: 0.99
+  exploration_final_eps: 0.0
+  exploration_fraction: 0.8   # of the training episodes (EpisodicDQN decays epsilon by episodes)
+  train_freq: 4
+  target_update_interval: 2000

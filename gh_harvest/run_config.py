@@ -1,0 +1,144 @@
+"""A training run's settings: the preset, a user's YAML file and command-line flags, resolved and validated.
+
+The format (see ``presets/paper.yaml``): top-level run settings (``env_id``, ``episodes``, ``seed``,
+``n_envs``, ``algo``, ...), ``env`` (``HarvestConfig`` fields) and one section per algorithm holding its
+constructor's keyword arguments. Later sources override earlier ones key by key; a resolved config
+written to a run directory is complete, so ``--config RUN/config.yaml`` repeats the run.
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from gh_harvest.config import ConfigError, HarvestConfig
+from gh_harvest.errors import UserError
+from gh_harvest.make import registered_kwargs
+
+PRESETS_DIR = Path(__file__).parent / "presets"
+ALGORITHMS = ("drqn", "recurrent-ppo", "dqn")
+RUN_KEYS = {
+    "env_id": str,
+    "episodes": int,
+    "seed": int,
+    "n_envs": int,
+    "algo": str,
+    "device": str,
+    "eval_episodes": int,
+    "checkpoint_every": int,
+    "frame_stack": int,
+}
+# Constructor arguments the run itself supplies.
+_RUN_SUPPLIED = {"self", "env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model"}
+
+
+def presets() -> list[str]:
+    """Names of the shipped presets."""
+    return sorted(path.stem for path in PRESETS_DIR.glob("*.yaml"))
+
+
+def load_preset(name: str) -> dict[str, Any]:
+    """A shipped preset by name (``paper``)."""
+    path = PRESETS_DIR / f"{name}.yaml"
+    if not path.is_file():
+        raise UserError(f"unknown preset {name!r}; available presets: {', '.join(presets())}")
+    return read_yaml(path)
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """A YAML mapping from a file, with a one-line error for a missing or malformed file."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as error:
+        raise UserError(f"cannot read the config file {path}: {error.strerror}") from None
+    except yaml.YAMLError as error:
+        where = getattr(error, "problem_mark", None)
+        line = f" at line {where.line + 1}" if where is not None else ""
+        raise UserError(f"the config file {path} is not valid YAML{line}; fix its syntax") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise UserError(f"the config file {path} must hold a mapping of settings, not a {type(data).__name__}")
+    return data
+
+
+def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    """``base`` with ``override`` on top; sections (mappings) merge key by key."""
+    merged = copy.deepcopy(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = merge(merged[key], value)
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged
+
+
+def resolve(
+    preset: str = "paper", config_file: str | Path | None = None, overrides: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The preset, then the config file, then the non-None ``overrides`` (flags), validated."""
+    config = load_preset(preset)
+    if config_file is not None:
+        config = merge(config, read_yaml(config_file))
+    config = merge(config, {key: value for key, value in (overrides or {}).items() if value is not None})
+    validate(config)
+    config["env"] = env_kwargs(config)  # fully resolved: the env id's registered settings included
+    return config
+
+
+def validate(config: dict[str, Any]) -> None:
+    """Raise ``UserError`` naming the valid choices for any unknown key or bad value."""
+    valid = sorted([*RUN_KEYS, "env", *ALGORITHMS])
+    unknown = sorted(set(config) - set(valid))
+    if unknown:
+        raise UserError(f"unknown setting(s) {', '.join(unknown)}; valid top-level settings: {', '.join(valid)}")
+    for key, kind in RUN_KEYS.items():
+        if key not in config:
+            raise UserError(f"the setting {key!r} is missing; add it to the config file")
+        value = config[key]
+        if isinstance(value, bool) or not isinstance(value, kind):
+            raise UserError(f"{key} must be {'an integer' if kind is int else 'a string'}, got {value!r}")
+    for key in ("episodes", "n_envs", "eval_episodes", "checkpoint_every", "frame_stack"):
+        if config[key] < 1:
+            raise UserError(f"{key} must be a positive integer, got {config[key]}")
+    if config["algo"] not in ALGORITHMS:
+        raise UserError(f"unknown algorithm {config['algo']!r}; choose one of {', '.join(ALGORITHMS)}")
+    if not isinstance(config.get("env", {}), dict):
+        raise UserError("env must be a mapping of HarvestConfig settings")
+    try:
+        HarvestConfig.from_kwargs(**env_kwargs(config))
+    except ConfigError as error:
+        raise UserError(f"env: {error}") from None
+    for algo in ALGORITHMS:
+        section = config.get(algo, {})
+        if not isinstance(section, dict):
+            raise UserError(f"{algo} must be a mapping of constructor arguments")
+        valid_args = constructor_arguments(algo)
+        unknown = sorted(set(section) - set(valid_args))
+        if unknown:
+            raise UserError(
+                f"unknown {algo} setting(s) {', '.join(unknown)}; valid {algo} settings: {', '.join(valid_args)}"
+            )
+
+
+def env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
+    """The ``HarvestConfig`` keyword arguments: the env id's registered ones under the ``env`` section."""
+    return {**registered_kwargs(config["env_id"]), **(config.get("env") or {})}
+
+
+def constructor_arguments(algo: str) -> list[str]:
+    """The keyword arguments an algorithm section may set."""
+    from gh_harvest.training import algorithm_class  # the algorithms import torch: only when asked
+
+    parameters = inspect.signature(algorithm_class(algo).__init__).parameters
+    return sorted(name for name in parameters if name not in _RUN_SUPPLIED)
+
+
+def to_yaml(config: dict[str, Any]) -> str:
+    """The config as YAML, in the preset's key order."""
+    return yaml.safe_dump(config, sort_keys=False)

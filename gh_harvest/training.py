@@ -1,0 +1,401 @@
+"""Training runs: build the algorithm from a resolved config, train for N episodes, keep a run directory.
+
+A run directory holds everything to reproduce and inspect the run (as rl-baselines3-zoo's do):
+``config.yaml`` (complete, re-runnable with ``--config``), ``command.txt``, ``model.zip``,
+``episodes.csv`` (one row per training episode), ``tb/`` (TensorBoard), ``checkpoints/`` (model,
+replay buffer and counters every ``checkpoint_every`` episodes, and on Ctrl-C), ``curves.png`` (the
+paper's Figs. 4-7) and ``evaluation.json`` / ``evaluation.md`` (held-out layouts, beside the planners).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import time
+import zipfile
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from sb3_contrib import RecurrentPPO
+from stable_baselines3 import DQN
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.save_util import load_from_pkl
+
+from gh_harvest.errors import UserError
+from gh_harvest.evaluation import EvaluationResult, evaluate, format_markdown
+from gh_harvest.make import make_vec_env
+from gh_harvest.planners import FrontierPlanner, OraclePlanner
+from gh_harvest.run_config import to_yaml
+
+EPISODE_COLUMNS = ("episode", "return", "steps", "success", "collisions", "fruits", "epsilon", "accuracy", "timesteps")
+CHECKPOINTS = "checkpoints"
+PROGRESS_FILE = "progress.json"
+REPLAY_BUFFER = "replay_buffer.pkl"
+
+
+class EpisodicDQN(DQN):
+    """SB3's DQN whose epsilon decays over training episodes instead of env steps (the paper counts episodes).
+
+    ``total_episodes`` (set by the run) is the training length; with it unset this is plain DQN.
+    """
+
+    total_episodes: int | None = None
+
+    def _on_step(self) -> None:
+        super()._on_step()
+        if self.total_episodes:
+            self.exploration_rate = self.exploration_schedule(1.0 - min(1.0, self._episode_num / self.total_episodes))
+
+
+def algorithm_class(algo: str) -> type[BaseAlgorithm]:
+    """The class that trains ``algo`` (``drqn``, ``recurrent-ppo`` or ``dqn``)."""
+    if algo == "drqn":
+        from gh_harvest.drqn import DRQN
+
+        return DRQN
+    classes: dict[str, type[BaseAlgorithm]] = {"recurrent-ppo": RecurrentPPO, "dqn": EpisodicDQN}
+    if algo not in classes:
+        raise UserError(f"unknown algorithm {algo!r}; choose one of drqn, recurrent-ppo, dqn")
+    return classes[algo]
+
+
+def detect_algorithm(model_path: str | Path) -> str:
+    """Which of the three algorithms saved ``model_path``, read from the zip's ``data`` record."""
+    path = Path(model_path)
+    if not path.is_file():
+        raise UserError(f"no model file at {path}; pass the model.zip of a run (e.g. runs/NAME/model.zip)")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError):
+        data = None
+    if not isinstance(data, dict):
+        raise UserError(f"{path} is not a Stable-Baselines3 model zip (corrupt or foreign); pass a run's model.zip")
+    policy_module = str((data.get("policy_class") or {}).get("__module__", ""))
+    if "seq_len" in data and "burn_in" in data:
+        return "drqn"
+    if "gae_lambda" in data and policy_module.startswith("sb3_contrib.common.recurrent"):
+        return "recurrent-ppo"
+    if "exploration_schedule" in data and policy_module.startswith("stable_baselines3.dqn"):
+        return "dqn"
+    raise UserError(f"{path} holds a model of none of drqn, recurrent-ppo, dqn (policy from {policy_module!r})")
+
+
+def load_model(model_path: str | Path, device: str = "cpu", env: Any = None) -> BaseAlgorithm:
+    """Load a model of any of the three algorithms, with one-line errors for unreadable ones."""
+    algo = detect_algorithm(model_path)
+    try:
+        return algorithm_class(algo).load(model_path, env=env, device=device)
+    except (ValueError, KeyError, RuntimeError, EOFError, zipfile.BadZipFile) as error:
+        message = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise UserError(f"cannot load {algo} model {model_path}: {message}") from None
+
+
+@dataclass
+class RunResult:
+    """What a finished (or stopped) run left behind."""
+
+    run_dir: Path
+    episodes: int
+    timesteps: int
+    seconds: float
+    interrupted: bool
+    evaluation: dict[str, EvaluationResult] | None
+
+
+class EpisodeMonitor(BaseCallback):
+    """Counts finished episodes, stops at the budget, logs each episode, checkpoints, and reports progress.
+
+    SB3 counts off-policy episodes only after the callback and never counts on-policy ones, so this
+    callback keeps the run's own count and writes it to ``model._episode_num`` when saving.
+    """
+
+    window: ClassVar[int] = 100
+
+    def __init__(
+        self,
+        total_episodes: int,
+        episodes_done: int,
+        run_dir: Path,
+        checkpoint_every: int,
+        on_progress: Callable[[dict[str, Any]], None] | None = None,
+    ):
+        super().__init__()
+        self.total_episodes = total_episodes
+        self.episodes = episodes_done
+        self.run_dir = run_dir
+        self.checkpoint_every = checkpoint_every
+        self.on_progress = on_progress
+        self.returns: np.ndarray | None = None
+        self.recent: deque[tuple[float, bool]] = deque(maxlen=self.window)
+        self.accuracy = float("nan")
+        self._csv = None
+        self._writer: Any = None
+        self._started = time.perf_counter()
+        self._start_steps = 0
+        self._last_report = 0.0
+
+    def _on_training_start(self) -> None:
+        self.returns = np.zeros(self.training_env.num_envs)
+        self._csv = open(self.run_dir / "episodes.csv", "a", newline="")  # noqa: SIM115 (closed at training end)
+        self._writer = csv.writer(self._csv)
+        self._start_steps = self.num_timesteps
+        self._started = time.perf_counter()
+        if hasattr(self.model, "_episodes_at_learn_start"):
+            # DRQN decays epsilon over episodes since its learn() began; a resumed run continues the schedule.
+            self.model._episodes_at_learn_start = 0
+
+    def _on_step(self) -> bool:
+        rewards, dones, infos = self.locals["rewards"], self.locals["dones"], self.locals["infos"]
+        self.returns += rewards
+        accuracy = self.logger.name_to_value.get("train/accuracy")
+        if accuracy is not None:
+            self.accuracy = float(accuracy)
+        epsilon = float(getattr(self.model, "exploration_rate", float("nan")))
+        for i in np.flatnonzero(dones).tolist():
+            info = infos[i]
+            self.episodes += 1
+            success = bool(info.get("is_success", False))
+            self.recent.append((float(self.returns[i]), success))
+            self._writer.writerow(
+                [self.episodes, f"{self.returns[i]:.1f}", info.get("steps", ""), int(success),
+                 info.get("collisions", ""), info.get("fruits_collected", ""), f"{epsilon:.4f}",
+                 f"{self.accuracy:.4f}", self.num_timesteps]
+            )  # fmt: skip
+            self.returns[i] = 0.0
+            if self.episodes % self.checkpoint_every == 0:
+                self.checkpoint()
+        if self.on_progress is not None and (time.perf_counter() - self._last_report > 0.25 or dones.any()):
+            self._last_report = time.perf_counter()
+            self.on_progress(self.status())
+        return self.episodes < self.total_episodes
+
+    def _on_training_end(self) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the episode log (SB3 skips ``on_training_end`` when learning is interrupted)."""
+        if self._csv is not None:
+            self._csv.close()
+            self._csv = None
+
+    def status(self) -> dict[str, Any]:
+        """Progress figures over the last ``window`` episodes."""
+        returns = [r for r, _ in self.recent]
+        elapsed = max(1e-9, time.perf_counter() - self._started)
+        return {
+            "episodes": self.episodes,
+            "total_episodes": self.total_episodes,
+            "epsilon": float(getattr(self.model, "exploration_rate", float("nan"))),
+            "mean": float(np.mean(returns)) if returns else float("nan"),
+            "max": float(np.max(returns)) if returns else float("nan"),
+            "min": float(np.min(returns)) if returns else float("nan"),
+            "success": float(np.mean([s for _, s in self.recent])) if self.recent else float("nan"),
+            "steps_per_s": (self.num_timesteps - self._start_steps) / elapsed,
+        }
+
+    def checkpoint(self) -> Path:
+        """Save the model, the replay buffer and the counters; the newest checkpoint is the one ``--resume`` takes."""
+        if self._csv is not None:
+            self._csv.flush()
+        return save_checkpoint(self.model, self.run_dir, self.episodes)
+
+
+def save_checkpoint(model: BaseAlgorithm, run_dir: Path, episodes: int) -> Path:
+    """Write ``checkpoints/model_<episodes>.zip``, the replay buffer and ``progress.json`` (atomically)."""
+    folder = run_dir / CHECKPOINTS
+    folder.mkdir(exist_ok=True)
+    counted = model._episode_num
+    model._episode_num = episodes
+    path = folder / f"model_{episodes}.zip"
+    try:
+        model.save(path)
+    finally:
+        model._episode_num = counted
+    buffer = None
+    if isinstance(model, OffPolicyAlgorithm):
+        buffer = folder / REPLAY_BUFFER
+        partial = folder / (REPLAY_BUFFER + ".partial")
+        model.save_replay_buffer(partial)
+        partial.replace(buffer)
+    progress = {"episodes": episodes, "timesteps": int(model.num_timesteps), "model": path.name}
+    partial = folder / (PROGRESS_FILE + ".partial")
+    partial.write_text(json.dumps(progress, indent=2) + "\n")
+    partial.replace(folder / PROGRESS_FILE)
+    return path
+
+
+def check_run_dir(run_dir: Path, force: bool) -> None:
+    """Refuse a run directory that holds a run already, unless ``force``."""
+    if run_dir.exists() and not run_dir.is_dir():
+        raise UserError(f"{run_dir} exists and is not a directory; choose another --run-dir")
+    if run_dir.exists() and any(run_dir.iterdir()) and not force:
+        raise UserError(
+            f"the run directory {run_dir} already holds a run; continue it with --resume {run_dir}, "
+            "choose another --run-dir, or pass --force to replace it"
+        )
+
+
+def prepare_run_dir(run_dir: Path, force: bool) -> None:
+    """Create a fresh run directory; an existing non-empty one is replaced only with ``force``."""
+    check_run_dir(run_dir, force)
+    if run_dir.exists():
+        shutil.rmtree(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+
+
+def train(
+    config: dict[str, Any],
+    run_dir: Path,
+    command: str,
+    force: bool = False,
+    resume: bool = False,
+    on_progress: Callable[[dict[str, Any]], None] | None = None,
+    on_evaluation: Callable[[str, int], None] | None = None,
+) -> RunResult:
+    """Train ``config["algo"]`` for ``config["episodes"]`` episodes in ``run_dir`` and evaluate it.
+
+    With ``resume`` the run continues from the newest checkpoint in ``run_dir`` (its config as written
+    there): counters, replay data and the episode log carry on.
+    """
+    torch.set_num_threads(1)
+    algo, total = config["algo"], config["episodes"]
+    frame_stack = config["frame_stack"] if algo == "dqn" else 1
+    if resume:
+        model, episodes_done = _resume(config, run_dir, frame_stack)
+        with open(run_dir / "command.txt", "a") as file:
+            file.write(command + "\n")
+    else:
+        prepare_run_dir(run_dir, force)
+        (run_dir / "config.yaml").write_text(to_yaml(config))
+        (run_dir / "command.txt").write_text(command + "\n")
+        (run_dir / "episodes.csv").write_text(",".join(EPISODE_COLUMNS) + "\n")
+        venv = make_vec_env(config["n_envs"], seed=config["seed"], env_kwargs=config["env"], frame_stack=frame_stack)
+        model = _build(config, venv, run_dir)
+        episodes_done = 0
+    if algo == "dqn":
+        model.total_episodes = total
+
+    monitor = EpisodeMonitor(total, episodes_done, run_dir, config["checkpoint_every"], on_progress)
+    # A generous step cap: every episode ends within max_steps; the monitor stops at the episode budget.
+    step_cap = (total - episodes_done) * config["env"].get("max_steps", 200) + config["n_envs"]
+    learn_kwargs: dict[str, Any] = {"total_episodes": total} if algo == "drqn" else {}
+    started, interrupted = time.perf_counter(), False
+    try:
+        if episodes_done < total:
+            model.learn(step_cap, callback=monitor, reset_num_timesteps=not resume, tb_log_name=algo, **learn_kwargs)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        monitor.close()
+    seconds = time.perf_counter() - started
+    if episodes_done < total or interrupted:
+        save_checkpoint(model, run_dir, monitor.episodes)
+    model._episode_num = monitor.episodes
+    evaluation = None
+    if not interrupted:
+        model.save(run_dir / "model.zip")
+        from gh_harvest.curves import plot_curves
+
+        plot_curves(run_dir / "episodes.csv", run_dir / "curves.png", title=f"{algo} on {config['env_id']}")
+        evaluation = evaluate_run(model, config, run_dir, on_evaluation)
+    return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
+
+
+def _build(config: dict[str, Any], venv: Any, run_dir: Path) -> BaseAlgorithm:
+    algo = config["algo"]
+    kwargs = dict(config.get(algo) or {})
+    policy = kwargs.pop("policy")
+    try:
+        return algorithm_class(algo)(
+            policy, venv, seed=config["seed"], device=config["device"], tensorboard_log=str(run_dir / "tb"), **kwargs
+        )
+    except (TypeError, ValueError, KeyError) as error:
+        raise UserError(f"cannot build {algo} from the config's {algo} section: {error}") from None
+
+
+def _resume(config: dict[str, Any], run_dir: Path, frame_stack: int) -> tuple[BaseAlgorithm, int]:
+    progress_path = run_dir / CHECKPOINTS / PROGRESS_FILE
+    if not progress_path.is_file():
+        raise UserError(f"{run_dir} has no checkpoint to resume ({progress_path} is missing); start a new run instead")
+    progress = json.loads(progress_path.read_text())
+    episodes_done = int(progress["episodes"])
+    # Fresh layouts for the continuation (its env state was not saved), still far below the evaluation seeds.
+    venv = make_vec_env(
+        config["n_envs"], seed=config["seed"] + episodes_done, env_kwargs=config["env"], frame_stack=frame_stack
+    )
+    model = load_model(run_dir / CHECKPOINTS / progress["model"], device=config["device"], env=venv)
+    model.tensorboard_log = str(run_dir / "tb")
+    model._episode_num = episodes_done
+    buffer = run_dir / CHECKPOINTS / REPLAY_BUFFER
+    if isinstance(model, OffPolicyAlgorithm) and buffer.is_file():
+        _load_replay_buffer(model, buffer)
+    _truncate_episode_log(run_dir / "episodes.csv", episodes_done)
+    return model, episodes_done
+
+
+def _load_replay_buffer(model: OffPolicyAlgorithm, path: Path) -> None:
+    """SB3's ``load_replay_buffer``, also for buffers (DRQN's sequence buffer) that are not SB3 ``ReplayBuffer``s."""
+    if isinstance(model.replay_buffer, ReplayBuffer):
+        model.load_replay_buffer(path)
+        return
+    buffer = load_from_pkl(path)
+    if type(buffer) is not type(model.replay_buffer):
+        raise UserError(
+            f"{path} holds a {type(buffer).__name__}, not this model's {type(model.replay_buffer).__name__}"
+        )
+    buffer.device = model.device
+    model.replay_buffer = buffer
+
+
+def _truncate_episode_log(path: Path, episodes: int) -> None:
+    """Drop episode rows logged after the checkpoint (their steps are replayed by the continuation)."""
+    lines = path.read_text().splitlines(keepends=True) if path.is_file() else [",".join(EPISODE_COLUMNS) + "\n"]
+    path.write_text("".join(lines[: episodes + 1]))
+
+
+def evaluate_run(
+    model: BaseAlgorithm,
+    config: dict[str, Any],
+    run_dir: Path | None = None,
+    on_evaluation: Callable[[str, int], None] | None = None,
+) -> dict[str, EvaluationResult]:
+    """The model beside the frontier and oracle planners on the same held-out layouts; written to ``run_dir``."""
+    episodes = config["eval_episodes"]
+    agents = {config["algo"]: model, "frontier": FrontierPlanner(_harvest_config(config)), "oracle": OraclePlanner()}
+    rows = {}
+    for name, agent in agents.items():
+        progress = (lambda n, name=name: on_evaluation(name, n)) if on_evaluation else None
+        rows[name] = evaluate(agent, episodes, env_kwargs=config["env"], on_episodes=progress)
+    if run_dir is not None:
+        write_evaluation(rows, run_dir / "evaluation.json", run_dir / "evaluation.md", config["env_id"])
+    return rows
+
+
+def write_evaluation(rows: dict[str, EvaluationResult], json_path: Path, markdown_path: Path | None, env_id: str):
+    """Write the rows as JSON (headline figures per agent) and as a Markdown table."""
+    from gh_harvest.evaluation import EVAL_SEED_START
+
+    record = {
+        "env_id": env_id,
+        "layouts": f"HarvestEnv.reset(seed={EVAL_SEED_START} + k), k < {next(iter(rows.values())).episodes}",
+        "agents": {name: result.summary() for name, result in rows.items()},
+    }
+    json_path.write_text(json.dumps(record, indent=2) + "\n")
+    if markdown_path is not None:
+        markdown_path.write_text(format_markdown(rows))
+
+
+def _harvest_config(config: dict[str, Any]):
+    from gh_harvest.config import HarvestConfig
+
+    return HarvestConfig.from_kwargs(**config["env"])

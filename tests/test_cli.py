@@ -1,0 +1,200 @@
+"""The ``gh-harvest`` command line on tiny runs: run directories, resume, evaluation, and one-line errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import zipfile
+from pathlib import Path
+
+import pytest
+import yaml
+from PIL import Image
+from stable_baselines3.common.save_util import load_from_pkl
+
+from gh_harvest.cli import main
+from gh_harvest.training import load_model
+from gh_harvest.training import train as run_training
+
+TINY = ["--episodes", "8", "--n-envs", "2", "--eval-episodes", "3", "--checkpoint-every", "4", "--no-progress"]
+FAST_PPO = {
+    "recurrent-ppo": {"n_steps": 16, "batch_size": 32, "n_epochs": 1, "policy_kwargs": {"lstm_hidden_size": 16}}
+}
+
+
+def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    """``gh-harvest ARGS`` in-process through the console script's ``main``: (exit status, stdout, stderr)."""
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main([str(arg) for arg in args])
+    out, err = capsys.readouterr()
+    return exit_info.value.code, out, err
+
+
+def episode_rows(run_dir: Path) -> list[dict[str, str]]:
+    with open(run_dir / "episodes.csv", newline="") as file:
+        return list(csv.DictReader(file))
+
+
+def test_train_writes_a_complete_rerunnable_run_dir(capsys, tmp_path):
+    run = tmp_path / "dqn"
+    code, out, err = run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)
+    assert code == 0, err
+    for name in ("model.zip", "config.yaml", "command.txt", "episodes.csv", "curves.png", "evaluation.json",
+                 "evaluation.md", "checkpoints/progress.json", "checkpoints/replay_buffer.pkl"):  # fmt: skip
+        assert (run / name).is_file(), name
+    assert any((run / "tb").rglob("events.out.tfevents.*"))
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    assert config["algo"] == "dqn" and config["episodes"] == 8 and config["seed"] == 0
+    assert config["env"]["capacity"] == 2 and config["env"]["max_steps"] == 200
+    assert "train --algo dqn" in (run / "command.txt").read_text()
+    assert [row["episode"] for row in episode_rows(run)] == [str(k) for k in range(1, 9)]
+    evaluation = json.loads((run / "evaluation.json").read_text())
+    assert set(evaluation["agents"]) == {"dqn", "frontier", "oracle"}
+    assert evaluation["agents"]["oracle"]["episodes"] == 3
+    assert "| oracle |" in (run / "evaluation.md").read_text() and "oracle" in out
+
+    # The written config repeats the run exactly: same seed, same episodes.
+    again = tmp_path / "again"
+    code, _, err = run_cli(capsys, "train", "--config", run / "config.yaml", "--run-dir", again, "--no-progress")
+    assert code == 0, err
+    assert episode_rows(again) == episode_rows(run)
+
+
+def test_nothing_is_overwritten_without_force(capsys, tmp_path):
+    run = tmp_path / "run"
+    assert run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)[0] == 0
+    before = {path: path.read_bytes() for path in run.rglob("*") if path.is_file()}
+    code, _, err = run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, "--seed", "5", *TINY)
+    assert code == 2 and "--force" in err and len(err.strip().splitlines()) == 1
+    assert {path: path.read_bytes() for path in run.rglob("*") if path.is_file()} == before
+    code, _, err = run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, "--seed", "5", "--force", *TINY)
+    assert code == 0, err
+    assert yaml.safe_load((run / "config.yaml").read_text())["seed"] == 5
+
+
+@pytest.mark.parametrize("algo", ["drqn", "dqn"])
+def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, algo):
+    from gh_harvest import run_config
+
+    run = tmp_path / algo
+    config = run_config.resolve(
+        "paper", None, {"algo": algo, "episodes": 12, "n_envs": 2, "eval_episodes": 3, "checkpoint_every": 4}
+    )
+
+    def stop_midway(status):
+        if status["episodes"] >= 6:
+            raise KeyboardInterrupt
+
+    stopped = run_training(config, run, "test", on_progress=stop_midway)
+    assert stopped.interrupted and not (run / "model.zip").exists()
+    progress = json.loads((run / "checkpoints" / "progress.json").read_text())
+    assert progress["episodes"] == stopped.episodes >= 6
+    first_part = load_from_pkl(run / "checkpoints" / "replay_buffer.pkl")
+    assert first_part.pos > 0
+
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
+    assert code == 0, err
+    rows = episode_rows(run)
+    assert [row["episode"] for row in rows] == [str(k) for k in range(1, 13)]
+    timesteps = [int(row["timesteps"]) for row in rows]
+    assert timesteps == sorted(timesteps) and timesteps[-1] > progress["timesteps"]
+    model = load_model(run / "model.zip")
+    assert model._episode_num == 12 and model.num_timesteps > progress["timesteps"]
+    # The replay data of the first part was carried on: the final buffer starts with it.
+    final = load_from_pkl(run / "checkpoints" / "replay_buffer.pkl")
+    assert final.pos > first_part.pos
+    assert (final.observations[: first_part.pos] == first_part.observations[: first_part.pos]).all()
+    assert (run / "command.txt").read_text().splitlines()[-1].endswith(f"--resume {run} --no-progress")
+
+
+def test_recurrent_ppo_trains_and_evaluate_detects_each_algorithm(capsys, tmp_path):
+    (tmp_path / "fast.yaml").write_text(yaml.safe_dump(FAST_PPO))
+    run = tmp_path / "ppo"
+    code, _, err = run_cli(
+        capsys, "train", "--algo", "recurrent-ppo", "--config", tmp_path / "fast.yaml", "--run-dir", run, *TINY
+    )
+    assert code == 0, err
+    code, out, err = run_cli(capsys, "evaluate", "--model", run / "model.zip", "--episodes", "3", "--no-progress")
+    assert code == 0, err
+    assert "recurrent-ppo" in out and "frontier" in out and "oracle" in out
+
+
+def test_evaluate_a_planner_with_json_and_gif(capsys, tmp_path):
+    code, out, err = run_cli(capsys, "evaluate", "--baseline", "frontier", "--episodes", "5", "--no-progress",
+                             "--json", tmp_path / "f.json", "--gif", tmp_path / "e.gif")  # fmt: skip
+    assert code == 0, err
+    record = json.loads((tmp_path / "f.json").read_text())
+    assert record["agents"]["frontier"]["success_rate"] == 1.0
+    assert record["agents"]["oracle"]["mean_return"] >= record["agents"]["frontier"]["mean_return"]
+    with Image.open(tmp_path / "e.gif") as gif:
+        assert gif.n_frames > 5
+
+
+def test_evaluate_on_a_users_map(capsys, tmp_path):
+    (tmp_path / "map.txt").write_text("B.F.F\n.....\n")
+    args = ["--layout", tmp_path / "map.txt", "--episodes", "2", "--no-compare", "--json", tmp_path / "o.json"]
+    code, out, err = run_cli(capsys, "evaluate", "--baseline", "oracle", "--no-progress", *args)
+    assert code == 0, err
+    assert json.loads((tmp_path / "o.json").read_text())["agents"]["oracle"]["mean_return"] == 1420.0
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """Bad inputs of every kind."""
+    root = tmp_path_factory.mktemp("bad")
+    (root / "junk.zip").write_text("not a zip")
+    with zipfile.ZipFile(root / "foreign.zip", "w") as archive:
+        archive.writestr("hello.txt", "hi")
+    (root / "unknown_char.txt").write_text("B.F\n.X.\n")
+    (root / "no_base.txt").write_text("F.F\n...\n")
+    (root / "bad_value.yaml").write_text("env:\n  capacity: 0\n")
+    (root / "bad_key.yaml").write_text("dqn:\n  learning_rte: 0.1\n")
+    (root / "bad_top.yaml").write_text("epsiodes: 5\n")
+    (root / "bad_syntax.yaml").write_text("env: [1\n")
+    return root
+
+
+BAD_INPUTS = {
+    "zero episodes": (["evaluate", "--baseline", "frontier", "--episodes", "0"], "positive"),
+    "negative episodes": (["evaluate", "--baseline", "frontier", "--episodes", "-2"], "positive"),
+    "train zero episodes": (["train", "--episodes", "0"], "positive"),
+    "unknown baseline": (["evaluate", "--baseline", "greedy"], "frontier"),
+    "neither model nor baseline": (["evaluate"], "exactly one"),
+    "missing model": (["evaluate", "--model", "{root}/none.zip"], "no model file"),
+    "corrupt model": (["evaluate", "--model", "{root}/junk.zip"], "not a Stable-Baselines3 model"),
+    "foreign zip": (["evaluate", "--model", "{root}/foreign.zip"], "not a Stable-Baselines3 model"),
+    "map with unknown character": (["evaluate", "--baseline", "oracle", "--layout", "{root}/unknown_char.txt"], "X"),
+    "map without base": (["evaluate", "--baseline", "oracle", "--layout", "{root}/no_base.txt"], "base"),
+    "missing map": (["evaluate", "--baseline", "oracle", "--layout", "{root}/none.txt"], "cannot read"),
+    "bad config value": (["train", "--config", "{root}/bad_value.yaml"], "capacity"),
+    "unknown algorithm key": (["train", "--config", "{root}/bad_key.yaml"], "valid dqn settings: batch_size"),
+    "unknown top-level key": (["train", "--config", "{root}/bad_top.yaml"], "valid top-level settings"),
+    "bad yaml": (["train", "--config", "{root}/bad_syntax.yaml"], "not valid YAML"),
+    "missing config": (["train", "--config", "{root}/none.yaml"], "cannot read"),
+    "unknown algorithm": (["train", "--algo", "ppo"], "drqn, recurrent-ppo, dqn"),
+    "unknown env id": (["train", "--env-id", "Nope-v0"], "GreenhouseHarvest-v0"),
+    "resume nothing": (["train", "--resume", "{root}"], "not a run directory"),
+    "unknown option": (["evaluate", "--bogus"], "--bogus"),
+    "bad option value": (["train", "--n-envs", "many"], "--n-envs"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUTS))
+def test_bad_input_is_one_line_and_exit_2(capsys, files, case):
+    args, expected = BAD_INPUTS[case]
+    code, out, err = run_cli(capsys, *[arg.format(root=files) for arg in args])
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1, err
+    assert expected in err and "Traceback" not in err + out
+
+
+def test_model_of_another_observation_space_is_refused(capsys, tmp_path):
+    (tmp_path / "wide.yaml").write_text(yaml.safe_dump({"env": {"view_radius": 2}}))
+    run = tmp_path / "wide"
+    code, _, err = run_cli(
+        capsys, "train", "--algo", "dqn", "--config", tmp_path / "wide.yaml", "--run-dir", run, *TINY
+    )
+    assert code == 0, err
+    code, _, err = run_cli(capsys, "evaluate", "--model", run / "model.zip", "--env-id", "GreenhouseHarvest-v0")
+    assert code == 2 and "shape" in err and len(err.strip().splitlines()) == 1
