@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import importlib.util
 import os
 import socket
+import time
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -52,26 +54,53 @@ def open_storage(storage: str | None, out: Path, heartbeat_interval: int = 60) -
             raise UserError(f"--storage {path} is not a journal file; give a file path or a database URL")
         path.parent.mkdir(parents=True, exist_ok=True)
         return JournalStorage(JournalFileBackend(str(path)))
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)  # heartbeats: stable in use
-            return optuna.storages.RDBStorage(
-                storage,
-                heartbeat_interval=heartbeat_interval,
-                grace_period=2 * heartbeat_interval,
-                heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3),
-                engine_kwargs={"pool_pre_ping": True},
-            )
-    except ModuleNotFoundError as error:
-        raise UserError(
-            f"--storage {redacted_url(storage)} needs the database driver {error.name}; "
-            "install it with pip install 'gh-harvest[postgres]'"
-        ) from None
-    except Exception as error:  # SQLAlchemy raises many kinds (bad URL, refused connection, auth)
-        first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise UserError(
-            f"cannot open --storage {redacted_url(storage)}: {first_line}; check the URL and that the server is up"
-        ) from None
+    return _open_database(storage, heartbeat_interval)
+
+
+def _open_database(storage: str, heartbeat_interval: int, attempts: int = 5) -> optuna.storages.RDBStorage:
+    from sqlalchemy.exc import IntegrityError, ProgrammingError
+
+    url = with_installed_driver(storage)
+    for attempt in range(attempts):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)  # heartbeats: stable in use
+                return optuna.storages.RDBStorage(
+                    url,
+                    heartbeat_interval=heartbeat_interval,
+                    grace_period=2 * heartbeat_interval,
+                    heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3),
+                    engine_kwargs={"pool_pre_ping": True},
+                )
+        except ImportError:
+            raise UserError(
+                f"--storage {redacted_url(storage)} needs a database driver that is not installed; "
+                "for PostgreSQL: pip install 'gh-harvest[postgres]'"
+            ) from None
+        except (IntegrityError, ProgrammingError):
+            # Workers starting together on a fresh database race to create Optuna's tables; the loser retries.
+            if attempt == attempts - 1:
+                raise
+            time.sleep(0.5 * (attempt + 1))
+        except Exception as error:  # SQLAlchemy raises many kinds (bad URL, refused connection, auth)
+            first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            raise UserError(
+                f"cannot open --storage {redacted_url(storage)}: {first_line}; check the URL and that the server is up"
+            ) from None
+    raise AssertionError("unreachable")
+
+
+def with_installed_driver(url: str) -> str:
+    """``postgresql://`` with the psycopg2 driver when psycopg 3 (SQLAlchemy 2.1's default) is not installed.
+
+    The ``postgres`` extra installs psycopg2-binary; an explicit ``postgresql+driver://`` is kept as given.
+    """
+    scheme, sep, rest = url.partition("://")
+    if scheme not in ("postgresql", "postgres"):
+        return url
+    if importlib.util.find_spec("psycopg") is None and importlib.util.find_spec("psycopg2") is not None:
+        return f"postgresql+psycopg2{sep}{rest}"
+    return url
 
 
 def redacted_url(url: str) -> str:

@@ -1,0 +1,89 @@
+"""Several ``gh-harvest tune`` processes on one journal file: sharing a study, resuming after a kill or Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import signal
+
+from optuna.storages.journal import JournalFileBackend, JournalStorage
+from optuna.trial import TrialState
+from tuning_helpers import TINY_TRIAL, load_study, run_tune, start_tune, trials_in, wait_for, write_tiny_config
+
+# Pruning is tested in test_tuning.py; here every trial runs to the end, so the counts are exact.
+UNPRUNED = ["--pruner", "none"]
+LONGER_TRIAL = ["--episodes", "24", "--eval-episodes", "8", "--n-evals", "2", *UNPRUNED]
+
+
+def _study(out):
+    return load_study(JournalStorage(JournalFileBackend(str(out / "study.journal"))))
+
+
+def _params_key(trial) -> str:
+    return json.dumps(trial.params, sort_keys=True)
+
+
+def test_two_workers_share_one_journal_study(tmp_path):
+    config, out = write_tiny_config(tmp_path), tmp_path / "out"
+    workers = [
+        start_tune("--config", config, "--out", out, "--n-trials", "2", *TINY_TRIAL, *UNPRUNED) for _ in range(2)
+    ]
+    for worker in workers:
+        _, stderr = worker.communicate(timeout=120)
+        assert worker.returncode == 0, stderr
+    trials = _study(out).get_trials()
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 4
+    assert sum(bool(t.user_attrs.get("base_config")) for t in trials) == 1  # trial 0 enqueued once
+    assert len({_params_key(t) for t in trials}) == 4
+    assert len({t.user_attrs["worker"] for t in trials}) == 2  # both processes ran trials
+    log = (out / "commands.txt").read_text()
+    assert log.count("created:") == 1 and log.count("joined:") == 1
+
+
+def _interrupt_during_a_trial(tmp_path, how: signal.Signals):
+    """Start a 3-trial worker, stop it with ``how`` while trial >= 1 runs; return (out, finished, stopped, process)."""
+    config, out = write_tiny_config(tmp_path), tmp_path / "out"
+    worker = start_tune("--config", config, "--out", out, "--n-trials", "3", *LONGER_TRIAL)
+    wait_for(
+        lambda: (
+            (out / "study.journal").exists()
+            and trials_in(lambda: _study(out), TrialState.COMPLETE)
+            and any("config" in t.user_attrs for t in trials_in(lambda: _study(out), TrialState.RUNNING))
+        ),
+        what="a finished trial and one training",
+    )
+    worker.send_signal(how)
+    worker.communicate(timeout=60)
+    study = _study(out)
+    finished = {t.number: (t.params, t.value) for t in study.get_trials(states=(TrialState.COMPLETE,))}
+    (stopped,) = [t for t in study.get_trials() if t.state in (TrialState.RUNNING, TrialState.FAIL)]
+    return config, out, finished, stopped, worker
+
+
+def _resume_and_check(config, out, finished, stopped, reason: str) -> None:
+    result = run_tune("--config", config, "--out", out, "--n-trials", "1", *LONGER_TRIAL)
+    assert result.returncode == 0, result.stderr
+    study = _study(out)
+    trials = study.get_trials()
+    assert trials[stopped.number].state == TrialState.FAIL
+    assert reason in trials[stopped.number].user_attrs["fail_reason"]
+    (retry,) = [t for t in trials if t.user_attrs.get("retry_of") == stopped.number]
+    assert retry.state == TrialState.COMPLETE and retry.params == stopped.params
+    for number, (params, value) in finished.items():  # nothing finished is lost or changed
+        assert (trials[number].params, trials[number].value) == (params, value)
+    complete = [t for t in trials if t.state == TrialState.COMPLETE]
+    assert len(complete) == len(finished) + 1
+    assert len({_params_key(t) for t in complete}) == len(complete)  # nor repeated
+
+
+def test_a_killed_worker_s_trial_is_retried_and_nothing_finished_is_lost(tmp_path):
+    config, out, finished, stopped, worker = _interrupt_during_a_trial(tmp_path, signal.SIGKILL)
+    assert worker.returncode == -signal.SIGKILL and stopped.state == TrialState.RUNNING
+    _resume_and_check(config, out, finished, stopped, "died")
+
+
+def test_ctrl_c_queues_the_interrupted_trial_again(tmp_path):
+    config, out, finished, stopped, worker = _interrupt_during_a_trial(tmp_path, signal.SIGINT)
+    assert worker.returncode == 130
+    assert stopped.state == TrialState.FAIL
+    assert (out / "report.md").exists()  # the results so far were written on the way out
+    _resume_and_check(config, out, finished, stopped, "interrupted")
