@@ -51,6 +51,9 @@ class HarvestConfig:
     persistent: bool = False
     # Steps after its last fruit is picked until a plant bears ``fruits_per_plant`` fruits again (0: never).
     regrow_steps: int = 0
+    # A fresh greenhouse starts mid-season, as one harvested for a while: each fruit plant of the layout
+    # bears with chance 1/2, else it is regrowing with 1..regrow_steps steps to go (uniformly).
+    staggered: bool = False
     # Fruits on a fruit plant (the paper's k; 1 in the paper).
     fruits_per_plant: int = 1
     # An explicit pick action (action 4) collects one fruit from the plant the robot stands on;
@@ -94,7 +97,7 @@ class HarvestConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
                 raise ConfigError(f"{name} must be a number, got {value!r}")
-        for name in ("persistent", "pick_action"):
+        for name in ("persistent", "staggered", "pick_action"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         _check_int("regrow_steps", self.regrow_steps, low=0)
@@ -102,6 +105,8 @@ class HarvestConfig:
             raise ConfigError(
                 "a persistent greenhouse with regrow_steps=0 runs out of fruit for good; set regrow_steps >= 1"
             )
+        if self.staggered and self.regrow_steps == 0:
+            raise ConfigError("a staggered greenhouse needs plants that regrow; set regrow_steps >= 1")
         _check_int("ripeness_levels", self.ripeness_levels, low=1, high=16)
         prob = self.ripen_prob
         if isinstance(prob, bool) or not isinstance(prob, (int, float)) or not 0.0 <= prob <= 1.0:

@@ -1,4 +1,4 @@
-"""``GreenhouseHarvest-v0``: the paper's partially observable greenhouse as a gymnasium environment."""
+"""``GreenhouseHarvest-v0``: the paper's partially observable greenhouse as a gymnasium environment; its variants."""
 
 from __future__ import annotations
 
@@ -18,8 +18,14 @@ from gh_harvest.world import World, action_names
 # batched too (``HarvestVecEnv(n, **gym.spec(env_id).kwargs)``).
 VARIANTS: dict[str, dict[str, Any]] = {
     # The greenhouse stays put: fixed benches and posts, fruit left unpicked stays for the next
-    # episode, and a picked plant bears again 100 steps later.
-    "GreenhouseHarvest-Static-v0": {"layout": "greenhouse-10x10", "persistent": True, "regrow_steps": 100},
+    # episode, and a picked plant bears again 100 steps later. A seeded reset starts it mid-season
+    # (about half the plants regrowing), so held-out episodes differ in which plants bear.
+    "GreenhouseHarvest-Static-v0": {
+        "layout": "greenhouse-10x10",
+        "persistent": True,
+        "regrow_steps": 100,
+        "staggered": True,
+    },
     # Fruit ripens in 4 stages, a stage per step with chance 0.1, and only ripe fruit can be picked;
     # the observation shades fruit from pale (unripe) to green (ripe).
     "GreenhouseHarvest-Ripening-v0": {"ripeness_levels": 4, "ripen_prob": 0.1},

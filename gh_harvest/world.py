@@ -148,6 +148,8 @@ class World:
             self.restart(i)
         else:
             self.load_layout(i, random_layout(self.config, rng) if layout is None else layout)
+            if self.config.staggered:
+                self._stagger(i, rng)
         if self.config.ripeness_levels > 1:
             self.keys[i] = rng.integers(2**64, dtype=np.uint64)
 
@@ -169,6 +171,17 @@ class World:
         grid[layout.base] = BASE
         self.fruit_grid(i)[...] = layout.fruit
         self.base[i] = self.to_flat(*layout.base)
+        self.restart(i)
+
+    def _stagger(self, i: int, rng: np.random.Generator) -> None:
+        """Put greenhouse ``i``'s fruit plants at random points of their regrowth (see ``staggered``)."""
+        start = self.env_starts[i]
+        plants = start + self.field_offsets[self.fruit[start + self.field_offsets] > 0]
+        regrowing = plants[rng.random(len(plants)) < 0.5]
+        self.fruit[regrowing] = 0
+        self.unripe[regrowing] = 0
+        self.cells[regrowing] = PLANT
+        self.regrow_timer[regrowing] = rng.integers(1, self.config.regrow_steps + 1, len(regrowing))
         self.restart(i)
 
     def restart(self, i: int) -> None:

@@ -180,11 +180,23 @@ def test_a_plant_regrows_within_an_episode_and_alone_can_fill_the_robot():
     assert terminated and reward == 990.0 and info["fruits_total"] == 2 and info["fruits_collected"] == 2
 
 
-def test_the_static_variant_plays_its_named_greenhouse():
+def test_the_static_variant_plays_its_named_greenhouse_from_a_staggered_start():
+    named = Layout.from_string(NAMED_LAYOUTS["greenhouse-10x10"])
     env = gym.make("GreenhouseHarvest-Static-v0").unwrapped
-    for seed in (0, 1):
+    bearing = []
+    for seed in range(20):
         env.reset(seed=seed)
-        assert env.layout == Layout.from_string(NAMED_LAYOUTS["greenhouse-10x10"])
+        layout, timers = env.layout, env.world._field(env.world.regrow_timer, 0)
+        assert np.array_equal(layout.obstacles, named.obstacles) and layout.base == named.base
+        # Each of the map's plants either bears or regrows (1..100 steps to go); nowhere else is fruit.
+        assert np.array_equal((layout.fruit > 0) | (timers > 0), named.fruit > 0)
+        assert not (layout.fruit > 0)[timers > 0].any() and timers.max() <= 100
+        bearing.append(layout.n_fruits)
+    assert 3 <= np.mean(bearing) <= 9 and len(set(bearing)) > 3  # about half of 12, varying by seed
+    env.reset(seed=0)
+    first = env.layout
+    env.reset(seed=0)
+    assert env.layout == first
 
 
 def test_a_layout_can_be_a_map_file_and_the_config_records_its_text(tmp_path):
@@ -331,6 +343,7 @@ def test_the_rows_variant_plays_a_20x40_field():
         ({"persistent": True}, "regrow_steps=0 runs out of fruit"),
         ({"persistent": 1, "regrow_steps": 5}, "persistent must be true or false"),
         ({"regrow_steps": -1}, "regrow_steps must be >= 0"),
+        ({"staggered": True}, "a staggered greenhouse needs plants that regrow"),
         ({"ripeness_levels": 0}, "ripeness_levels must be between 1 and 16"),
         ({"ripen_prob": 1.5}, "ripen_prob must be a probability"),
         ({"fruits_per_plant": 10}, "fruits_per_plant must be between 1 and 9"),
