@@ -78,8 +78,13 @@ class LstmQNetwork(nn.Module):
         """
         x = obs.reshape(obs.shape[0], -1).float()
         if self.scale_uint8:
-            x = x / 255.0
+            x = x.mul_(1.0 / 255.0)
         x = self.encoder(x)
+        if self.lstm.num_layers == 1:
+            lstm = self.lstm
+            h, c = th.lstm_cell(x, (state[0][0], state[1][0]), lstm.weight_ih_l0, lstm.weight_hh_l0, lstm.bias_ih_l0,
+                                lstm.bias_hh_l0)  # fmt: skip
+            return self.q_head(h), (h.unsqueeze(0), c.unsqueeze(0))
         hs, cs = [], []
         for layer in range(self.lstm.num_layers):
             weights = [
@@ -198,6 +203,14 @@ class LstmQPolicy(BasePolicy):
         """Online Q-values (n_envs, n_actions) of one step for every env, zeroing the state where an episode starts."""
         keep = (1.0 - episode_start.float()).view(1, -1, 1)
         return self.q_net.step(obs, (state[0] * keep, state[1] * keep))
+
+    def act(
+        self, observation: np.ndarray, state: tuple[th.Tensor, th.Tensor]
+    ) -> tuple[np.ndarray, tuple[th.Tensor, th.Tensor]]:
+        """Greedy actions for a batch already in the policy's layout, the state kept in torch: the collection path."""
+        with th.no_grad():
+            q_values, state = self.q_net.step(th.as_tensor(observation, device=state[0].device), state)
+        return q_values.argmax(dim=1).cpu().numpy(), state
 
     def _predict(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
         # Memoryless call (zero state), for SB3 code paths that ignore the state.

@@ -224,8 +224,10 @@ class DRQN(OffPolicyAlgorithm):
 
     def _reset_rollout_state(self) -> None:
         """Per-env collection state: the LSTM state, the step within the episode, and episode statistics."""
-        self._lstm_state = self.policy.initial_state(self.n_envs)
-        self._acting_state = self.policy.initial_state(self.n_envs)
+        # The collection loop keeps the LSTM state in torch, to spare conversions on every step.
+        zeros = [th.as_tensor(s, device=self.device) for s in self.policy.initial_state(self.n_envs)]
+        self._lstm_state = (zeros[0], zeros[1])
+        self._acting_state = (zeros[0].clone(), zeros[1].clone())
         self._episode_step = np.zeros(self.n_envs, dtype=np.int64)
         self._episode_return = np.zeros(self.n_envs, dtype=np.float64)
         self._episode_collisions = np.zeros(self.n_envs, dtype=np.int64)
@@ -282,12 +284,18 @@ class DRQN(OffPolicyAlgorithm):
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
         # Zero the state of the envs whose episode begins, and remember it: it is the state stored with this step.
-        keep = ~np.asarray(self._last_episode_starts, dtype=bool)
-        self._acting_state = (self._lstm_state[0] * keep[None, :, None], self._lstm_state[1] * keep[None, :, None])
-        actions, _, self._lstm_state, _ = self.policy.predict_with_q(self._last_obs, self._acting_state)  # type: ignore[arg-type]
+        h, c = self._lstm_state
+        starts = np.flatnonzero(self._last_episode_starts)
+        if len(starts):
+            h[:, starts] = 0.0  # in place: the previous step's state was already copied into the buffer
+            c[:, starts] = 0.0
+        self._acting_state = (h, c)
+        actions, self._lstm_state = self.policy.act(self._last_obs, self._acting_state)  # type: ignore[arg-type]
         rate = 1.0 if self.num_timesteps < learning_starts else self.exploration_rate
-        explore = np.random.rand(n_envs) < rate
-        actions[explore] = np.random.randint(0, int(self.action_space.n), size=int(explore.sum()))
+        if rate > 0.0:
+            explore = np.flatnonzero(np.random.rand(n_envs) < rate)
+            if len(explore):
+                actions[explore] = np.random.randint(0, int(self.action_space.n), size=len(explore))
         return actions, actions
 
     def _store_transition(
@@ -319,7 +327,7 @@ class DRQN(OffPolicyAlgorithm):
             reward_,
             dones,
             infos,
-            state=self._acting_state,
+            state=(self._acting_state[0].cpu().numpy(), self._acting_state[1].cpu().numpy()),
             episode_step=self._episode_step,
         )
         self._last_obs = new_obs
@@ -514,7 +522,7 @@ class DRQN(OffPolicyAlgorithm):
             self.ep_info_buffer = saved
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "q_net", "q_net_target"]
+        return [*super()._excluded_save_params(), "q_net", "q_net_target", "_lstm_state", "_acting_state"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []

@@ -1,0 +1,99 @@
+"""LstmQPolicy and policy resolution through the ``gh_harvest.policies`` entry-point group."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+
+from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
+from gh_harvest.drqn.drqn import policy_entry_points
+from policies import LstmQPolicy
+
+EXTERNAL_MODULE = '''
+"""A policy shipped by another package: a GRU in place of the LSTM would look like this."""
+from policies import LstmQPolicy
+
+
+class ExternalQPolicy(LstmQPolicy):
+    """A policy gh_harvest knows nothing about, found only through its entry point."""
+
+
+class NotAPolicy:
+    pass
+'''
+
+
+@pytest.fixture
+def external_package(tmp_path, monkeypatch):
+    """An installed distribution (a dist-info on sys.path) declaring two entry points in gh_harvest.policies."""
+    (tmp_path / "external_policies.py").write_text(EXTERNAL_MODULE)
+    dist_info = tmp_path / "external_policies-0.1.dist-info"
+    dist_info.mkdir()
+    (dist_info / "METADATA").write_text("Metadata-Version: 2.1\nName: external-policies\nVersion: 0.1\n")
+    (dist_info / "entry_points.txt").write_text(
+        textwrap.dedent("""
+        [gh_harvest.policies]
+        ExternalQPolicy = external_policies:ExternalQPolicy
+        NotAPolicy = external_policies:NotAPolicy
+        """)
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    importlib.invalidate_caches()
+    yield
+    sys.modules.pop("external_policies", None)
+
+
+def test_lstm_q_policy_is_declared_in_the_entry_point_group():
+    declared = {entry_point.name: entry_point.value for entry_point in policy_entry_points()}
+    assert declared.get("LstmQPolicy") == "policies.lstm_q:LstmQPolicy"
+
+
+def test_policy_by_alias_by_class_and_from_another_package(external_package):
+    env = HarvestEnv()
+    assert DRQN("LstmQPolicy", env).policy_class is LstmQPolicy
+    assert DRQN(LstmQPolicy, env).policy_class is LstmQPolicy
+    model = DRQN("ExternalQPolicy", env, learning_starts=10, batch_size=2, seq_len=4, burn_in=0)
+    assert type(model.policy).__name__ == "ExternalQPolicy"
+    assert type(model.policy).__module__ == "external_policies"
+    model.learn(40)  # and it trains
+
+
+def test_unknown_or_invalid_policies_are_clear_errors(external_package):
+    with pytest.raises(ValueError, match=r"unknown policy 'GruPolicy'; known policies: .*ExternalQPolicy.*LstmQPolicy"):
+        DRQN("GruPolicy", HarvestEnv())
+    with pytest.raises(ValueError, match="not an SB3 BasePolicy"):
+        DRQN("NotAPolicy", HarvestEnv())
+
+
+def test_policy_works_on_plain_vector_observations():
+    space = spaces.Box(-1.0, 1.0, (5,), np.float32)
+    policy = LstmQPolicy(space, spaces.Discrete(3), lambda _: 1e-3, net_arch=[8, 8], lstm_hidden_size=6,
+                         n_lstm_layers=2, q_net_arch=[7])  # fmt: skip
+    obs = np.random.default_rng(0).uniform(-1, 1, (4, 5)).astype(np.float32)
+    actions, (h, c) = policy.predict(obs)
+    assert actions.shape == (4,) and h.shape == c.shape == (2, 4, 6)
+    # The single-step path used for acting equals the sequence path used for training.
+    sequence_q, _ = policy.q_net(th.as_tensor(obs)[None], tuple(th.zeros(2, 4, 6) for _ in range(2)))
+    step_q, _ = policy.q_net.step(th.as_tensor(obs), tuple(th.zeros(2, 4, 6) for _ in range(2)))
+    th.testing.assert_close(sequence_q[0], step_q)
+
+
+def test_uint8_pixels_are_scaled_and_transposed_envs_work():
+    model = DRQN("LstmQPolicy", HarvestVecEnv(2, seed=0))  # SB3 wraps image spaces in VecTransposeImage
+    raw = HarvestEnv().reset(seed=3)[0]
+    assert raw.dtype == np.uint8 and model.policy.q_net.scale_uint8
+    action, _ = model.predict(raw, deterministic=True)
+    assert 0 <= int(action) < 4
+
+
+def test_policies_reject_unsupported_spaces():
+    with pytest.raises(ValueError, match="Discrete action space"):
+        LstmQPolicy(spaces.Box(0, 1, (2,)), spaces.Box(0, 1, (1,)), lambda _: 1e-3)
+    with pytest.raises(ValueError, match="Box observation space"):
+        LstmQPolicy(spaces.Discrete(3), spaces.Discrete(2), lambda _: 1e-3)
