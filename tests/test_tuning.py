@@ -5,6 +5,8 @@ from __future__ import annotations
 import io
 import json
 import math
+import shlex
+import sys
 from pathlib import Path
 
 import optuna
@@ -12,7 +14,7 @@ import pytest
 import yaml
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from optuna.trial import TrialState
-from tuning_helpers import TINY_TRIAL, load_study, run_tune, write_tiny_config
+from tuning_helpers import load_study, run_tune, write_tiny_config
 
 from gh_harvest.errors import UserError
 from gh_harvest.run_config import resolve
@@ -87,15 +89,16 @@ def test_a_base_value_outside_the_space_is_refused(tmp_path):
         SearchSpace.from_file(path).base_values(load_base_config(None), lambda t: None)
 
 
+TINY_OPTIONS = {"episodes": 12, "eval_episodes": 8, "n_evals": 2}
+
+
 @pytest.fixture(scope="module")
 def tiny_study(tmp_path_factory):
-    """A real 3-trial study of the tiny config: (out dir, completed process)."""
+    """A real 3-trial study of the tiny config, two trials at a time, in this process (subprocesses: see workers)."""
     root = tmp_path_factory.mktemp("tiny_study")
-    config = write_tiny_config(root)
     out = root / "out"
-    result = run_tune("--config", config, "--out", out, "--n-trials", "3", "--sampler", "random", *TINY_TRIAL)
-    assert result.returncode == 0, result.stderr
-    return out, result
+    tune(config=write_tiny_config(root), out=out, n_trials=3, n_jobs=2, sampler="random", **TINY_OPTIONS)
+    return out
 
 
 def _journal(out: Path) -> JournalStorage:
@@ -103,7 +106,7 @@ def _journal(out: Path) -> JournalStorage:
 
 
 def test_tiny_study_starts_from_the_base_config_and_scores_every_trial(tiny_study):
-    out, _ = tiny_study
+    out = tiny_study
     study = load_study(_journal(out))
     trials = study.get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 3
@@ -120,7 +123,7 @@ def test_tiny_study_starts_from_the_base_config_and_scores_every_trial(tiny_stud
 
 
 def test_best_yaml_is_a_training_config_of_the_best_trial(tiny_study):
-    out, _ = tiny_study
+    out = tiny_study
     study = load_study(_journal(out))
     best = max(study.trials, key=lambda t: t.value)
     written = yaml.safe_load((out / "best.yaml").read_text())
@@ -132,7 +135,7 @@ def test_best_yaml_is_a_training_config_of_the_best_trial(tiny_study):
 
 
 def test_report_puts_the_base_config_beside_the_best_trial(tiny_study):
-    out, _ = tiny_study
+    out = tiny_study
     study = load_study(_journal(out))
     best = max(study.trials, key=lambda t: t.value)
     report = (out / "report.md").read_text()
@@ -145,13 +148,13 @@ def test_report_puts_the_base_config_beside_the_best_trial(tiny_study):
         assert f"]({png})" in report
         assert (out / png).read_bytes()[:8] == PNG_MAGIC
     record = yaml.safe_load((out / "tune.yaml").read_text())
-    assert record["study_name"] == "drqn" and record["episodes"] == 12 and "--n-trials" in record["command"]
+    assert record["study_name"] == "drqn" and record["episodes"] == 12 and record["command"] == shlex.join(sys.argv)
 
 
 def test_the_journal_opens_in_optuna_dashboard(tiny_study):
     from optuna_dashboard import wsgi
 
-    out, _ = tiny_study
+    out = tiny_study
     app = wsgi(_journal(out))
     status, body = _get(app, "/api/studies")
     assert status.startswith("200")
@@ -172,7 +175,7 @@ def _get(app, path: str) -> tuple[str, bytes]:
 
 
 def test_joining_with_other_settings_or_another_study_dir_is_refused(tiny_study):
-    out, _ = tiny_study
+    out = tiny_study
     config = out.parent / "tiny.yaml"
     result = run_tune("--config", config, "--out", out, "--n-trials", "1", "--episodes", "13", "--n-evals", "2")
     assert result.returncode == 2
@@ -186,8 +189,7 @@ def test_a_diverging_trial_is_pruned_with_its_reason(tmp_path):
     space = tmp_path / "space.yaml"
     space.write_text("params: {lr: {target: drqn.learning_rate, type: float, low: 1.0e+36, high: 1.0e+38, log: true}}")
     out = tmp_path / "out"
-    result = run_tune("--config", config, "--space", space, "--out", out, "--n-trials", "1", *TINY_TRIAL)
-    assert result.returncode == 0, result.stderr
+    tune(config=config, space=space, out=out, n_trials=1, **TINY_OPTIONS)
     (trial,) = load_study(_journal(out)).get_trials()
     assert trial.state == TrialState.PRUNED
     assert trial.user_attrs["pruned_reason"].startswith("diverged")
@@ -232,3 +234,20 @@ def test_trial_seeded_sampler_keeps_simultaneous_workers_apart():
     assert first_params(0) == first_params(0)  # one worker: reproducible
     assert first_params(0) != first_params(1)
     assert not math.isclose(first_params(0)[0], first_params(0)[1])  # each trial its own seed
+
+
+def test_a_trial_behind_the_median_is_pruned_at_an_intermediate_evaluation(tmp_path):
+    from tuning.base import build_model
+    from tuning.objective import Objective
+    from tuning.study import make_pruner
+
+    study = optuna.create_study(direction="maximize", pruner=make_pruner("median"))
+    for _ in range(3):  # finished trials far ahead at every evaluation (the best a greedy agent can do is ~1400)
+        study.add_trial(optuna.trial.create_trial(value=1e6, intermediate_values={6: 1e6, 12: 1e6}))
+    base = load_base_config(write_tiny_config(tmp_path))
+    objective = Objective(base, SearchSpace.from_file(None), build_model, episodes=12, n_evals=2, eval_episodes=8)
+    study.optimize(objective, n_trials=1)
+    trial = study.trials[-1]
+    assert trial.state == TrialState.PRUNED
+    assert list(trial.intermediate_values) == [6]  # stopped at its first evaluation, not trained to the end
+    assert trial.user_attrs["pruned_reason"].startswith("pruned at seed 0, episode 6: mean return")

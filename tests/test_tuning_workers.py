@@ -36,7 +36,7 @@ def test_two_workers_share_one_journal_study(tmp_path):
     assert len({_params_key(t) for t in trials}) == 4
     assert len({t.user_attrs["worker"] for t in trials}) == 2  # both processes ran trials
     log = (out / "commands.txt").read_text()
-    assert log.count("created:") == 1 and log.count("joined:") == 1
+    assert log.count("created:") == 1 and log.count("joined:") == 1 and log.count("tune --config") == 2
 
 
 def _interrupt_during_a_trial(tmp_path, how: signal.Signals):
