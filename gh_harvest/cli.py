@@ -219,9 +219,9 @@ def _print_table(rows: dict[str, EvaluationResult] | None, title: str) -> None:
     if not rows:
         return
     table = Table(title=title)
-    table.add_column("agent")
+    table.add_column("agent", no_wrap=True)
     for label in METRICS.values():
-        table.add_column(label, justify="right")
+        table.add_column(label, justify="right", no_wrap=True)
     for name, result in rows.items():
         table.add_row(name, *(format_metric(key, getattr(result, key)) for key in METRICS))
     Console(width=None if sys.stdout.isatty() else 130).print(table)

@@ -174,10 +174,16 @@ class EpisodeMonitor(BaseCallback):
             self.returns[i] = 0.0
             if self.episodes % self.checkpoint_every == 0:
                 self.checkpoint()
-        if self.on_progress is not None and (time.perf_counter() - self._last_report > 0.25 or dones.any()):
-            self._last_report = time.perf_counter()
-            self.on_progress(self.status())
+                self.report()
+        if time.perf_counter() - self._last_report > 0.2:
+            self.report()
         return self.episodes < self.total_episodes
+
+    def report(self) -> None:
+        """Send the current figures to ``on_progress``."""
+        self._last_report = time.perf_counter()
+        if self.on_progress is not None:
+            self.on_progress(self.status())
 
     def _on_training_end(self) -> None:
         self.close()
@@ -297,6 +303,8 @@ def train(
         interrupted = True
     finally:
         monitor.close()
+    if not interrupted:
+        monitor.report()
     seconds = time.perf_counter() - started
     if episodes_done < total or interrupted:
         save_checkpoint(model, run_dir, monitor.episodes)

@@ -79,11 +79,14 @@ def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, al
 
     run = tmp_path / algo
     config = run_config.resolve(
-        "paper", None, {"algo": algo, "episodes": 12, "n_envs": 2, "eval_episodes": 3, "checkpoint_every": 4}
+        "paper", None, {"algo": algo, "episodes": 12, "n_envs": 2, "eval_episodes": 3, "checkpoint_every": 3}
     )
 
-    def stop_midway(status):
-        if status["episodes"] >= 6:
+    pressed = []
+
+    def stop_midway(status):  # progress is reported at every checkpoint: Ctrl-C right after the second
+        if status["episodes"] >= 6 and not pressed:
+            pressed.append(status["episodes"])
             raise KeyboardInterrupt
 
     stopped = run_training(config, run, "test", on_progress=stop_midway)
