@@ -49,10 +49,11 @@ def tune(
 ) -> None:
     """Search the rewards (relative to r_f), the epsilon schedule, learning rate, alpha and the LSTM.
 
-    Trial 0 replays the base config (the paper's Table I). Each trial trains DRQN on --seeds seeds and is
-    scored by the mean return, with the base config's fixed rewards, of its greedy agent on held-out
-    layouts. Run the same command again (or on other machines, with a database --storage) to add workers
-    or to resume an interrupted study.
+    Trial 0 replays the base config (the paper's Table I); each trial trains DRQN on --seeds seeds.
+
+    Objective: the mean return, with the base config's fixed rewards, of the greedy agent on held-out layouts.
+
+    Run the same command again to resume, or elsewhere with a database --storage to add workers.
     """
     for name, value, low in (
         ("--n-trials", n_trials, 1),

@@ -12,6 +12,7 @@ import optuna
 import yaml
 from optuna.trial import FrozenTrial, TrialState
 
+from gh_harvest.evaluation import format_metric
 from tuning.storage import FAIL_REASON_ATTR, RETRY_ATTR
 from tuning.study import BASE_TRIAL_ATTR, SETTINGS_ATTR
 
@@ -92,9 +93,20 @@ def report_markdown(study: optuna.Study, plots: dict[str, str | None]) -> str:
         lines += ["No trial has completed yet.", ""]
     else:
         lines += _side_by_side(paper, best)
-    lines += ["## All trials", "", "| trial | state | objective | note |", "|---|---|---|---|"]
+    lines += [
+        "## All trials",
+        "",
+        "| trial | state | objective | success rate | minutes | note |",
+        "|---|---|---|---|---|---|",
+    ]
     for trial in trials:
-        lines.append(f"| {trial.number} | {trial.state.name.lower()} | {_number(trial.value)} | {_note(trial)} |")
+        metrics = trial.user_attrs.get(METRICS_ATTR, {})
+        minutes = metrics["seconds"] / 60 if "seconds" in metrics else None
+        lines.append(
+            f"| {trial.number} | {trial.state.name.lower()} | {_number(trial.value)} | "
+            f"{format_metric('success_rate', metrics.get('success_rate'))} | "
+            f"{'-' if minutes is None else f'{minutes:.1f}'} | {_note(trial)} |"
+        )
     lines.append("")
     for title, key in (("Optimisation history", "history"), ("Parameter importances", "importance")):
         lines += [f"## {title}", ""]
@@ -113,11 +125,8 @@ def _side_by_side(paper: FrozenTrial | None, best: FrozenTrial) -> list[str]:
     lines.append("|---" * (len(columns) + 1) + "|")
     lines.append("| **objective** | " + " | ".join(f"**{_number(t.value)}**" for _, t in columns) + " |")
     for key, label in METRIC_ROWS.items():
-        lines.append(
-            f"| {label} | "
-            + " | ".join(_number(t.user_attrs.get(METRICS_ATTR, {}).get(key)) for _, t in columns)
-            + " |"
-        )
+        figures = [format_metric(key, t.user_attrs.get(METRICS_ATTR, {}).get(key)) for _, t in columns]
+        lines.append(f"| {label} | " + " | ".join(figures) + " |")
     for name in names:
         lines.append(f"| {name} | " + " | ".join(_number(t.params.get(name)) for _, t in columns) + " |")
     if paper is None:
