@@ -251,3 +251,15 @@ def test_a_trial_behind_the_median_is_pruned_at_an_intermediate_evaluation(tmp_p
     assert trial.state == TrialState.PRUNED
     assert list(trial.intermediate_values) == [6]  # stopped at its first evaluation, not trained to the end
     assert trial.user_attrs["pruned_reason"].startswith("pruned at seed 0, episode 6: mean return")
+
+
+def test_a_retried_base_trial_is_still_the_base_trial():
+    from tuning.storage import enqueue_retry
+
+    study = optuna.create_study(direction="maximize")
+    study.enqueue_trial({"x": 0.5}, user_attrs={"base_config": True})
+    trial = study.ask({"x": optuna.distributions.FloatDistribution(0, 1)})
+    enqueue_retry(study, trial)
+    (waiting,) = study.get_trials(states=(TrialState.WAITING,))
+    assert waiting.user_attrs == {"retry_of": trial.number, "base_config": True}
+    assert waiting.system_attrs["fixed_params"] == {"x": 0.5}

@@ -78,7 +78,7 @@ class Objective:
         except KeyboardInterrupt:
             # Finished trials are safe in the storage; this one is queued again so a rerun resumes it.
             trial.set_user_attr(FAIL_REASON_ATTR, "interrupted (Ctrl-C)")
-            enqueue_retry(trial.study, trial.number, trial.params)
+            enqueue_retry(trial.study, trial)
             raise
         except optuna.TrialPruned:
             raise

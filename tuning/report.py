@@ -13,8 +13,8 @@ import yaml
 from optuna.trial import FrozenTrial, TrialState
 
 from gh_harvest.evaluation import format_metric
-from tuning.storage import FAIL_REASON_ATTR, RETRY_ATTR
-from tuning.study import BASE_TRIAL_ATTR, SETTINGS_ATTR
+from tuning.storage import BASE_TRIAL_ATTR, FAIL_REASON_ATTR, RETRY_ATTR
+from tuning.study import SETTINGS_ATTR
 
 CONFIG_ATTR = "config"
 METRICS_ATTR = "metrics"

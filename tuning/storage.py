@@ -31,6 +31,7 @@ from gh_harvest.errors import UserError
 JOURNAL_NAME = "study.journal"
 WORKER_ATTR = "worker"
 RETRY_ATTR = "retry_of"
+BASE_TRIAL_ATTR = "base_config"
 FAIL_REASON_ATTR = "fail_reason"
 
 
@@ -170,11 +171,12 @@ def retry_dead_local_workers(study: Any) -> list[int]:
                 continue
         except UpdateFinishedTrialError:
             continue
-        enqueue_retry(study, trial.number, trial.params)
+        enqueue_retry(study, trial)
         retried.append(trial.number)
     return retried
 
 
-def enqueue_retry(study: Any, number: int, params: dict[str, Any]) -> None:
-    """Queue the parameters of unfinished trial ``number`` again, marked as its retry."""
-    study.enqueue_trial(params, user_attrs={RETRY_ATTR: number})
+def enqueue_retry(study: Any, trial: Any) -> None:
+    """Queue the parameters of an unfinished trial again, marked as its retry (and as the base trial if it was)."""
+    kept = {key: trial.user_attrs[key] for key in (BASE_TRIAL_ATTR,) if key in trial.user_attrs}
+    study.enqueue_trial(trial.params, user_attrs={RETRY_ATTR: trial.number} | kept)

@@ -10,11 +10,11 @@ import optuna
 from optuna.trial import FrozenTrial
 
 from gh_harvest.errors import UserError
+from tuning.storage import BASE_TRIAL_ATTR
 
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "halving", "none")
 SETTINGS_ATTR = "settings"
-BASE_TRIAL_ATTR = "base_config"
 
 
 def make_sampler(name: str, seed: int) -> Any:
