@@ -15,6 +15,10 @@ DATABASE=gh_harvest_test
 
 log() { echo "postgres.sh: $*" >&2; }
 
+if [ "$(id -u)" -ne 0 ]; then
+    log "run me as root (I install postgresql and act as the postgres user)"
+    exit 1
+fi
 if ! command -v pg_createcluster >/dev/null 2>&1; then
     log "installing postgresql (apt-get)"
     apt-get update -qq >&2

@@ -18,13 +18,19 @@ from tuning_helpers import TINY_TRIAL, run_tune, start_tune, trials_in, wait_for
 
 from tuning.storage import with_installed_driver
 
-URL = os.environ.get("GH_HARVEST_POSTGRES_URL")
-if not URL:
-    if os.environ.get("CI") == "true":
-        raise RuntimeError('CI=true but GH_HARVEST_POSTGRES_URL is unset: run eval "$(.ci/postgres.sh)" first')
-    pytest.skip('GH_HARVEST_POSTGRES_URL is unset (eval "$(.ci/postgres.sh)" starts a server)', allow_module_level=True)
-
 HEARTBEAT = ["--heartbeat", "1", "--pruner", "none"]
+URL = os.environ.get("GH_HARVEST_POSTGRES_URL", "")
+
+
+@pytest.fixture(autouse=True)
+def postgres_server() -> None:
+    """Skip without a server, but under CI=true a missing server fails: CI must run these tests."""
+    if URL:
+        return
+    message = 'GH_HARVEST_POSTGRES_URL is unset; eval "$(.ci/postgres.sh)" starts a server and sets it'
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"CI=true: {message}")
+    pytest.skip(message)
 
 
 @pytest.fixture
