@@ -263,3 +263,13 @@ def test_a_retried_base_trial_is_still_the_base_trial():
     (waiting,) = study.get_trials(states=(TrialState.WAITING,))
     assert waiting.user_attrs == {"retry_of": trial.number, "base_config": True}
     assert waiting.system_attrs["fixed_params"] == {"x": 0.5}
+
+
+def test_same_seed_same_study(tmp_path):
+    config = write_tiny_config(tmp_path)
+    results = []
+    for name in ("first", "second"):
+        tune(config=config, out=tmp_path / name, n_trials=2, seed=3, **TINY_OPTIONS)
+        results.append([(t.params, t.value) for t in load_study(_journal(tmp_path / name)).trials])
+    assert results[0] == results[1]
+    assert results[0][0][0] != results[0][1][0]
