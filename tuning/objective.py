@@ -98,8 +98,10 @@ class Objective:
             config["seed"] = seed
             model = self.build_model(config, seed)
             callback = TrialEvalCallback(trial, self, step_offset=k * self.episodes, seed=seed)
+            # Every episode ends within max_steps, so this step budget always lets all envs finish the episodes.
+            step_cap = (self.episodes + config["n_envs"]) * config["env"]["max_steps"]
             try:
-                model.learn(total_timesteps=10**12, callback=callback, total_episodes=self.episodes)
+                model.learn(total_timesteps=step_cap, callback=callback, total_episodes=self.episodes)
             except Diverged as error:
                 callback.prune_reason = f"diverged: {error}"
             except (RuntimeError, FloatingPointError, OverflowError) as error:
@@ -108,7 +110,7 @@ class Objective:
                     raise
                 callback.prune_reason = f"diverged at seed {seed}: {_one_line(error)}"
             if callback.prune_reason is None and callback.pending:
-                callback.prune_reason = f"training stopped after {model._episode_num} of {self.episodes} episodes"
+                raise RuntimeError(f"training stopped after {model._episode_num} of {self.episodes} episodes")
             if callback.prune_reason is not None:
                 trial.set_user_attr(PRUNED_REASON_ATTR, callback.prune_reason)
                 raise optuna.TrialPruned(callback.prune_reason)
