@@ -75,6 +75,11 @@ def tune(
     _check_out(out, storage)
 
     from tuning.run import run_study
+    from tuning.study import make_pruner, make_sampler
+
+    # Bad names fail here, before any file is written.
+    make_sampler(sampler, 0)
+    make_pruner(pruner)
 
     run_study(
         out=out,
