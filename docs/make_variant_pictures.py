@@ -15,7 +15,7 @@ from gh_harvest import VARIANTS
 from gh_harvest.planners import FrontierPlanner
 
 # Steps into the episode at which each picture is taken (so the robot is under way).
-STEPS = {"Static": 6, "Ripening": 12, "MultiFruit": 6, "Rows": 20}
+STEPS = {"Static": 6, "Ripening": 12, "MultiFruit": 37, "Rows": 20}
 
 
 def main() -> None:

@@ -156,10 +156,10 @@ class FrontierPlanner(Planner):
                 colour = tuple(int(v) for v in observation[dr, dc])
                 memory.known[(row + dr - self.radius, col + dc - self.radius)] = _belief(colour)
         centre = tuple(int(v) for v in observation[self.radius, self.radius])
-        if self.pick_action:  # the robot pixel shows the ripe fruit under it (red) and the load (green)
+        if self.pick_action:  # the robot pixel shows the ripe fruit under it (red) and the load (blue fades)
             if memory.position != (0, 0):
                 memory.known[memory.position] = FRUIT_CELL if centre[0] > 0 else FREE
-            memory.load = round(centre[1] * self.capacity / 255)
+            memory.load = round((255 - centre[2]) * self.capacity / 255)
         elif centre == ROBOT_FULL_COLOR:
             memory.load = max(memory.load, self.capacity)
 

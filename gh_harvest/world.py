@@ -226,17 +226,18 @@ class World:
         """The (n, 3) colours of robots at ``flat_position`` with ``load``: blue, black at full load.
 
         With the pick action the robot stands on the plants it picks from and would hide them, so its
-        red channel shows the ripe fruit under it (out of ``fruits_per_plant``) and its green channel
-        its load (out of ``capacity``); blue still goes out at full load.
+        red channel shows the ripe fruit under it (0-128 for none to ``fruits_per_plant``) and its blue
+        fades with the load (255 empty, 0 full: blue and black as in the paper). Green stays 0, so the
+        robot never looks like a cell.
         """
         config = self.config
         full = load >= config.capacity
         if not config.pick_action:
             return np.where(full[:, None], ROBOT_FULL_COLOR, ROBOT_COLOR).astype(np.uint8)
         ripe_under = np.where(self.cells[flat_position] == FRUIT, self.fruit[flat_position], 0)
-        red = np.round(255 * ripe_under / config.fruits_per_plant)
-        green = np.round(255 * np.minimum(load, config.capacity) / config.capacity)
-        return np.stack([red, green, np.where(full, 0, 255)], axis=-1).astype(np.uint8)
+        red = np.round(128 * ripe_under / config.fruits_per_plant)
+        blue = np.round(255 * (1 - np.minimum(load, config.capacity) / config.capacity))
+        return np.stack([red, np.zeros_like(red), blue], axis=-1).astype(np.uint8)
 
     def _observe(self, flat_position: np.ndarray, load: np.ndarray) -> np.ndarray:
         pixels = self.colours(flat_position[:, None] + self.window_offsets)

@@ -288,10 +288,13 @@ def test_the_robot_pixel_shows_the_ripe_fruit_under_it_and_its_load():
     env = HarvestEnv(**MULTI)
     env.reset(seed=0, options={"layout": "B3"})
     obs, *_ = env.step(RIGHT)
-    assert centre(obs) == (255, 0, 255)
+    assert centre(obs) == (128, 0, 255)
     obs, *_ = env.step(PICK)
-    assert centre(obs) == (170, 64, 255)
+    assert centre(obs) == (85, 0, 191)
     assert tuple(int(v) for v in env.world.field_colours(0)[0, 1]) == (0, 212, 0)  # 2 of 3 fruits: darker
+    for _ in range(2):
+        obs, *_ = env.step(PICK)
+    assert centre(obs) == (0, 0, 64)  # the plant is bare, the load 3 of 4
 
 
 def test_without_the_pick_action_several_fruits_are_taken_one_per_entry():
