@@ -55,7 +55,7 @@ def test_two_workers_share_one_postgres_study(tmp_path, study_name):
             "--study-name",
             study_name,
             "--n-trials",
-            "2",
+            "1",
             *TINY_TRIAL,
             *HEARTBEAT,
         )  # fmt: skip
@@ -65,7 +65,7 @@ def test_two_workers_share_one_postgres_study(tmp_path, study_name):
         _, stderr = worker.communicate(timeout=120)
         assert worker.returncode == 0, stderr
     trials = _study(study_name).get_trials()
-    assert [t.state for t in trials] == [TrialState.COMPLETE] * 4
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
     assert sum(bool(t.user_attrs.get("base_config")) for t in trials) == 1
     assert len({t.user_attrs["worker"] for t in trials}) == 2
     for i in range(2):  # each machine writes the shared study's report

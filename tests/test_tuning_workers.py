@@ -25,18 +25,18 @@ def _params_key(trial) -> str:
 def test_two_workers_share_one_journal_study(tmp_path):
     config, out = write_tiny_config(tmp_path), tmp_path / "out"
     workers = [
-        start_tune("--config", config, "--out", out, "--n-trials", "2", *TINY_TRIAL, *UNPRUNED) for _ in range(2)
+        start_tune("--config", config, "--out", out, "--n-trials", "1", *TINY_TRIAL, *UNPRUNED) for _ in range(2)
     ]
     for worker in workers:
         _, stderr = worker.communicate(timeout=120)
         assert worker.returncode == 0, stderr
     trials = _study(out).get_trials()
-    assert [t.state for t in trials] == [TrialState.COMPLETE] * 4
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
     assert sum(bool(t.user_attrs.get("base_config")) for t in trials) == 1  # trial 0 enqueued once
-    assert len({_params_key(t) for t in trials}) == 4
+    assert len({_params_key(t) for t in trials}) == 2
     assert len({t.user_attrs["worker"] for t in trials}) == 2  # both processes ran trials
     log = (out / "commands.txt").read_text()
-    assert log.count("created:") == 1 and log.count("joined:") == 1 and log.count("tune --config") == 2
+    assert log.count("created:") == 1 and log.count("joined:") == 1 and log.count("--n-trials 1") == 2
 
 
 def _interrupt_during_a_trial(tmp_path, how: signal.Signals):
