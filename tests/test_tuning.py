@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import shlex
@@ -14,7 +13,7 @@ import pytest
 import yaml
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from optuna.trial import TrialState
-from tuning_helpers import load_study, run_tune, write_tiny_config
+from tuning_helpers import dashboard_get, load_study, run_tune, write_tiny_config
 
 from gh_harvest.errors import UserError
 from gh_harvest.run_config import resolve
@@ -155,23 +154,13 @@ def test_the_journal_opens_in_optuna_dashboard(tiny_study):
     from optuna_dashboard import wsgi
 
     out = tiny_study
-    app = wsgi(_journal(out))
-    status, body = _get(app, "/api/studies")
+    app = wsgi(str(out / "study.journal"))  # as `optuna-dashboard OUT/study.journal` opens it
+    status, body = dashboard_get(app, "/api/studies")
     assert status.startswith("200")
     studies = json.loads(body)["study_summaries"]
     assert [s["study_name"] for s in studies] == ["drqn"]
-    status, body = _get(app, f"/api/studies/{studies[0]['study_id']}")
+    status, body = dashboard_get(app, f"/api/studies/{studies[0]['study_id']}")
     assert status.startswith("200") and [t["state"] for t in json.loads(body)["trials"]] == ["Complete"] * 3
-
-
-def _get(app, path: str) -> tuple[str, bytes]:
-    from wsgiref.util import setup_testing_defaults
-
-    environ = {"PATH_INFO": path, "REQUEST_METHOD": "GET", "wsgi.input": io.BytesIO(), "wsgi.errors": io.StringIO()}
-    setup_testing_defaults(environ)
-    captured = {}
-    body = b"".join(app(environ, lambda status, headers, exc_info=None: captured.setdefault("status", status)))
-    return captured["status"], body
 
 
 def test_joining_with_other_settings_or_another_study_dir_is_refused(tiny_study):

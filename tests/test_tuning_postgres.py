@@ -6,6 +6,7 @@ Without the variable these tests skip, except under ``CI=true``, where a missing
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import time
@@ -14,7 +15,7 @@ import uuid
 import optuna
 import pytest
 from optuna.trial import TrialState
-from tuning_helpers import TINY_TRIAL, run_tune, start_tune, trials_in, wait_for, write_tiny_config
+from tuning_helpers import TINY_TRIAL, dashboard_get, run_tune, start_tune, trials_in, wait_for, write_tiny_config
 
 from tuning.storage import with_installed_driver
 
@@ -68,6 +69,10 @@ def test_two_workers_share_one_postgres_study(tmp_path, study_name):
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
     assert sum(bool(t.user_attrs.get("base_config")) for t in trials) == 1
     assert len({t.user_attrs["worker"] for t in trials}) == 2
+    from optuna_dashboard import wsgi
+
+    status, body = dashboard_get(wsgi(with_installed_driver(URL)), "/api/studies")
+    assert status.startswith("200") and study_name in [s["study_name"] for s in json.loads(body)["study_summaries"]]
     for i in range(2):  # each machine writes the shared study's report
         assert "## All trials" in (tmp_path / f"machine{i}" / "report.md").read_text()
 

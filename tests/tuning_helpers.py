@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import io
 import subprocess
 import sys
 import time
 from pathlib import Path
+from wsgiref.util import setup_testing_defaults
 
 import optuna
 from optuna.trial import TrialState
@@ -67,3 +69,12 @@ def trials_in(study_getter, *states: TrialState) -> list:
         return study_getter().get_trials(deepcopy=False, states=states)
     except KeyError:
         return []
+
+
+def dashboard_get(app, path: str) -> tuple[str, bytes]:
+    """GET ``path`` from an optuna-dashboard WSGI app: (status line, body)."""
+    environ = {"PATH_INFO": path, "REQUEST_METHOD": "GET", "wsgi.input": io.BytesIO(), "wsgi.errors": io.StringIO()}
+    setup_testing_defaults(environ)
+    captured = {}
+    body = b"".join(app(environ, lambda status, headers, exc_info=None: captured.setdefault("status", status)))
+    return captured["status"], body
