@@ -50,9 +50,12 @@ recurrent-ppo:            # sb3-contrib RecurrentPPO, the recurrent on-policy ba
   policy: MlpLstmPolicy
   gamma: 0.99
   n_steps: 128
-  batch_size: 256
+  batch_size: 512
+  n_epochs: 4
   learning_rate: 0.0003
   ent_coef: 0.01
+  policy_kwargs:
+    lstm_hidden_size: 64  # sb3-contrib's 256 is several times slower on a CPU, for a 3x3 view
 dqn:                      # SB3 DQN on frame-stacked observations, the memoryless baseline
   policy: MlpPolicy
   gamma: 0.99
@@ -60,6 +63,10 @@ dqn:                      # SB3 DQN on frame-stacked observations, the memoryles
   learning_starts: 1000
   exploration_initial_eps: 0.99
   exploration_final_eps: 0.0
-  exploration_fraction: 0.8   # of the training episodes (EpisodicDQN decays epsilon by episodes)
-  train_freq: 4
-  target_update_interval: 2000
+  exploration_fraction: 0.5   # of the training episodes (EpisodicDQN decays epsilon by episodes)
+  learning_rate: 0.0005
+  batch_size: 64
+  train_freq: 1               # one gradient step per n_envs transitions
+  target_update_interval: 1000
+  policy_kwargs:
+    net_arch: [128, 128]
