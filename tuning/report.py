@@ -102,8 +102,9 @@ def report_markdown(study: optuna.Study, plots: dict[str, str | None]) -> str:
     for trial in trials:
         metrics = trial.user_attrs.get(METRICS_ATTR, {})
         minutes = metrics["seconds"] / 60 if "seconds" in metrics else None
+        value = trial.value if trial.state == TrialState.COMPLETE else None  # a pruned trial's is an intermediate one
         lines.append(
-            f"| {trial.number} | {trial.state.name.lower()} | {_number(trial.value)} | "
+            f"| {trial.number} | {trial.state.name.lower()} | {_number(value)} | "
             f"{format_metric('success_rate', metrics.get('success_rate'))} | "
             f"{'-' if minutes is None else f'{minutes:.1f}'} | {_note(trial)} |"
         )
