@@ -120,14 +120,16 @@ def main() -> int:
     model = DRQN(policy, env, seed=seed, device=preset.get("device", "cpu"), **kwargs)
     progress = ProgressPrinter(args.print_every, args.eval_every, 200, env_kwargs)
     load_before = os.getloadavg()
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     model.learn(episodes * env_kwargs["max_steps"], callback=progress, total_episodes=episodes, log_interval=None)
     train_seconds = time.perf_counter() - start - progress.eval_seconds
+    # CPU time says what the training costs whatever else the machine runs (eval time included; it is small).
+    train_cpu_seconds = time.process_time() - cpu_start
     load_after = os.getloadavg()
     print(f"trained {model._episode_num} episodes, {model.num_timesteps:,} steps in {train_seconds:.0f}s", flush=True)
 
     result = evaluate(model, args.eval_episodes, seed=EVAL_SEED_START, env_kwargs=env_kwargs)
-    metrics = {**result.summary(), "train_minutes": train_seconds / 60.0}
+    metrics = {**result.summary(), "train_minutes": train_seconds / 60.0, "train_cpu_minutes": train_cpu_seconds / 60}
     met = {
         "success_rate": metrics["success_rate"] >= GOALS["success_rate"],
         "collisions_per_episode": metrics["collisions_per_episode"] <= GOALS["collisions_per_episode"],
@@ -151,6 +153,7 @@ def main() -> int:
         "goals": GOALS,
         "goals_met": met,
         "curve": progress.curve,
+        "per_episode": {"returns": list(result.returns), "successes": list(result.successes)},
         "machine": {
             "cores": os.cpu_count(),
             "load_before": load_before,

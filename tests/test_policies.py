@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.vec_env import VecTransposeImage, is_vecenv_wrapped
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
 from gh_harvest.drqn.drqn import policy_entry_points
@@ -84,12 +85,16 @@ def test_policy_works_on_plain_vector_observations():
     th.testing.assert_close(sequence_q[0], step_q)
 
 
-def test_uint8_pixels_are_scaled_and_transposed_envs_work():
-    model = DRQN("LstmQPolicy", HarvestVecEnv(2, seed=0))  # SB3 wraps image spaces in VecTransposeImage
+def test_uint8_pixels_are_scaled_and_keep_the_env_layout():
+    # SB3 reads a 3x3x3 uint8 window as a channel-first image, so it adds no VecTransposeImage: the buffer,
+    # the network and predict all see the env's own (H, W, C) layout.
+    model = DRQN("LstmQPolicy", HarvestVecEnv(2, seed=0), learning_starts=50, batch_size=2)
+    assert not is_vecenv_wrapped(model.get_env(), VecTransposeImage) and model.policy.q_net.scale_uint8
+    model.learn(20)
+    np.testing.assert_array_equal(model.replay_buffer.observations[0], HarvestVecEnv(2, seed=0).reset())
     raw = HarvestEnv().reset(seed=3)[0]
-    assert raw.dtype == np.uint8 and model.policy.q_net.scale_uint8
     action, _ = model.predict(raw, deterministic=True)
-    assert 0 <= int(action) < 4
+    assert raw.dtype == np.uint8 and 0 <= int(action) < 4
 
 
 def test_policies_reject_unsupported_spaces():
