@@ -23,9 +23,15 @@ def rolling(values: np.ndarray, window: int, reduce) -> np.ndarray:
     return np.array([reduce(values[max(0, i - window + 1) : i + 1]) for i in range(len(values))])
 
 
+def _nanmean(values: np.ndarray) -> float:
+    known = values[~np.isnan(values)]
+    return float(known.mean()) if len(known) else float("nan")
+
+
 def plot_curves(episodes_csv: str | Path, png: str | Path, title: str = "", window: int = WINDOW) -> None:
-    """Four panels against training episodes: accuracy (Fig. 4) and the max / min / mean return over
-    the last ``window`` episodes (Figs. 5-7). Algorithms that log no ``train/accuracy`` get a note instead."""
+    """Four panels against training episodes, each over the last ``window`` episodes: the mean accuracy
+    (Fig. 4, DRQN's ``train/accuracy``; other algorithms get a note instead) and the max / min / mean
+    return (Figs. 5-7)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -36,7 +42,7 @@ def plot_curves(episodes_csv: str | Path, png: str | Path, title: str = "", wind
     returns = data.get("return", np.array([]))
     figure, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     panels = [
-        ("Fig. 4: accuracy", data.get("accuracy", np.array([])), None),
+        (f"Fig. 4: accuracy (mean of the last {window} episodes)", data.get("accuracy", np.array([])), _nanmean),
         (f"Fig. 5: max return (last {window} episodes)", returns, np.max),
         (f"Fig. 6: min return (last {window} episodes)", returns, np.min),
         (f"Fig. 7: mean return (last {window} episodes)", returns, np.mean),
@@ -44,7 +50,7 @@ def plot_curves(episodes_csv: str | Path, png: str | Path, title: str = "", wind
     for axis, (name, values, reduce) in zip(axes.ravel(), panels, strict=True):
         axis.set_title(name, fontsize=10)
         axis.grid(alpha=0.3)
-        shown = values if reduce is None else (rolling(values, window, reduce) if len(values) else values)
+        shown = rolling(values, window, reduce) if len(values) else values
         if len(shown) and not np.all(np.isnan(shown)):
             axis.plot(episodes, shown, lw=1)
         else:

@@ -7,6 +7,7 @@ import json
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from PIL import Image
@@ -201,3 +202,17 @@ def test_model_of_another_observation_space_is_refused(capsys, tmp_path):
     assert code == 0, err
     code, _, err = run_cli(capsys, "evaluate", "--model", run / "model.zip", "--env-id", "GreenhouseHarvest-v0")
     assert code == 2 and "shape" in err and len(err.strip().splitlines()) == 1
+
+
+def test_curves_roll_over_the_last_episodes(tmp_path):
+    from gh_harvest.curves import plot_curves, read_episodes, rolling
+
+    values = np.array([1.0, 5.0, 3.0, -2.0])
+    assert rolling(values, 2, np.max).tolist() == [1.0, 5.0, 5.0, 3.0]
+    assert rolling(values, 3, np.min).tolist() == [1.0, 1.0, 1.0, -2.0]
+    log = tmp_path / "episodes.csv"
+    log.write_text("episode,return,accuracy\n1,10.0,\n2,-20.0,0.5\n")
+    assert np.isnan(read_episodes(log)["accuracy"][0]) and read_episodes(log)["return"].tolist() == [10.0, -20.0]
+    plot_curves(log, tmp_path / "curves.png", window=2)
+    with Image.open(tmp_path / "curves.png") as picture:
+        assert picture.size[0] > 500
