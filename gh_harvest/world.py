@@ -29,6 +29,7 @@ PLANT, FRUIT, BASE, OBSTACLE, OUTSIDE = 0, 1, 2, 3, 4
 WHITE, GREEN, GRAY, RED = (255, 255, 255), (0, 255, 0), (128, 128, 128), (255, 0, 0)
 ROBOT_COLOR, ROBOT_FULL_COLOR = (0, 0, 255), (0, 0, 0)
 PALETTE = np.array([WHITE, GREEN, GRAY, RED, RED], dtype=np.uint8)
+_ROBOT, _ROBOT_FULL = np.array(ROBOT_COLOR, dtype=np.uint8), np.array(ROBOT_FULL_COLOR, dtype=np.uint8)
 
 # Actions: 0 up (row - 1), 1 down (row + 1), 2 left (col - 1), 3 right (col + 1); 4 pick, with ``pick_action``.
 ACTION_NAMES = ("up", "down", "left", "right")
@@ -171,7 +172,7 @@ class World:
         grid[layout.base] = BASE
         self.fruit_grid(i)[...] = layout.fruit
         self.base[i] = self.to_flat(*layout.base)
-        self.restart(i)
+        self.restart(i, fruits=layout.n_fruits)
 
     def _stagger(self, i: int, rng: np.random.Generator) -> None:
         """Put greenhouse ``i``'s fruit plants at random points of their regrowth (see ``staggered``)."""
@@ -184,11 +185,14 @@ class World:
         self.regrow_timer[regrowing] = rng.integers(1, self.config.regrow_steps + 1, len(regrowing))
         self.restart(i)
 
-    def restart(self, i: int) -> None:
-        """A new episode in greenhouse ``i`` as the field stands: the robot at the base, empty, counters at 0."""
+    def restart(self, i: int, fruits: int | None = None) -> None:
+        """A new episode in greenhouse ``i`` as the field stands: the robot at the base, empty, counters at 0.
+
+        ``fruits`` is the fruit on the field, when the caller knows it.
+        """
         self.position[i] = self.base[i]
         self.load[i] = self.steps[i] = self.collisions[i] = self.fruits_collected[i] = 0
-        self.fruits_total[i] = int(self.fruit_grid(i).sum())
+        self.fruits_total[i] = int(self.fruit_grid(i).sum()) if fruits is None else fruits
         self.started[i] = True
 
     def layout(self, i: int) -> Layout:
@@ -233,7 +237,7 @@ class World:
         config = self.config
         full = load >= config.capacity
         if not config.pick_action:
-            return np.where(full[:, None], ROBOT_FULL_COLOR, ROBOT_COLOR).astype(np.uint8)
+            return np.where(full[:, None], _ROBOT_FULL, _ROBOT)
         ripe_under = np.where(self.cells[flat_position] == FRUIT, self.fruit[flat_position], 0)
         red = np.round(128 * ripe_under / config.fruits_per_plant)
         blue = np.round(255 * (1 - np.minimum(load, config.capacity) / config.capacity))
