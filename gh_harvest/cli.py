@@ -15,7 +15,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from gh_harvest.config import ConfigError
+from gh_harvest.config import ConfigError, HarvestConfig
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, METRICS, EvaluationResult, format_metric
 from gh_harvest.layout import Layout, LayoutError
@@ -139,8 +139,6 @@ def evaluate(
         env_kwargs = registered_kwargs(env_id)
     if layout is not None:
         env_kwargs["layout"] = Layout.from_file(layout).to_string()
-    from gh_harvest.config import HarvestConfig
-
     harvest_config = HarvestConfig.from_kwargs(**env_kwargs)
 
     if model is not None:

@@ -30,8 +30,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.save_util import load_from_pkl
 
+from gh_harvest.config import HarvestConfig
+from gh_harvest.curves import plot_curves
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import EvaluationResult, evaluate, format_markdown
+from gh_harvest.evaluation import EVAL_SEED_START, EvaluationResult, evaluate, format_markdown
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
 from gh_harvest.run_config import to_yaml
@@ -312,8 +314,6 @@ def train(
     evaluation = None
     if not interrupted:
         model.save(run_dir / "model.zip")
-        from gh_harvest.curves import plot_curves
-
         plot_curves(run_dir / "episodes.csv", run_dir / "curves.png", title=f"{algo} on {config['env_id']}")
         evaluation = evaluate_run(model, config, run_dir, on_evaluation)
     return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
@@ -379,7 +379,8 @@ def evaluate_run(
 ) -> dict[str, EvaluationResult]:
     """The model beside the frontier and oracle planners on the same held-out layouts; written to ``run_dir``."""
     episodes = config["eval_episodes"]
-    agents = {config["algo"]: model, "frontier": FrontierPlanner(_harvest_config(config)), "oracle": OraclePlanner()}
+    frontier = FrontierPlanner(HarvestConfig.from_kwargs(**config["env"]))
+    agents = {config["algo"]: model, "frontier": frontier, "oracle": OraclePlanner()}
     rows = {}
     for name, agent in agents.items():
         progress = (lambda n, name=name: on_evaluation(name, n)) if on_evaluation else None
@@ -391,8 +392,6 @@ def evaluate_run(
 
 def write_evaluation(rows: dict[str, EvaluationResult], json_path: Path, markdown_path: Path | None, env_id: str):
     """Write the rows as JSON (headline figures per agent) and as a Markdown table."""
-    from gh_harvest.evaluation import EVAL_SEED_START
-
     record = {
         "env_id": env_id,
         "layouts": f"HarvestEnv.reset(seed={EVAL_SEED_START} + k), k < {next(iter(rows.values())).episodes}",
@@ -401,9 +400,3 @@ def write_evaluation(rows: dict[str, EvaluationResult], json_path: Path, markdow
     json_path.write_text(json.dumps(record, indent=2) + "\n")
     if markdown_path is not None:
         markdown_path.write_text(format_markdown(rows))
-
-
-def _harvest_config(config: dict[str, Any]):
-    from gh_harvest.config import HarvestConfig
-
-    return HarvestConfig.from_kwargs(**config["env"])
