@@ -93,9 +93,13 @@ class World:
         self.env_starts = np.arange(n) * self.cells_per_env
         rows, cols = np.mgrid[0 : self.height, 0 : self.width]
         self.field_offsets = ((rows + self.pad) * self.padded_width + cols + self.pad).ravel()
-        # Plants draw in shades of fruit count and ripeness only where the config has either.
+        # Plants draw in shades of fruit count and ripeness only where the config has either: then a cell's
+        # colour is looked up by (code, stages missing, fruit count), the palette's where it bears none.
         self.graded = config.fruits_per_plant > 1 or config.ripeness_levels > 1
-        self.fruit_colours = fruit_colours(config.ripeness_levels, config.fruits_per_plant)
+        levels, per_plant = config.ripeness_levels, config.fruits_per_plant
+        table = np.broadcast_to(PALETTE[:, None, None], (len(PALETTE), levels, per_plant + 1, 3)).copy()
+        table[[PLANT, FRUIT], :, 1:] = fruit_colours(levels, per_plant)[:, 1:]
+        self.colour_table = table.reshape(-1, 3)  # flat, indexed by (code * levels + unripe) * (k + 1) + fruit
 
         self.cells = np.full(n * self.cells_per_env, OUTSIDE, dtype=np.uint8)
         self.fruit = np.zeros(n * self.cells_per_env, dtype=np.int16)
@@ -215,12 +219,11 @@ class World:
 
     def colours(self, flat: np.ndarray) -> np.ndarray:
         """The colour pixels of cells at flat indices ``flat`` (any shape), without the robot."""
-        pixels = PALETTE[self.cells[flat]]
         if self.graded:
-            fruit = self.fruit[flat]
-            bearing = fruit > 0
-            pixels[bearing] = self.fruit_colours[self.unripe[flat][bearing], fruit[bearing]]
-        return pixels
+            config = self.config
+            row = self.cells[flat].astype(np.intp) * config.ripeness_levels + self.unripe[flat]
+            return self.colour_table[row * (config.fruits_per_plant + 1) + self.fruit[flat]]
+        return PALETTE[self.cells[flat]]
 
     def field_colours(self, i: int) -> np.ndarray:
         """The (height, width, 3) colours of greenhouse ``i``'s field, without the robot."""
