@@ -147,7 +147,11 @@ def test_report_puts_the_base_config_beside_the_best_trial(tiny_study):
         assert f"]({png})" in report
         assert (out / png).read_bytes()[:8] == PNG_MAGIC
     record = yaml.safe_load((out / "tune.yaml").read_text())
-    assert record["study_name"] == "drqn" and record["episodes"] == 12 and record["command"] == shlex.join(sys.argv)
+    assert (
+        record["study_name"] == "drqn"
+        and record["episodes"] == 12
+        and record["command"] == shlex.join(["gh-harvest", *sys.argv[1:]])
+    )
 
 
 def test_the_journal_opens_in_optuna_dashboard(tiny_study):

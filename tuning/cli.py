@@ -98,7 +98,7 @@ def tune(
         space_file=space,
         config_file=config,
         heartbeat=heartbeat,
-        command=shlex.join(sys.argv),
+        command=shlex.join(["gh-harvest", *sys.argv[1:]]),  # as train records its command
         started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     )
 

@@ -1,0 +1,76 @@
+# Best trial 6 of study 'drqn' (gh-harvest tune): objective -1471.0 = mean Table I return on held-out layouts.
+# The trial trained 400 episodes per seed; this config trains the base config's 20000.
+# Train it with: gh-harvest train --config best.yaml
+env_id: GreenhouseHarvest-v0
+env:
+  height: 10
+  width: 10
+  min_fruits: 2
+  max_fruits: 10
+  min_obstacles: 5
+  max_obstacles: 20
+  capacity: 2
+  max_steps: 200
+  view_radius: 1
+  reward_goal: 752.4669856222687
+  reward_fruit: 250.0
+  reward_collision: -948.7907569129874
+  reward_move: -20.844647255159913
+  layout: null
+  layout_kind: random
+  persistent: false
+  regrow_steps: 0
+  fruits_per_plant: 1
+  pick_action: false
+  ripeness_levels: 1
+  ripen_prob: 0.1
+episodes: 20000
+seed: 0
+n_envs: 16
+algo: drqn
+device: cpu
+eval_episodes: 1000
+checkpoint_every: 2000
+frame_stack: 4
+drqn:
+  policy: LstmQPolicy
+  gamma: 0.99
+  exploration_initial_eps: 0.9368465416268524
+  exploration_final_eps: 0.007161403353670534
+  exploration_fraction: 0.9366452142017686
+  tau: 0.09266972386830791
+  target_update_interval: 1000
+  learning_rate: 0.0011532903832238628
+  buffer_size: 200000
+  learning_starts: 2000
+  batch_size: 32
+  seq_len: 40
+  burn_in: 20
+  episode_windows: false
+  n_steps: 3
+  reward_scale: 0.01
+  train_freq: 4
+  gradient_steps: 1
+  policy_kwargs:
+    net_arch:
+    - 64
+    lstm_hidden_size: 256
+    n_lstm_layers: 2
+  exploration_decay: linear
+recurrent-ppo:
+  policy: MlpLstmPolicy
+  gamma: 0.99
+  n_steps: 128
+  batch_size: 256
+  learning_rate: 0.0003
+  ent_coef: 0.01
+dqn:
+  policy: MlpPolicy
+  gamma: 0.99
+  buffer_size: 100000
+  learning_starts: 1000
+  exploration_initial_eps: 0.99
+  exploration_final_eps: 0.0
+  exploration_fraction: 0.8
+  train_freq: 4
+  target_update_interval: 2000
