@@ -406,3 +406,30 @@ def test_the_frontier_planner_picks_as_much_as_fits_with_the_pick_action():
         if terminated or info["fruits_collected"] == 3:
             break
     assert actions[:4] == [RIGHT, PICK, PICK, PICK] and env.layout.to_string() == "B..\n..."
+
+
+# --- the command line ---------------------------------------------------------------------------
+
+
+# Known: the paper preset's env section (Table I values) overrides the registered settings it also names.
+PRESET_OVERRIDES = pytest.mark.xfail(
+    strict=True,
+    reason="the paper preset's env section overrides a variant's registered capacity, field size and counts "
+    "under `gh-harvest train --env-id`; when this passes, drop this mark",
+)
+
+
+@pytest.mark.parametrize(
+    "env_id",
+    [
+        "GreenhouseHarvest-Static-v0",
+        "GreenhouseHarvest-Ripening-v0",
+        pytest.param("GreenhouseHarvest-MultiFruit-v0", marks=PRESET_OVERRIDES),
+        pytest.param("GreenhouseHarvest-Rows-v0", marks=PRESET_OVERRIDES),
+    ],
+)
+def test_train_with_env_id_keeps_the_variants_settings(env_id):
+    from gh_harvest.run_config import resolve
+
+    env = resolve(overrides={"env_id": env_id})["env"]
+    assert {key: env.get(key) for key in VARIANTS[env_id]} == VARIANTS[env_id]
