@@ -266,3 +266,13 @@ def test_same_seed_same_study(tmp_path):
         results.append([(t.params, t.value) for t in load_study(_journal(tmp_path / name)).trials])
     assert results[0] == results[1]
     assert results[0][0][0] != results[0][1][0]
+
+
+def test_max_trials_caps_the_study_so_rerunning_the_command_finishes_it(tmp_path):
+    config = write_tiny_config(tmp_path)
+    out = tmp_path / "out"
+    tune(config=config, out=out, n_trials=5, max_trials=2, **TINY_OPTIONS)
+    assert len(load_study(_journal(out)).trials) == 2
+    tune(config=config, out=out, n_trials=5, max_trials=2, **TINY_OPTIONS)  # already done: runs nothing
+    tune(config=config, out=out, n_trials=5, max_trials=3, **TINY_OPTIONS)
+    assert [t.state for t in load_study(_journal(out)).trials] == [TrialState.COMPLETE] * 3

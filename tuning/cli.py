@@ -20,6 +20,9 @@ TUNE_RECORD = "tune.yaml"
 
 def tune(
     n_trials: Annotated[int, typer.Option(help="Trials this worker runs (other workers add their own).")] = 20,
+    max_trials: Annotated[
+        int | None, typer.Option(help="Stop every worker once the study has this many finished trials.")
+    ] = None,
     timeout: Annotated[
         float | None, typer.Option(help="Stop starting trials after this many seconds (this worker).")
     ] = None,
@@ -66,6 +69,8 @@ def tune(
     ):
         if value < low:
             raise UserError(f"{name} must be at least {low}, got {value}")
+    if max_trials is not None and max_trials < 1:
+        raise UserError(f"--max-trials must be at least 1, got {max_trials}")
     if timeout is not None and timeout <= 0:
         raise UserError(f"--timeout must be a positive number of seconds, got {timeout}")
     if n_evals > episodes:
@@ -88,6 +93,7 @@ def tune(
         sampler=sampler,
         pruner=pruner,
         n_trials=n_trials,
+        max_trials=max_trials,
         timeout=timeout,
         n_jobs=n_jobs,
         episodes=episodes,

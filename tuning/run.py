@@ -9,6 +9,7 @@ import optuna
 import torch as th
 import typer
 import yaml
+from optuna.study import MaxTrialsCallback
 from optuna.trial import FrozenTrial, TrialState
 from rich.console import Console
 
@@ -31,6 +32,7 @@ from tuning.storage import (
 from tuning.study import create_or_join, make_pruner, make_sampler
 
 console = Console(stderr=True)
+FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
 
 
 def run_study(
@@ -40,6 +42,7 @@ def run_study(
     sampler: str,
     pruner: str,
     n_trials: int,
+    max_trials: int | None,
     timeout: float | None,
     n_jobs: int,
     episodes: int,
@@ -84,7 +87,11 @@ def run_study(
         )
         retried = retry_dead_local_workers(study) if journal else []
     _record(out, study_name, storage, settings, command, started, created)
-    done_before = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE, TrialState.PRUNED)))
+    done_before = len(study.get_trials(deepcopy=False, states=FINISHED))
+    if max_trials is not None and done_before >= max_trials:
+        write_results(study, out)
+        console.print(f"study {study_name} already has {done_before} finished trial(s) (--max-trials {max_trials})")
+        return
     console.print(
         f"{'created' if created else 'joined'} study [bold]{study_name}[/] "
         f"({done_before} finished trial(s){f', retrying {retried}' if retried else ''}); "
@@ -98,7 +105,7 @@ def run_study(
             timeout=timeout,
             n_jobs=n_jobs,
             catch=(RuntimeError, ValueError, FloatingPointError),
-            callbacks=[_print_trial],
+            callbacks=[_print_trial] + ([MaxTrialsCallback(max_trials, states=FINISHED)] if max_trials else []),
             gc_after_trial=True,
         )
     except KeyboardInterrupt:
