@@ -1,7 +1,8 @@
 """Training throughput, side by side in one run: DRQN vs SB3 DQN vs sb3-contrib RecurrentPPO, all with defaults.
 
 Each algorithm trains on its own ``HarvestVecEnv(n_envs)`` (Table I greenhouse) for ``--steps`` env steps after a
-warm-up past its ``learning_starts`` / first rollout, so the figure is the steady training rate, learning included.
+warm-up past its ``learning_starts`` (RecurrentPPO: one rollout, then two timed rollouts with their updates), so
+the figure is the steady training rate, learning included.
 The algorithms run interleaved, ``--repeats`` rounds, and the table shows each one's median rate.
 
     python benchmarks/bench_algorithms.py            # ~1-2 minutes on 2 cores
@@ -26,6 +27,9 @@ ALGORITHMS = {
     "DQN (MlpPolicy)": lambda env, seed: DQN("MlpPolicy", env, seed=seed),
     "RecurrentPPO (MlpLstmPolicy)": lambda env, seed: RecurrentPPO("MlpLstmPolicy", env, seed=seed),
 }
+# RecurrentPPO is ~100x slower: it is timed over whole rollouts (its default n_steps=128 per env), so that each
+# timed stretch holds complete collect-and-update cycles, and fewer of them.
+ROLLOUTS_OF_PPO = 2
 
 
 def steps_per_second(name: str, n_envs: int, steps: int, warmup: int, seed: int) -> float:
@@ -49,14 +53,19 @@ def main() -> None:
 
     rates: dict[str, list[float]] = {name: [] for name in ALGORITHMS}
     load_before = os.getloadavg()[0]
+    ppo_rollout = 128 * args.n_envs
     for _ in range(args.repeats):
         for name in ALGORITHMS:
-            rates[name].append(steps_per_second(name, args.n_envs, args.steps, args.warmup, args.seed))
+            steps, warmup = (ROLLOUTS_OF_PPO * ppo_rollout, ppo_rollout) if "PPO" in name else (args.steps, args.warmup)
+            rates[name].append(steps_per_second(name, args.n_envs, steps, warmup, args.seed))
     load_after = os.getloadavg()[0]
 
     median = {name: statistics.median(values) for name, values in rates.items()}
     drqn, dqn, ppo = (median[name] for name in ALGORITHMS)
-    print(f"HarvestVecEnv({args.n_envs}), {args.steps} timed env steps x {args.repeats} rounds, torch threads 1")
+    print(
+        f"HarvestVecEnv({args.n_envs}), {args.steps} timed env steps (RecurrentPPO: {ROLLOUTS_OF_PPO} rollouts, "
+        f"{ROLLOUTS_OF_PPO * ppo_rollout}) x {args.repeats} rounds, torch threads 1"
+    )
     print(f"load average (1 min) before {load_before:.2f}, after {load_after:.2f} on {os.cpu_count()} cores")
     print(f"{'algorithm':<30} {'env steps/s (median)':>22} {'all rounds':>28} {'DRQN / this':>12}")
     for name, value in median.items():
