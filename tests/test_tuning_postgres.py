@@ -15,7 +15,7 @@ import uuid
 import optuna
 import pytest
 from optuna.trial import TrialState
-from tuning_helpers import TINY_TRIAL, dashboard_get, run_tune, start_tune, trials_in, wait_for, write_tiny_config
+from tuning_helpers import TINY_TRIAL, dashboard_get, run_tune, trials_in, wait_for, workers, write_tiny_config
 
 from tuning.storage import with_installed_driver
 
@@ -45,26 +45,11 @@ def _study(name: str) -> optuna.Study:
 
 def test_two_workers_share_one_postgres_study(tmp_path, study_name):
     config = write_tiny_config(tmp_path)
-    workers = [
-        start_tune(
-            "--config",
-            config,
-            "--out",
-            tmp_path / f"machine{i}",
-            "--storage",
-            URL,
-            "--study-name",
-            study_name,
-            "--n-trials",
-            "1",
-            *TINY_TRIAL,
-            *HEARTBEAT,
-        )  # fmt: skip
-        for i in range(2)
-    ]
-    for worker in workers:
-        _, stderr = worker.communicate(timeout=120)
-        assert worker.returncode == 0, stderr
+    shared = ["--config", config, "--storage", URL, "--study-name", study_name, "--n-trials", "1", *TINY_TRIAL]
+    with workers(*[[*shared, *HEARTBEAT, "--out", tmp_path / f"machine{i}"] for i in range(2)]) as started:
+        for worker in started:
+            _, stderr = worker.communicate(timeout=120)
+            assert worker.returncode == 0, stderr
     trials = _study(study_name).get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
     assert sum(bool(t.user_attrs.get("base_config")) for t in trials) == 1
@@ -80,16 +65,16 @@ def test_two_workers_share_one_postgres_study(tmp_path, study_name):
 def test_heartbeats_retry_the_trial_of_a_killed_worker(tmp_path, study_name):
     config = write_tiny_config(tmp_path)
     args = ["--config", config, "--storage", URL, "--study-name", study_name, *TINY_TRIAL, *HEARTBEAT]
-    worker = start_tune(*args, "--out", tmp_path / "a", "--n-trials", "3")
-    wait_for(
-        lambda: (
-            trials_in(lambda: _study(study_name), TrialState.COMPLETE)
-            and any("config" in t.user_attrs for t in trials_in(lambda: _study(study_name), TrialState.RUNNING))
-        ),
-        what="a finished trial and one training",
-    )
-    worker.send_signal(signal.SIGKILL)
-    worker.communicate(timeout=30)
+    with workers([*args, "--out", tmp_path / "a", "--n-trials", "3"]) as (worker,):
+        wait_for(
+            lambda: (
+                trials_in(lambda: _study(study_name), TrialState.COMPLETE)
+                and any("config" in t.user_attrs for t in trials_in(lambda: _study(study_name), TrialState.RUNNING))
+            ),
+            what="a finished trial and one training",
+        )
+        worker.send_signal(signal.SIGKILL)
+        worker.communicate(timeout=30)
     (dead,) = _study(study_name).get_trials(states=(TrialState.RUNNING,))
     finished = {t.number: t.value for t in _study(study_name).get_trials(states=(TrialState.COMPLETE,))}
     time.sleep(2.5)  # past the grace period (twice the heartbeat interval)

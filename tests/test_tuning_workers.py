@@ -7,7 +7,7 @@ import signal
 
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from optuna.trial import TrialState
-from tuning_helpers import TINY_TRIAL, load_study, run_tune, start_tune, trials_in, wait_for, write_tiny_config
+from tuning_helpers import TINY_TRIAL, load_study, run_tune, trials_in, wait_for, workers, write_tiny_config
 
 # Pruning is tested in test_tuning.py; here every trial runs to the end, so the counts are exact.
 UNPRUNED = ["--pruner", "none"]
@@ -24,12 +24,11 @@ def _params_key(trial) -> str:
 
 def test_two_workers_share_one_journal_study(tmp_path):
     config, out = write_tiny_config(tmp_path), tmp_path / "out"
-    workers = [
-        start_tune("--config", config, "--out", out, "--n-trials", "1", *TINY_TRIAL, *UNPRUNED) for _ in range(2)
-    ]
-    for worker in workers:
-        _, stderr = worker.communicate(timeout=120)
-        assert worker.returncode == 0, stderr
+    command = ["--config", config, "--out", out, "--n-trials", "1", *TINY_TRIAL, *UNPRUNED]
+    with workers(command, command) as started:
+        for worker in started:
+            _, stderr = worker.communicate(timeout=120)
+            assert worker.returncode == 0, stderr
     trials = _study(out).get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
     assert sum(bool(t.user_attrs.get("base_config")) for t in trials) == 1  # trial 0 enqueued once
@@ -42,17 +41,17 @@ def test_two_workers_share_one_journal_study(tmp_path):
 def _interrupt_during_a_trial(tmp_path, how: signal.Signals):
     """Start a 3-trial worker, stop it with ``how`` while trial >= 1 runs; return (out, finished, stopped, process)."""
     config, out = write_tiny_config(tmp_path), tmp_path / "out"
-    worker = start_tune("--config", config, "--out", out, "--n-trials", "3", *LONGER_TRIAL)
-    wait_for(
-        lambda: (
-            (out / "study.journal").exists()
-            and trials_in(lambda: _study(out), TrialState.COMPLETE)
-            and any("config" in t.user_attrs for t in trials_in(lambda: _study(out), TrialState.RUNNING))
-        ),
-        what="a finished trial and one training",
-    )
-    worker.send_signal(how)
-    worker.communicate(timeout=60)
+    with workers(["--config", config, "--out", out, "--n-trials", "3", *LONGER_TRIAL]) as (worker,):
+        wait_for(
+            lambda: (
+                (out / "study.journal").exists()
+                and trials_in(lambda: _study(out), TrialState.COMPLETE)
+                and any("config" in t.user_attrs for t in trials_in(lambda: _study(out), TrialState.RUNNING))
+            ),
+            what="a finished trial and one training",
+        )
+        worker.send_signal(how)
+        worker.communicate(timeout=60)
     study = _study(out)
     finished = {t.number: (t.params, t.value) for t in study.get_trials(states=(TrialState.COMPLETE,))}
     (stopped,) = [t for t in study.get_trials() if t.state in (TrialState.RUNNING, TrialState.FAIL)]

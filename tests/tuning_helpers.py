@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import io
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from wsgiref.util import setup_testing_defaults
 
@@ -47,6 +49,19 @@ def run_tune(*args: str | Path, timeout: float = 120) -> subprocess.CompletedPro
 def start_tune(*args: str | Path) -> subprocess.Popen:
     """Start one worker in the background."""
     return subprocess.Popen(tune_command(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+@contextlib.contextmanager
+def workers(*commands: list[str | Path]) -> Iterator[list[subprocess.Popen]]:
+    """Start a worker per argument list; any still running when the block ends (a failed test) is killed."""
+    started = [start_tune(*args) for args in commands]
+    try:
+        yield started
+    finally:
+        for worker in started:
+            if worker.poll() is None:
+                worker.kill()
+                worker.communicate()
 
 
 def load_study(storage: object, name: str = "drqn") -> optuna.Study:
