@@ -138,7 +138,7 @@ def test_report_puts_the_base_config_beside_the_best_trial(tiny_study):
     study = load_study(_journal(out))
     best = max(study.trials, key=lambda t: t.value)
     report = (out / "report.md").read_text()
-    assert "base config (Table I), trial 0" in report
+    assert "base config, trial 0" in report
     if best.number != 0:
         assert f"best, trial {best.number}" in report
     assert f"**{best.value:.1f}**" in report and f"**{study.trials[0].value:.1f}**" in report

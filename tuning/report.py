@@ -22,7 +22,7 @@ PRUNED_REASON_ATTR = "pruned_reason"
 HISTORY_PNG = "optimization_history.png"
 IMPORTANCE_PNG = "param_importances.png"
 METRIC_ROWS = {
-    "mean_return": "mean return (Table I rewards)",
+    "mean_return": "mean return (base rewards)",
     "success_rate": "success rate",
     "collisions_per_episode": "collisions / episode",
     "fruits_per_100_steps": "fruits delivered / 100 steps",
@@ -64,7 +64,7 @@ def best_yaml(study: optuna.Study, best: FrozenTrial) -> str:
     config["episodes"] = settings.get("base_config", {}).get("episodes", config.get("episodes"))
     header = (
         f"# Best trial {best.number} of study {study.study_name!r} (gh-harvest tune): objective "
-        f"{best.value:.1f} = mean Table I return on held-out layouts.\n"
+        f"{best.value:.1f} = mean return with the base config's rewards on held-out layouts.\n"
         f"# The trial trained {settings.get('episodes')} episodes per seed; this config trains the base "
         f"config's {config['episodes']}.\n"
         "# Train it with: gh-harvest train --config best.yaml\n"
@@ -80,7 +80,8 @@ def report_markdown(study: optuna.Study, plots: dict[str, str | None]) -> str:
     lines = [
         f"# Study `{study.study_name}`",
         "",
-        f"Objective: the mean return, with the fixed Table I rewards, of the greedy agent on "
+        f"Objective: the mean return, with the base config's fixed rewards (the paper preset's: Table I), "
+        f"of the greedy agent on "
         f"{settings.get('eval_episodes')} held-out layouts (episode k plays the layout of "
         f"`HarvestEnv.reset(seed={settings.get('eval_seed')} + k)`), averaged over {settings.get('seeds')} "
         f"training seed(s); each trial trains {settings.get('episodes')} episodes per seed.",
@@ -117,7 +118,7 @@ def report_markdown(study: optuna.Study, plots: dict[str, str | None]) -> str:
 
 
 def _side_by_side(paper: FrozenTrial | None, best: FrozenTrial) -> list[str]:
-    columns = [("base config (Table I), trial " + str(paper.number), paper)] if paper is not None else []
+    columns = [(f"base config, trial {paper.number}", paper)] if paper is not None else []
     if paper is None or paper.number != best.number:
         columns.append((f"best, trial {best.number}", best))
     names = list(best.params)

@@ -1,4 +1,4 @@
-# Best trial 6 of study 'drqn' (gh-harvest tune): objective -1471.0 = mean Table I return on held-out layouts.
+# Best trial 6 of study 'drqn' (gh-harvest tune): objective -1471.0 = mean return with the base config's rewards on held-out layouts.
 # The trial trained 400 episodes per seed; this config trains the base config's 20000.
 # Train it with: gh-harvest train --config best.yaml
 env_id: GreenhouseHarvest-v0
