@@ -12,6 +12,7 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.save_util import save_to_pkl
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
@@ -189,3 +190,21 @@ def test_bad_settings_are_clear_errors():
         DRQN("LstmQPolicy", HarvestEnv(), exploration_decay="cosine")
     with pytest.raises(ValueError, match="n_steps"):
         DRQN("LstmQPolicy", HarvestEnv(), n_steps=0)
+
+
+def test_restarting_collection_never_joins_two_episodes(tmp_path):
+    model = small_drqn(HarvestVecEnv(2, seed=0))
+    model.learn(200)  # 100 steps per env: their first episodes are still running
+    buffer = model.replay_buffer
+    newest = buffer.pos - 1
+    assert not buffer.episode_end[newest].any()
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    model.learn(200)  # SB3 resets the env: the running episodes end at their last stored step, as truncations
+    assert buffer.episode_end[newest].all() and not buffer.terminated[newest].any()
+    other = small_drqn(HarvestVecEnv(2, seed=1))
+    other.load_replay_buffer(tmp_path / "buffer.pkl")
+    assert other.replay_buffer.size() == 100 and other.replay_buffer.episode_end[newest].all()
+    other.learn(100, reset_num_timesteps=False)
+    save_to_pkl(tmp_path / "wrong.pkl", {"not": "a buffer"})
+    with pytest.raises(TypeError, match="SequenceReplayBuffer"):
+        other.load_replay_buffer(tmp_path / "wrong.pkl")

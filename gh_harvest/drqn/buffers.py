@@ -131,6 +131,16 @@ class SequenceReplayBuffer(BaseBuffer):
             self.full = True
             self.pos = 0
 
+    def truncate_last_steps(self) -> None:
+        """End every env's newest episode at its newest stored step, as a truncation (it bootstraps).
+
+        Called when collection restarts from a fresh ``env.reset()`` (a new ``learn`` or a loaded buffer), so the
+        next stored steps, of new episodes, are never read as a continuation of the old ones.
+        """
+        if self.size() > 0:
+            newest = (self.pos - 1) % self.buffer_size
+            self.episode_end[newest] = True
+
     def _window_starts(self, batch_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per window: env, logical index (0 = oldest stored step) of its first step, and of its first trained step."""
         count = self.size()

@@ -6,7 +6,9 @@ Paper: Hausknecht & Stone 2015 (https://arxiv.org/abs/1507.06527); stored states
 
 from __future__ import annotations
 
+import io
 import math
+import pathlib
 from collections import deque
 from copy import deepcopy
 from importlib.metadata import EntryPoint, distributions
@@ -20,6 +22,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.utils import polyak_update, safe_mean, should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
@@ -493,6 +496,8 @@ class DRQN(OffPolicyAlgorithm):
             raise ValueError(f"total_episodes must be a positive number of episodes, got {total_episodes}")
         self._total_episodes = total_episodes
         if reset_num_timesteps or self._last_obs is None:
+            # SB3 resets the env: the buffer's unfinished episodes end here (as truncations).
+            self.replay_buffer.truncate_last_steps()
             self._reset_rollout_state()
         self._episodes_at_learn_start = 0 if reset_num_timesteps else self._episode_num
         return super().learn(
@@ -503,6 +508,20 @@ class DRQN(OffPolicyAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
+
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
+        """Load a ``SequenceReplayBuffer`` saved by ``save_replay_buffer``.
+
+        :param truncate_last_traj: end each env's newest stored episode there (as a truncation), since collection
+            continues from a fresh reset; False only when the env's episodes really continue.
+        """
+        buffer = load_from_pkl(path, self.verbose)
+        if not isinstance(buffer, SequenceReplayBuffer):
+            raise TypeError(f"DRQN needs a SequenceReplayBuffer, {path} holds a {type(buffer).__name__}")
+        buffer.device = self.device
+        if truncate_last_traj:
+            buffer.truncate_last_steps()
+        self.replay_buffer = buffer
 
     def dump_logs(self) -> None:
         """SB3's rollout logs plus the paper's Figs. 5-7 (max, min, mean return) and collisions per episode."""
