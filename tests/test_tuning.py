@@ -19,16 +19,16 @@ from gh_harvest.errors import UserError
 from gh_harvest.run_config import resolve
 from tuning.base import load_base_config
 from tuning.cli import tune
-from tuning.space import SearchSpace, keyword_default
+from tuning.space import SearchSpace, constructor_default
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def _base_values(config):
-    from gh_harvest.config import HarvestConfig
     from gh_harvest.drqn import DRQN
+    from policies.lstm_q import LstmQPolicy
 
-    return SearchSpace.from_file(None).base_values(config, lambda t: keyword_default(t, DRQN, HarvestConfig))
+    return SearchSpace.from_file(None).base_values(config, lambda t: constructor_default(t, DRQN, LstmQPolicy))
 
 
 def test_default_space_replays_table_one_with_rewards_relative_to_r_f():

@@ -13,14 +13,14 @@ from optuna.study import MaxTrialsCallback
 from optuna.trial import FrozenTrial, TrialState
 from rich.console import Console
 
-from gh_harvest.config import HarvestConfig
+from gh_harvest.drqn import DRQN, resolve_policy
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START
 from tuning.base import build_model, load_base_config
 from tuning.cli import TUNE_RECORD
 from tuning.objective import Objective
 from tuning.report import PRUNED_REASON_ATTR, best_trial, write_results
-from tuning.space import SearchSpace, keyword_default
+from tuning.space import SearchSpace, constructor_default
 from tuning.storage import (
     FAIL_REASON_ATTR,
     journal_path,
@@ -62,11 +62,13 @@ def run_study(
     base_config = load_base_config(config_file)
     space = SearchSpace.from_file(space_file)
     space.check_config(base_config)
-    from gh_harvest.drqn import DRQN
-
     _check_record(out, study_name)
     seed = base_config["seed"] if seed is None else seed
-    base_params = space.base_values(base_config, lambda target: keyword_default(target, DRQN, HarvestConfig))
+    try:
+        policy_class = resolve_policy(base_config["drqn"].get("policy", "LstmQPolicy"), DRQN.policy_aliases)
+    except ValueError as error:
+        raise UserError(f"drqn.policy: {error}") from None
+    base_params = space.base_values(base_config, lambda target: constructor_default(target, DRQN, policy_class))
     settings = {
         "base_config": base_config,
         "space": space.text,

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import dataclasses
 import inspect
 import math
 from collections.abc import Callable, Mapping
@@ -210,24 +209,19 @@ def set_path(config: dict[str, Any], path: str, value: Any) -> None:
     node[last] = value
 
 
-def keyword_default(target: str, algo_class: type, env_defaults: object) -> Any:
-    """The value a config leaves ``target`` at when it does not set it: the constructor's default.
+def constructor_default(target: str, algo_class: type, policy_class: type) -> Any:
+    """The value of a ``target`` the base config leaves unset: its constructor's default.
 
-    ``env.*`` reads the default of the env config dataclass ``env_defaults``; ``<algo>.x`` the
-    default of ``algo_class(x=...)``; ``<algo>.policy_kwargs.x`` the default of its policy's ``x``.
+    ``<algo>.x`` is ``algo_class(x=...)``'s default, ``<algo>.policy_kwargs.x`` that of ``policy_class(x=...)``.
+    (``env.*`` targets are always set: the base config spells out every greenhouse setting.)
     """
     section, _, rest = target.partition(".")
     if section == "env":
-        fields = {f.name: f for f in dataclasses.fields(env_defaults)}
-        if rest in fields:
-            return fields[rest].default
-        raise UserError(f"{target} is not an env setting; valid: {', '.join(sorted(fields))}")
-    owner: Any = algo_class
+        raise UserError(f"{target} is not a greenhouse setting (a HarvestConfig field)")
+    owner = algo_class
     if rest.startswith("policy_kwargs."):
-        rest = rest.removeprefix("policy_kwargs.")
-        aliases = getattr(algo_class, "policy_aliases", {})
-        owner = aliases.get("LstmQPolicy") or next(iter(aliases.values()), None)
-    parameters = inspect.signature(owner).parameters if owner is not None else {}
-    if rest in parameters and parameters[rest].default is not inspect.Parameter.empty:
-        return parameters[rest].default
-    raise UserError(f"{target}: the base config does not set it and {getattr(owner, '__name__', owner)} has no default")
+        owner, rest = policy_class, rest.removeprefix("policy_kwargs.")
+    parameter = inspect.signature(owner).parameters.get(rest)
+    if parameter is None or parameter.default is inspect.Parameter.empty:
+        raise UserError(f"{target}: the base config does not set it and {owner.__name__} has no such keyword default")
+    return parameter.default
