@@ -87,7 +87,10 @@ def resolve(
         config = merge(config, read_yaml(config_file))
     config = merge(config, {key: value for key, value in (overrides or {}).items() if value is not None})
     validate(config)
-    config["env"] = env_kwargs(config)  # fully resolved: the env id's registered settings included
+    # Fully resolved: every HarvestConfig field, with the registered and given settings as written
+    # (a named layout stays its name rather than the map it expands to).
+    given = env_kwargs(config)
+    config["env"] = {**HarvestConfig.from_kwargs(**given).to_dict(), **given}
     return config
 
 

@@ -411,21 +411,13 @@ def test_the_frontier_planner_picks_as_much_as_fits_with_the_pick_action():
 # --- the command line ---------------------------------------------------------------------------
 
 
-# Known: the paper preset's env section (Table I values) overrides the registered settings it also names.
-PRESET_OVERRIDES = pytest.mark.xfail(
-    strict=True,
-    reason="the paper preset's env section overrides a variant's registered capacity, field size and counts "
-    "under `gh-harvest train --env-id`; when this passes, drop this mark",
-)
-
-
 @pytest.mark.parametrize(
     "env_id",
     [
         "GreenhouseHarvest-Static-v0",
         "GreenhouseHarvest-Ripening-v0",
-        pytest.param("GreenhouseHarvest-MultiFruit-v0", marks=PRESET_OVERRIDES),
-        pytest.param("GreenhouseHarvest-Rows-v0", marks=PRESET_OVERRIDES),
+        "GreenhouseHarvest-MultiFruit-v0",
+        "GreenhouseHarvest-Rows-v0",
     ],
 )
 def test_train_with_env_id_keeps_the_variants_settings(env_id):

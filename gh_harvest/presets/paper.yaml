@@ -1,19 +1,10 @@
 # The paper's protocol (Table I). `gh-harvest train --config FILE.yaml` reads this same format: any key
 # given there overrides the preset, and a run directory's config.yaml is a complete, re-runnable copy.
 env_id: GreenhouseHarvest-v0
-env:                      # HarvestConfig fields (Table I); on top of the env id's registered settings
-  height: 10
-  width: 10
-  min_fruits: 2
-  max_fruits: 10
-  min_obstacles: 5
-  max_obstacles: 20
-  capacity: 2
-  max_steps: 200
-  reward_goal: 1000.0
-  reward_fruit: 250.0
-  reward_collision: -300.0
-  reward_move: -10.0
+# HarvestConfig fields on top of the env id's registered settings. Empty: HarvestConfig's defaults are
+# Table I (10x10 field, 2-10 fruits, 5-20 obstacles, capacity 2, 200 steps, r_g 1000, r_f 250, r_o -300,
+# r_m -10), and a variant (--env-id) keeps its own registered settings. A run's config.yaml lists them all.
+env: {}
 episodes: 20000           # training length, counted in episodes as the paper does
 seed: 0
 n_envs: 16                # greenhouses stepped together in one HarvestVecEnv
