@@ -1,6 +1,6 @@
 """Draw ``docs/variant-*.png``: each registered variant a few frontier-planner steps into an episode.
 
-    python docs/make_variant_pictures.py
+python docs/make_variant_pictures.py
 """
 
 from __future__ import annotations

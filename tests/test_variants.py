@@ -411,15 +411,7 @@ def test_the_frontier_planner_picks_as_much_as_fits_with_the_pick_action():
 # --- the command line ---------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "env_id",
-    [
-        "GreenhouseHarvest-Static-v0",
-        "GreenhouseHarvest-Ripening-v0",
-        "GreenhouseHarvest-MultiFruit-v0",
-        "GreenhouseHarvest-Rows-v0",
-    ],
-)
+@pytest.mark.parametrize("env_id", sorted(VARIANTS))
 def test_train_with_env_id_keeps_the_variants_settings(env_id):
     from gh_harvest.run_config import resolve
 
