@@ -280,6 +280,7 @@ def train(
     frame_stack = config["frame_stack"] if algo == "dqn" else 1
     if resume:
         model, episodes_done = _resume(config, run_dir, frame_stack)
+        (run_dir / "config.yaml").write_text(to_yaml(config))  # a longer --episodes is now the run's length
         with open(run_dir / "command.txt", "a") as file:
             file.write(command + "\n")
     else:

@@ -111,6 +111,11 @@ def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, al
     assert (final.observations[: first_part.pos] == first_part.observations[: first_part.pos]).all()
     assert (run / "command.txt").read_text().splitlines()[-1].endswith(f"--resume {run} --no-progress")
 
+    # A finished run can be extended; its config.yaml then says the new length.
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--episodes", "14", "--no-progress")
+    assert code == 0, err
+    assert len(episode_rows(run)) >= 14 and yaml.safe_load((run / "config.yaml").read_text())["episodes"] == 14
+
 
 def test_recurrent_ppo_trains_and_evaluate_detects_each_algorithm(capsys, tmp_path):
     (tmp_path / "fast.yaml").write_text(yaml.safe_dump(FAST_PPO))
