@@ -1,0 +1,71 @@
+env_id: GreenhouseHarvest-v0
+env:
+  height: 10
+  width: 10
+  min_fruits: 2
+  max_fruits: 10
+  min_obstacles: 5
+  max_obstacles: 20
+  capacity: 2
+  max_steps: 200
+  reward_goal: 1000.0
+  reward_fruit: 250.0
+  reward_collision: -300.0
+  reward_move: -10.0
+episodes: 3000
+seed: 0
+n_envs: 16
+algo: dqn
+device: cpu
+eval_episodes: 1000
+checkpoint_every: 2000
+frame_stack: 4
+drqn:
+  policy: LstmQPolicy
+  gamma: 0.99
+  exploration_initial_eps: 0.99
+  exploration_final_eps: 0.0
+  exploration_fraction: 0.8
+  tau: 0.3
+  target_update_interval: 1000
+  learning_rate: 0.001
+  buffer_size: 200000
+  learning_starts: 2000
+  batch_size: 32
+  seq_len: 40
+  burn_in: 20
+  episode_windows: false
+  n_steps: 3
+  reward_scale: 0.01
+  train_freq: 4
+  gradient_steps: 1
+  policy_kwargs:
+    net_arch:
+    - 64
+    lstm_hidden_size: 64
+recurrent-ppo:
+  policy: MlpLstmPolicy
+  gamma: 0.99
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 4
+  learning_rate: 0.0003
+  ent_coef: 0.01
+  policy_kwargs:
+    lstm_hidden_size: 64
+dqn:
+  policy: MlpPolicy
+  gamma: 0.99
+  buffer_size: 100000
+  learning_starts: 1000
+  exploration_initial_eps: 0.99
+  exploration_final_eps: 0.0
+  exploration_fraction: 0.5
+  learning_rate: 0.0005
+  batch_size: 64
+  train_freq: 1
+  target_update_interval: 1000
+  policy_kwargs:
+    net_arch:
+    - 128
+    - 128
