@@ -29,7 +29,7 @@ import torch as th
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
-from gh_harvest import DRQN, HarvestVecEnv
+from gh_harvest import DRQN, HarvestConfig, HarvestVecEnv
 from gh_harvest.evaluation import EVAL_SEED_START, evaluate
 
 PRESET = Path(__file__).resolve().parents[1] / "gh_harvest" / "presets" / "paper.yaml"
@@ -112,7 +112,8 @@ def main() -> int:
     seed = preset["seed"] if args.seed is None else args.seed
     episodes = preset["episodes"] if args.episodes is None else args.episodes
     n_envs = preset["n_envs"] if args.n_envs is None else args.n_envs
-    env_kwargs = dict(preset["env"])
+    env_kwargs = dict(preset.get("env") or {})  # HarvestConfig fields; the defaults are Table I
+    max_steps = HarvestConfig.from_kwargs(**env_kwargs).max_steps
 
     th.set_num_threads(1)
     policy = kwargs.pop("policy")
@@ -121,7 +122,7 @@ def main() -> int:
     progress = ProgressPrinter(args.print_every, args.eval_every, 200, env_kwargs)
     load_before = os.getloadavg()
     start, cpu_start = time.perf_counter(), time.process_time()
-    model.learn(episodes * env_kwargs["max_steps"], callback=progress, total_episodes=episodes, log_interval=None)
+    model.learn(episodes * max_steps, callback=progress, total_episodes=episodes, log_interval=None)
     train_seconds = time.perf_counter() - start - progress.eval_seconds
     # CPU time says what the training costs whatever else the machine runs (eval time included; it is small).
     train_cpu_seconds = time.process_time() - cpu_start
