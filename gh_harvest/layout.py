@@ -120,7 +120,7 @@ class Layout:
             lengths = ", ".join(str(len(row)) for row in rows)
             raise LayoutError(f"the map's rows have different lengths ({lengths}); every row must be as long")
         grid = np.array([list(row) for row in rows])
-        unknown = sorted(set(np.unique(grid)) - set(MAP_CHARS))
+        unknown = sorted({str(char) for char in np.unique(grid)} - set(MAP_CHARS))
         if unknown:
             raise LayoutError(
                 f"the map has unknown character(s) {', '.join(map(repr, unknown))}; "

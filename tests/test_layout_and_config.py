@@ -31,7 +31,7 @@ def test_a_text_map_round_trips():
     [
         ("....\n..F.", "exactly one base"),
         ("B..B", "exactly one base"),
-        ("B.x.", "unknown character"),
+        ("B.x.", r"unknown character\(s\) 'x'; use B"),
         ("B...\n..", "different lengths"),
         ("", "empty"),
     ],
