@@ -1,5 +1,5 @@
-# Best trial 6 of study 'drqn' (gh-harvest tune): objective -1471.0 = mean return with the base config's rewards on held-out layouts.
-# The trial trained 400 episodes per seed; this config trains the base config's 20000.
+# Best trial 6 of study 'drqn' (gh-harvest tune): objective -1614.5 = mean return with the base config's rewards on held-out layouts.
+# The trial trained 1000 episodes per seed; this config trains the base config's 20000.
 # Train it with: gh-harvest train --config best.yaml
 env_id: GreenhouseHarvest-v0
 env:
@@ -20,6 +20,7 @@ env:
   layout_kind: random
   persistent: false
   regrow_steps: 0
+  staggered: false
   fruits_per_plant: 1
   pick_action: false
   ripeness_levels: 1
@@ -61,9 +62,12 @@ recurrent-ppo:
   policy: MlpLstmPolicy
   gamma: 0.99
   n_steps: 128
-  batch_size: 256
+  batch_size: 512
+  n_epochs: 4
   learning_rate: 0.0003
   ent_coef: 0.01
+  policy_kwargs:
+    lstm_hidden_size: 64
 dqn:
   policy: MlpPolicy
   gamma: 0.99
@@ -71,6 +75,12 @@ dqn:
   learning_starts: 1000
   exploration_initial_eps: 0.99
   exploration_final_eps: 0.0
-  exploration_fraction: 0.8
-  train_freq: 4
-  target_update_interval: 2000
+  exploration_fraction: 0.5
+  learning_rate: 0.0005
+  batch_size: 64
+  train_freq: 1
+  target_update_interval: 1000
+  policy_kwargs:
+    net_arch:
+    - 128
+    - 128

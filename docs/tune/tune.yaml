@@ -1,7 +1,7 @@
 study_name: drqn
-storage: /tmp/h3/study/study.journal
-command: /work/main/gh_harvest/cli.py tune --out /tmp/h3/study --n-trials 8 --episodes
-  400 --eval-episodes 200 --n-evals 4
+storage: /tmp/h3/study1000/study.journal
+command: gh-harvest tune --out /tmp/h3/study1000 --n-trials 8 --episodes 1000 --eval-episodes
+  200 --n-evals 4 --timeout 1800
 base_config:
   env_id: GreenhouseHarvest-v0
   env:
@@ -22,6 +22,7 @@ base_config:
     layout_kind: random
     persistent: false
     regrow_steps: 0
+    staggered: false
     fruits_per_plant: 1
     pick_action: false
     ripeness_levels: 1
@@ -61,9 +62,12 @@ base_config:
     policy: MlpLstmPolicy
     gamma: 0.99
     n_steps: 128
-    batch_size: 256
+    batch_size: 512
+    n_epochs: 4
     learning_rate: 0.0003
     ent_coef: 0.01
+    policy_kwargs:
+      lstm_hidden_size: 64
   dqn:
     policy: MlpPolicy
     gamma: 0.99
@@ -71,9 +75,15 @@ base_config:
     learning_starts: 1000
     exploration_initial_eps: 0.99
     exploration_final_eps: 0.0
-    exploration_fraction: 0.8
-    train_freq: 4
-    target_update_interval: 2000
+    exploration_fraction: 0.5
+    learning_rate: 0.0005
+    batch_size: 64
+    train_freq: 1
+    target_update_interval: 1000
+    policy_kwargs:
+      net_arch:
+      - 128
+      - 128
 space: "# The default search space of `gh-harvest tune` (override with --space FILE).\n\
   #\n# Each parameter is an Optuna distribution plus the config entry it sets: `target`\
   \ is a dotted\n# path into the training config (`env.<HarvestConfig field>` or `drqn.<DRQN\
@@ -105,7 +115,7 @@ space: "# The default search space of `gh-harvest tune` (override with --space F
   \ type: categorical, choices: [32, 64, 128, 256]}\n  n_lstm_layers: {target: drqn.policy_kwargs.n_lstm_layers,\
   \ type: int, low: 1, high: 2}\n  sequence_length: {target: drqn.seq_len, type: categorical,\
   \ choices: [20, 40, 80]}\n"
-episodes: 400
+episodes: 1000
 seeds: 1
 n_evals: 4
 eval_episodes: 200
