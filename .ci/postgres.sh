@@ -2,8 +2,9 @@
 # Start a throwaway PostgreSQL server for the tuning tests (RDBStorage across worker processes).
 #
 # Run as root: installs Debian's postgresql package if missing, creates (once) a cluster
-# "gh_harvest" listening on 127.0.0.1 only, starts it if it is down, and recreates an empty
-# database. Safe to run again while the server is up. stdout is one line for the caller:
+# "gh_harvest" listening on 127.0.0.1 only, starts it if it is down, and creates (once) a
+# database. Safe to run again while the server is up, and while tests use it.
+# stdout is one line for the caller:
 #   eval "$(.ci/postgres.sh)"   # exports GH_HARVEST_POSTGRES_URL
 set -euo pipefail
 
@@ -46,9 +47,11 @@ for _ in $(seq 50); do
 done
 psql_admin "-c \"DO \\\$\\\$ BEGIN IF NOT EXISTS (SELECT FROM pg_roles WHERE rolname = '$ROLE') THEN
     CREATE ROLE $ROLE LOGIN PASSWORD '$PASSWORD'; END IF; END \\\$\\\$;\""
-# A fresh database every run: tests never see studies left by an earlier run.
-psql_admin "-c 'DROP DATABASE IF EXISTS $DATABASE WITH (FORCE)'"
-psql_admin "-c 'CREATE DATABASE $DATABASE OWNER $ROLE'"
+# Created once and kept: dropping it on every run would cut off a test run still using it. Tests
+# need no empty database (each names its studies uniquely).
+if ! su postgres -c "psql --no-psqlrc -p $PORT -tAc \"SELECT 1 FROM pg_database WHERE datname = '$DATABASE'\"" | grep -qx 1; then
+    psql_admin "-c 'CREATE DATABASE $DATABASE OWNER $ROLE'"
+fi
 
 URL="postgresql://$ROLE:$PASSWORD@127.0.0.1:$PORT/$DATABASE"
 log "ready: $URL"
