@@ -20,45 +20,39 @@ import gh_harvest
 from gh_harvest import HarvestVecEnv
 
 
-def rate_vec(n_envs: int, seconds: float, env_kwargs: dict) -> float:
-    env = HarvestVecEnv(n_envs, seed=0, **env_kwargs)
-    env.reset()
+def steps_per_second(step, n_envs: int, n_actions: int, seconds: float) -> float:
+    """Call ``step(random actions)`` in bursts of 20 for about ``seconds``; env steps per second."""
     rng = np.random.default_rng(0)
-    n_actions = env.action_space.n
     steps, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:
         for _ in range(20):
-            env.step(rng.integers(0, n_actions, n_envs))
+            step(rng.integers(0, n_actions, n_envs))
         steps += 20 * n_envs
     return steps / (time.perf_counter() - start)
 
 
-def rate_single(seconds: float, env_id: str) -> float:
-    env = gym.make(env_id).unwrapped
-    env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    n_actions = env.action_space.n
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        for _ in range(200):
-            _, _, terminated, truncated, _ = env.step(int(rng.integers(n_actions)))
-            if terminated or truncated:
-                env.reset()
-        steps += 200
-    return steps / (time.perf_counter() - start)
+def rate_vec(n_envs: int, seconds: float, env_kwargs: dict) -> float:
+    env = HarvestVecEnv(n_envs, seed=0, **env_kwargs)
+    env.reset()
+    return steps_per_second(env.step, n_envs, env.action_space.n, seconds)
 
 
 def rate_sync_vector(n_envs: int, seconds: float, env_id: str) -> float:
     env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync")
     env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    n_actions = env.single_action_space.n
-    steps, start = 0, time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        for _ in range(20):
-            env.step(rng.integers(0, n_actions, n_envs))
-        steps += 20 * n_envs
-    return steps / (time.perf_counter() - start)
+    return steps_per_second(env.step, n_envs, env.single_action_space.n, seconds)
+
+
+def rate_single(seconds: float, env_id: str) -> float:
+    env = gym.make(env_id).unwrapped
+    env.reset(seed=0)
+
+    def step(actions: np.ndarray) -> None:
+        _, _, terminated, truncated, _ = env.step(int(actions[0]))
+        if terminated or truncated:
+            env.reset()
+
+    return steps_per_second(step, 1, env.action_space.n, seconds)
 
 
 def main() -> None:
