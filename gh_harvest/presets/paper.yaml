@@ -26,7 +26,7 @@ drqn:                     # values owned by the DRQN developer; the constructor'
   learning_rate: 0.001
   buffer_size: 200000
   learning_starts: 2000
-  batch_size: 32              # windows per gradient step
+  batch_size: 64              # windows per gradient step (32: 17.5 % held-out success in 10.4 min; 64: 37.3 % in 20.1 min)
   seq_len: 40
   burn_in: 20
   episode_windows: false
