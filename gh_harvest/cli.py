@@ -118,7 +118,7 @@ def evaluate(
 
     from gh_harvest import run_config
     from gh_harvest.evaluation import evaluate as run_evaluation
-    from gh_harvest.evaluation import evaluation_layouts, frame_stack_of
+    from gh_harvest.evaluation import evaluation_layouts, observation_wrapping
     from gh_harvest.make import DEFAULT_ENV_ID, registered_kwargs
     from gh_harvest.planners import make_planner
     from gh_harvest.training import load_model, write_evaluation
@@ -145,7 +145,7 @@ def evaluate(
         from gh_harvest.training import detect_algorithm
 
         name, agent = detect_algorithm(model), load_model(model, device=device)
-        frame_stack_of(agent, harvest_config)  # a model of another observation space fails here, in one line
+        observation_wrapping(agent, harvest_config)  # a model of another observation space fails here, in one line
     else:
         name, agent = baseline, make_planner(baseline, harvest_config, seed=seed)
     agents = {name: agent}
@@ -167,7 +167,7 @@ def evaluate(
         from gh_harvest.animation import play_frames, write_gif
 
         first = Layout.from_string(env_kwargs["layout"]) if layout else evaluation_layouts(1, seed, **env_kwargs)[0]
-        frames, info = play_frames(agent, first, env_kwargs, frame_stack_of(agent, harvest_config))
+        frames, info = play_frames(agent, first, env_kwargs, **observation_wrapping(agent, harvest_config))
         write_gif(frames, gif)
         outcome = "success" if info["is_success"] else "no success"
         console.print(f"episode GIF ({len(frames) - 1} steps, {outcome}) written to {gif}")

@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from gh_harvest.config import HarvestConfig
 from gh_harvest.env import HarvestEnv, observation_space
@@ -21,6 +22,8 @@ from gh_harvest.errors import UserError
 from gh_harvest.layout import Layout
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import Planner
+from gh_harvest.world import action_names
+from gh_harvest.wrappers import is_augmented
 
 EVAL_SEED_START = 1_000_000
 
@@ -101,15 +104,22 @@ def evaluation_layouts(n_episodes: int, seed: int = EVAL_SEED_START, **env_kwarg
     return layouts
 
 
-def frame_stack_of(agent: Any, config: HarvestConfig) -> int:
-    """How many observations ``agent`` stacks (1 for none), from its observation space; error if it cannot fit."""
+def observation_wrapping(agent: Any, config: HarvestConfig) -> dict[str, Any]:
+    """The ``make_vec_env`` wrapping ``agent`` was trained with, from its observation space; error if none fits.
+
+    ``{"frame_stack": k, "previous_action_reward": bool}``: k stacked observations (1 for none), and whether the
+    observation carries the previous action and reward (``gh_harvest.wrappers``).
+    """
     space = getattr(agent, "observation_space", None)
-    env_shape = observation_space(config).shape
+    env_space = observation_space(config)
+    env_shape = env_space.shape
     if space is None or space.shape == env_shape:
-        return 1
+        return {"frame_stack": 1, "previous_action_reward": False}
     shape = tuple(space.shape)
     if len(shape) == 3 and shape[:2] == env_shape[:2] and shape[2] % env_shape[2] == 0:
-        return shape[2] // env_shape[2]
+        return {"frame_stack": shape[2] // env_shape[2], "previous_action_reward": False}
+    if is_augmented(space, env_space, spaces.Discrete(len(action_names(config)))):
+        return {"frame_stack": 1, "previous_action_reward": True}
     raise UserError(
         f"the model was trained on observations of shape {shape}, but this greenhouse gives {env_shape} "
         f"(view_radius {config.view_radius}); evaluate it with the env settings it was trained with"
@@ -136,7 +146,7 @@ def evaluate(
         raise UserError(f"the number of evaluation episodes must be a positive integer, got {n_episodes!r}")
     env_kwargs = dict(env_kwargs or {})
     config = HarvestConfig.from_kwargs(**env_kwargs)
-    frame_stack = frame_stack_of(agent, config)
+    wrapping = observation_wrapping(agent, config)
     fixed = config.layout is not None
     layouts = None if fixed else evaluation_layouts(n_episodes, seed, **env_kwargs)
 
@@ -147,7 +157,7 @@ def evaluate(
     delivered = np.zeros(n_episodes, dtype=np.int64)
     for first in range(0, n_episodes, batch_size):
         n = min(batch_size, n_episodes - first)
-        venv = make_vec_env(n, seed=seed + first, env_kwargs=env_kwargs, frame_stack=frame_stack)
+        venv = make_vec_env(n, seed=seed + first, env_kwargs=env_kwargs, **wrapping)
         if layouts is not None:
             venv.set_options([{"layout": layout} for layout in layouts[first : first + n]])
         if isinstance(agent, Planner):

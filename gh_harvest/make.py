@@ -2,7 +2,8 @@
 
 Training and evaluation must see the same observations, so both build their envs here: the env id's
 registered keyword arguments (so variants work) under any overrides, ``HarvestVecEnv`` for the batch,
-and frame stacking (along the colour axis) for the memoryless DQN baseline.
+frame stacking (along the colour axis) for the memoryless DQN baseline, and the previous action and
+reward as inputs for recurrent agents that ask for them.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
 from gh_harvest.errors import UserError
 from gh_harvest.vec_env import HarvestVecEnv
+from gh_harvest.wrappers import VecPreviousActionReward
 
 DEFAULT_ENV_ID = "GreenhouseHarvest-v0"
 
@@ -36,9 +38,13 @@ def make_vec_env(
     seed: int | None = None,
     env_kwargs: dict[str, Any] | None = None,
     frame_stack: int = 1,
+    previous_action_reward: bool = False,
 ) -> VecEnv:
-    """``n_envs`` greenhouses in one ``HarvestVecEnv``, stacking the last ``frame_stack`` observations if > 1."""
+    """``n_envs`` greenhouses in one ``HarvestVecEnv``, stacking the last ``frame_stack`` observations if > 1,
+    and appending each env's previous action and reward (``VecPreviousActionReward``) if asked."""
     venv: VecEnv = HarvestVecEnv(n_envs, seed=seed, **(env_kwargs or {}))
     if frame_stack > 1:
         venv = VecFrameStack(venv, frame_stack, channels_order="last")
+    if previous_action_reward:
+        venv = VecPreviousActionReward(venv)
     return venv

@@ -31,6 +31,7 @@ RUN_KEYS = {
     "eval_episodes": int,
     "checkpoint_every": int,
     "frame_stack": int,
+    "previous_action_reward": bool,
 }
 # Constructor arguments the run itself supplies.
 _RUN_SUPPLIED = {"self", "env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model"}
@@ -104,13 +105,17 @@ def validate(config: dict[str, Any]) -> None:
         if key not in config:
             raise UserError(f"the setting {key!r} is missing; add it to the config file")
         value = config[key]
-        if isinstance(value, bool) or not isinstance(value, kind):
+        if kind is bool and not isinstance(value, bool):
+            raise UserError(f"{key} must be true or false, got {value!r}")
+        if kind is not bool and (isinstance(value, bool) or not isinstance(value, kind)):
             raise UserError(f"{key} must be {'an integer' if kind is int else 'a string'}, got {value!r}")
     for key in ("episodes", "n_envs", "eval_episodes", "checkpoint_every", "frame_stack"):
         if config[key] < 1:
             raise UserError(f"{key} must be a positive integer, got {config[key]}")
     if config["algo"] not in ALGORITHMS:
         raise UserError(f"unknown algorithm {config['algo']!r}; choose one of {', '.join(ALGORITHMS)}")
+    if config["previous_action_reward"] and config["algo"] == "dqn":
+        raise UserError("previous_action_reward is for the recurrent algorithms (drqn, recurrent-ppo), not dqn")
     if not isinstance(config.get("env", {}), dict):
         raise UserError("env must be a mapping of HarvestConfig settings")
     try:

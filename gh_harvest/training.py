@@ -37,6 +37,7 @@ from gh_harvest.evaluation import EVAL_SEED_START, EvaluationResult, evaluate, f
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
 from gh_harvest.run_config import to_yaml
+from gh_harvest.wrappers import extra_inputs
 
 EPISODE_COLUMNS = ("episode", "return", "steps", "success", "collisions", "fruits", "epsilon", "accuracy", "timesteps")
 CHECKPOINTS = "checkpoints"
@@ -277,9 +278,9 @@ def train(
     """
     torch.set_num_threads(1)
     algo, total = config["algo"], config["episodes"]
-    frame_stack = config["frame_stack"] if algo == "dqn" else 1
+    wrapping = observation_wrapping(config)
     if resume:
-        model, episodes_done = _resume(config, run_dir, frame_stack)
+        model, episodes_done = _resume(config, run_dir, wrapping)
         (run_dir / "config.yaml").write_text(to_yaml(config))  # a longer --episodes is now the run's length
         with open(run_dir / "command.txt", "a") as file:
             file.write(command + "\n")
@@ -288,8 +289,8 @@ def train(
         (run_dir / "config.yaml").write_text(to_yaml(config))
         (run_dir / "command.txt").write_text(command + "\n")
         (run_dir / "episodes.csv").write_text(",".join(EPISODE_COLUMNS) + "\n")
-        venv = make_vec_env(config["n_envs"], seed=config["seed"], env_kwargs=config["env"], frame_stack=frame_stack)
-        model = _build(config, venv, run_dir)
+        venv = make_vec_env(config["n_envs"], seed=config["seed"], env_kwargs=config["env"], **wrapping)
+        model = build_algorithm(config, venv, config["seed"], tensorboard_log=str(run_dir / "tb"))
         episodes_done = 0
     if algo == "dqn":
         model.total_episodes = total
@@ -320,28 +321,40 @@ def train(
     return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
 
 
-def _build(config: dict[str, Any], venv: Any, run_dir: Path) -> BaseAlgorithm:
+def observation_wrapping(config: dict[str, Any]) -> dict[str, Any]:
+    """``make_vec_env``'s wrapping for a run: frame stacking for dqn, the previous action and reward if asked."""
+    return {
+        "frame_stack": config["frame_stack"] if config["algo"] == "dqn" else 1,
+        "previous_action_reward": config["previous_action_reward"],
+    }
+
+
+def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_log: str | None = None) -> BaseAlgorithm:
+    """A fresh ``config["algo"]`` model on ``venv`` from the config's section for it (``train`` and ``tune``)."""
     algo = config["algo"]
     kwargs = dict(config.get(algo) or {})
     policy = kwargs.pop("policy")
+    if algo == "drqn" and config["previous_action_reward"]:
+        # The wrapper's one-hot action and reward go to the LSTM directly, as in R2D2.
+        policy_kwargs = dict(kwargs.get("policy_kwargs") or {})
+        policy_kwargs.setdefault("lstm_only_inputs", extra_inputs(venv.action_space))
+        kwargs["policy_kwargs"] = policy_kwargs
     try:
         return algorithm_class(algo)(
-            policy, venv, seed=config["seed"], device=config["device"], tensorboard_log=str(run_dir / "tb"), **kwargs
+            policy, venv, seed=seed, device=config["device"], tensorboard_log=tensorboard_log, **kwargs
         )
     except (TypeError, ValueError, KeyError) as error:
         raise UserError(f"cannot build {algo} from the config's {algo} section: {error}") from None
 
 
-def _resume(config: dict[str, Any], run_dir: Path, frame_stack: int) -> tuple[BaseAlgorithm, int]:
+def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> tuple[BaseAlgorithm, int]:
     progress_path = run_dir / CHECKPOINTS / PROGRESS_FILE
     if not progress_path.is_file():
         raise UserError(f"{run_dir} has no checkpoint to resume ({progress_path} is missing); start a new run instead")
     progress = json.loads(progress_path.read_text())
     episodes_done = int(progress["episodes"])
     # Fresh layouts for the continuation (its env state was not saved), still far below the evaluation seeds.
-    venv = make_vec_env(
-        config["n_envs"], seed=config["seed"] + episodes_done, env_kwargs=config["env"], frame_stack=frame_stack
-    )
+    venv = make_vec_env(config["n_envs"], seed=config["seed"] + episodes_done, env_kwargs=config["env"], **wrapping)
     model = load_model(run_dir / CHECKPOINTS / progress["model"], device=config["device"], env=venv)
     model.tensorboard_log = str(run_dir / "tb")
     model._episode_num = episodes_done

@@ -24,6 +24,8 @@ class LstmQNetwork(nn.Module):
     :param n_lstm_layers: stacked LSTM layers.
     :param q_net_arch: hidden sizes of the Q head after the LSTM (empty: one linear layer).
     :param activation_fn: activation of the encoder and of the Q head.
+    :param lstm_only_inputs: trailing entries of the flattened observation that skip the encoder and join the
+        LSTM input directly (the previous action and reward of ``gh_harvest.wrappers``).
     """
 
     def __init__(
@@ -35,17 +37,21 @@ class LstmQNetwork(nn.Module):
         n_lstm_layers: int,
         q_net_arch: list[int],
         activation_fn: type[nn.Module],
+        lstm_only_inputs: int = 0,
     ):
         super().__init__()
         self.obs_shape = observation_space.shape
         self.scale_uint8 = observation_space.dtype == np.uint8
+        self.lstm_only_inputs = lstm_only_inputs
+        in_size = int(np.prod(self.obs_shape)) - lstm_only_inputs
+        if in_size < 1 or lstm_only_inputs < 0:
+            raise ValueError(f"lstm_only_inputs must be in [0, {in_size + lstm_only_inputs}), got {lstm_only_inputs}")
         encoder: list[nn.Module] = []
-        in_size = int(np.prod(self.obs_shape))
         for size in net_arch:
             encoder += [nn.Linear(in_size, size), activation_fn()]
             in_size = size
         self.encoder = nn.Sequential(*encoder)
-        self.lstm = nn.LSTM(in_size, lstm_hidden_size, num_layers=n_lstm_layers)
+        self.lstm = nn.LSTM(in_size + lstm_only_inputs, lstm_hidden_size, num_layers=n_lstm_layers)
         head: list[nn.Module] = []
         in_size = lstm_hidden_size
         for size in q_net_arch:
@@ -68,8 +74,15 @@ class LstmQNetwork(nn.Module):
         if self.scale_uint8:
             x = x / 255.0
         # One cuDNN/ATen LSTM call over the whole sequence: no Python loop over time.
-        out, state = self.lstm(self.encoder(x), state)
+        out, state = self.lstm(self.encode(x), state)
         return self.q_head(out), state
+
+    def encode(self, x: th.Tensor) -> th.Tensor:
+        """The LSTM input of flat float observations ``(..., size)``: encoded features, then the LSTM-only entries."""
+        if not self.lstm_only_inputs:
+            return self.encoder(x)
+        split = x.shape[-1] - self.lstm_only_inputs
+        return th.cat([self.encoder(x[..., :split]), x[..., split:]], dim=-1)
 
     def step(self, obs: th.Tensor, state: tuple[th.Tensor, th.Tensor]) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
         """``forward`` for a single step, (batch, *obs_shape) -> (batch, n_actions), about twice as fast.
@@ -79,7 +92,7 @@ class LstmQNetwork(nn.Module):
         x = obs.reshape(obs.shape[0], -1).float()
         if self.scale_uint8:
             x = x.mul_(1.0 / 255.0)
-        x = self.encoder(x)
+        x = self.encode(x)
         if self.lstm.num_layers == 1:
             lstm = self.lstm
             h, c = th.lstm_cell(x, (state[0][0], state[1][0]), lstm.weight_ih_l0, lstm.weight_hh_l0, lstm.bias_ih_l0,
@@ -111,6 +124,8 @@ class LstmQPolicy(BasePolicy):
     :param n_lstm_layers: stacked LSTM layers.
     :param q_net_arch: Q-head sizes after the LSTM (default ``[]``: linear head).
     :param activation_fn: activation function.
+    :param lstm_only_inputs: trailing observation entries fed to the LSTM past the encoder (with
+        ``gh_harvest.wrappers.VecPreviousActionReward``: ``n_actions + 1``, its previous action and reward).
     :param optimizer_class: torch optimiser class.
     :param optimizer_kwargs: its keyword arguments besides the learning rate.
     """
@@ -128,6 +143,7 @@ class LstmQPolicy(BasePolicy):
         n_lstm_layers: int = 1,
         q_net_arch: list[int] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
+        lstm_only_inputs: int = 0,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ):
@@ -147,6 +163,7 @@ class LstmQPolicy(BasePolicy):
         self.n_lstm_layers = n_lstm_layers
         self.q_net_arch = [] if q_net_arch is None else list(q_net_arch)
         self.activation_fn = activation_fn
+        self.lstm_only_inputs = lstm_only_inputs
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -167,6 +184,7 @@ class LstmQPolicy(BasePolicy):
             self.n_lstm_layers,
             self.q_net_arch,
             self.activation_fn,
+            self.lstm_only_inputs,
         ).to(self.device)
 
     @property
@@ -188,6 +206,7 @@ class LstmQPolicy(BasePolicy):
             n_lstm_layers=self.n_lstm_layers,
             q_net_arch=self.q_net_arch,
             activation_fn=self.activation_fn,
+            lstm_only_inputs=self.lstm_only_inputs,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )

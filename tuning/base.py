@@ -27,12 +27,7 @@ def load_base_config(path: str | Path | None) -> dict[str, Any]:
 
 def build_model(config: dict[str, Any], seed: int) -> Any:
     """A fresh DRQN of ``config`` on ``HarvestVecEnv(config['n_envs'], seed=seed)``, built as ``train`` does."""
-    from gh_harvest.training import algorithm_class
+    from gh_harvest.training import build_algorithm, observation_wrapping
 
-    kwargs = dict(config["drqn"])
-    policy = kwargs.pop("policy", "LstmQPolicy")
-    env = make_vec_env(config["n_envs"], seed=seed, env_kwargs=config["env"])
-    try:
-        return algorithm_class("drqn")(policy, env, seed=seed, device=config["device"], verbose=0, **kwargs)
-    except (TypeError, ValueError, KeyError) as error:
-        raise UserError(f"cannot build drqn from the config's drqn section: {error}") from None
+    env = make_vec_env(config["n_envs"], seed=seed, env_kwargs=config["env"], **observation_wrapping(config))
+    return build_algorithm(config, env, seed)

@@ -13,6 +13,9 @@ device: cpu
 eval_episodes: 1000       # held-out layouts played at the end of training
 checkpoint_every: 2000    # episodes between checkpoints (model, replay buffer, counters)
 frame_stack: 4            # observations stacked for the memoryless dqn baseline (other algorithms: 1)
+# Recurrent agents (drqn, recurrent-ppo) may also see their previous action and reward (R2D2's inputs; drqn
+# feeds them to the LSTM past the encoder). Off: the paper's network sees the observation only.
+previous_action_reward: false
 
 # Keyword arguments of each algorithm's constructor (``policy`` included).
 drqn:                     # values owned by the DRQN developer; the constructor's defaults otherwise
