@@ -7,6 +7,7 @@ episode, mean return >= 700, within 20 minutes of training.
 
     python benchmarks/train_paper.py --out models/drqn-paper          # writes .zip and .json
     python benchmarks/train_paper.py --out /tmp/try --set seq_len=60 --set n_steps=5 --eval-every 2000
+    python benchmarks/train_paper.py --out /tmp/try --previous-action-reward     # R2D2's extra LSTM inputs
 
 ``--set key=value`` (YAML values) overrides a ``drqn`` keyword argument: for experiments; the shipped model
 is made with the preset alone. Nothing is overwritten: an existing ``--out`` is an error.
@@ -29,8 +30,10 @@ import torch as th
 import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
-from gh_harvest import DRQN, HarvestConfig, HarvestVecEnv
+from gh_harvest import DRQN, HarvestConfig
 from gh_harvest.evaluation import EVAL_SEED_START, evaluate
+from gh_harvest.make import make_vec_env
+from gh_harvest.training import build_algorithm
 
 PRESET = Path(__file__).resolve().parents[1] / "gh_harvest" / "presets" / "paper.yaml"
 GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}
@@ -91,6 +94,12 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=None, help="default: the preset's (20000)")
     parser.add_argument("--n-envs", type=int, default=None, help="default: the preset's")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a drqn kwarg")
+    parser.add_argument(
+        "--previous-action-reward",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="feed the previous action and reward to the LSTM (default: the preset's, off)",
+    )
     parser.add_argument("--eval-episodes", type=int, default=1000)
     parser.add_argument("--eval-every", type=int, default=0, help="episodes between held-out checks (0: none)")
     parser.add_argument("--print-every", type=int, default=1000)
@@ -116,9 +125,11 @@ def main() -> int:
     max_steps = HarvestConfig.from_kwargs(**env_kwargs).max_steps
 
     th.set_num_threads(1)
+    previous = preset["previous_action_reward"] if args.previous_action_reward is None else args.previous_action_reward
+    config = {**preset, "algo": "drqn", "drqn": kwargs, "previous_action_reward": previous}
+    env = make_vec_env(n_envs, seed=seed, env_kwargs=env_kwargs, previous_action_reward=previous)
+    model: DRQN = build_algorithm(config, env, seed)  # type: ignore[assignment]
     policy = kwargs.pop("policy")
-    env = HarvestVecEnv(n_envs, seed=seed, **env_kwargs)
-    model = DRQN(policy, env, seed=seed, device=preset.get("device", "cpu"), **kwargs)
     progress = ProgressPrinter(args.print_every, args.eval_every, 200, env_kwargs)
     load_before = os.getloadavg()
     start, cpu_start = time.perf_counter(), time.process_time()
@@ -148,6 +159,7 @@ def main() -> int:
         "timesteps": model.num_timesteps,
         "policy": policy,
         "drqn_kwargs": kwargs,
+        "previous_action_reward": previous,
         "env": env_kwargs,
         "evaluation": f"{args.eval_episodes} held-out layouts: episode k = HarvestEnv.reset(seed={EVAL_SEED_START}+k)",
         "metrics": metrics,
