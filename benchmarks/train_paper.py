@@ -106,7 +106,9 @@ def main() -> int:
     args = parser.parse_args()
 
     out = Path(args.out)
-    for path in (out.with_suffix(".zip"), out.with_suffix(".json")):
+    # OUT plus a suffix, never with_suffix: "--out runs/eps0.5" must not write runs/eps0.zip.
+    model_path, record_path = Path(f"{out}.zip"), Path(f"{out}.json")
+    for path in (model_path, record_path):
         if path.exists():
             print(f"error: {path} exists; choose another --out or move it away", file=sys.stderr)
             return 2
@@ -149,7 +151,7 @@ def main() -> int:
         "train_minutes": metrics["train_minutes"] <= GOALS["train_minutes"],
     }
     out.parent.mkdir(parents=True, exist_ok=True)
-    model.save(out.with_suffix(".zip"))
+    model.save(model_path)
     record = {
         "command": shlex.join([Path(sys.executable).name, *sys.argv]),
         "git_commit": git_commit(),
@@ -175,7 +177,7 @@ def main() -> int:
             "torch": th.__version__,
         },  # fmt: skip
     }
-    out.with_suffix(".json").write_text(json.dumps(record, indent=2) + "\n")
+    record_path.write_text(json.dumps(record, indent=2) + "\n")
     print(json.dumps({"metrics": metrics, "goals_met": met}, indent=2))
     return 0
 
