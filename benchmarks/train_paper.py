@@ -31,7 +31,8 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from gh_harvest import DRQN, HarvestConfig
-from gh_harvest.evaluation import EVAL_SEED_START, evaluate
+from gh_harvest.callbacks import KeepBestOnValidation
+from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, evaluate
 from gh_harvest.make import make_vec_env
 from gh_harvest.training import build_algorithm
 
@@ -72,7 +73,7 @@ class ProgressPrinter(BaseCallback):
             start = time.perf_counter()
             result = evaluate(model, self.eval_episodes, env_kwargs=self.env_kwargs)
             self.eval_seconds += time.perf_counter() - start
-            point = {"episodes": episodes, **result.summary()}
+            point = {**result.summary(), "training_episodes": episodes}  # summary() has its own "episodes"
             self.curve.append(point)
             print(f"  held-out ({self.eval_episodes}): {json.dumps(result.summary())}", flush=True)
         return True
@@ -101,6 +102,14 @@ def main() -> int:
         help="feed the previous action and reward to the LSTM (default: the preset's, off)",
     )
     parser.add_argument("--eval-episodes", type=int, default=1000)
+    parser.add_argument(
+        "--validate-every",
+        type=int,
+        default=0,
+        help="episodes between validations; keep the best snapshot (0: keep the last weights)",
+    )
+    parser.add_argument("--validate-from", type=int, default=0, help="first episode count to validate at")
+    parser.add_argument("--validation-episodes", type=int, default=200)
     parser.add_argument("--eval-every", type=int, default=0, help="episodes between held-out checks (0: none)")
     parser.add_argument("--print-every", type=int, default=1000)
     args = parser.parse_args()
@@ -133,9 +142,15 @@ def main() -> int:
     model: DRQN = build_algorithm(config, env, seed)  # type: ignore[assignment]
     policy = kwargs.pop("policy")
     progress = ProgressPrinter(args.print_every, args.eval_every, 200, env_kwargs)
+    callbacks: list[BaseCallback] = [progress]
+    keep_best = None
+    if args.validate_every:
+        # Validation is part of training: its time counts (unlike the held-out checks of --eval-every).
+        keep_best = KeepBestOnValidation(args.validate_every, args.validation_episodes, env_kwargs, args.validate_from)
+        callbacks.append(keep_best)
     load_before = os.getloadavg()
     start, cpu_start = time.perf_counter(), time.process_time()
-    model.learn(episodes * max_steps, callback=progress, total_episodes=episodes, log_interval=None)
+    model.learn(episodes * max_steps, callback=callbacks, total_episodes=episodes, log_interval=None)
     train_seconds = time.perf_counter() - start - progress.eval_seconds
     # CPU time says what the training costs whatever else the machine runs (eval time included; it is small).
     train_cpu_seconds = time.process_time() - cpu_start
@@ -143,6 +158,21 @@ def main() -> int:
     print(f"trained {model._episode_num} episodes, {model.num_timesteps:,} steps in {train_seconds:.0f}s", flush=True)
 
     result = evaluate(model, args.eval_episodes, seed=EVAL_SEED_START, env_kwargs=env_kwargs)
+    selection: dict[str, Any] = {"kept": "last weights"}
+    if keep_best is not None:
+        # Reported, never chosen on: the held-out figures of the last weights beside the kept ones.
+        chosen = model.policy.state_dict()
+        model.policy.load_state_dict(keep_best.final_weights)
+        last = evaluate(model, args.eval_episodes, seed=EVAL_SEED_START, env_kwargs=env_kwargs)
+        model.policy.load_state_dict(chosen)
+        selection = {
+            "kept": f"best validation {keep_best.metric} at {keep_best.best_episodes} episodes",
+            "validation_seed_start": VALIDATION_SEED_START,
+            "validation_seconds": keep_best.seconds,
+            "validation": keep_best.history,
+            "last_weights_held_out": last.summary(),
+        }
+        print(f"kept the weights of episode {keep_best.best_episodes}; last weights held-out: {last.summary()}")
     metrics = {**result.summary(), "train_minutes": train_seconds / 60.0, "train_cpu_minutes": train_cpu_seconds / 60}
     met = {
         "success_rate": metrics["success_rate"] >= GOALS["success_rate"],
@@ -168,6 +198,7 @@ def main() -> int:
         "goals": GOALS,
         "goals_met": met,
         "curve": progress.curve,
+        "selection": selection,
         "per_episode": {"returns": list(result.returns), "successes": list(result.successes)},
         "machine": {
             "cores": os.cpu_count(),

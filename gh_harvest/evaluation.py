@@ -26,6 +26,8 @@ from gh_harvest.world import action_names
 from gh_harvest.wrappers import is_augmented
 
 EVAL_SEED_START = 1_000_000
+# Layouts for choosing among a run's snapshots (``KeepBestOnValidation``): disjoint from training and evaluation.
+VALIDATION_SEED_START = 2_000_000
 
 METRICS = {
     "success_rate": "success",

@@ -1,0 +1,80 @@
+"""``KeepBestOnValidation``: SB3's ``EvalCallback(best_model_save_path)`` idea, on validation greenhouses.
+
+A greedy Q-learner's held-out success swings by several points from one thousand episodes to the next.
+This callback plays the model every ``every`` training episodes on validation layouts (episode k plays
+``HarvestEnv.reset(seed=VALIDATION_SEED_START + k)``: never trained on, and disjoint from the evaluation
+layouts, so choosing on them leaves the held-out figures unbiased) and, when training ends, puts back the
+weights that scored best. Its evaluation time is part of the training time.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
+
+
+class KeepBestOnValidation(BaseCallback):
+    """Validate every ``every`` episodes from ``start`` on; restore the best weights at the end of training.
+
+    :param every: training episodes between validations.
+    :param n_episodes: validation layouts per check.
+    :param env_kwargs: the training env's ``HarvestConfig`` settings.
+    :param start: first episode count at which to validate (earlier weights are rarely the best).
+    :param metric: ``EvaluationResult`` field to maximise; ``mean_return`` weighs success, speed and collisions.
+    """
+
+    def __init__(
+        self,
+        every: int,
+        n_episodes: int = 200,
+        env_kwargs: dict[str, Any] | None = None,
+        start: int = 0,
+        metric: str = "mean_return",
+        verbose: int = 0,
+    ):
+        super().__init__(verbose)
+        if every < 1 or n_episodes < 1:
+            raise ValueError(f"every and n_episodes must be positive, got {every} and {n_episodes}")
+        self.every, self.n_episodes, self.metric = every, n_episodes, metric
+        self.env_kwargs = dict(env_kwargs or {})
+        self.episodes = 0
+        self.next_check = max(start, every)
+        self.best_score = -np.inf
+        self.best_episodes: int | None = None
+        self.best_weights: dict[str, Any] | None = None
+        self.final_weights: dict[str, Any] | None = None
+        self.history: list[dict[str, Any]] = []
+        self.seconds = 0.0
+
+    def _on_step(self) -> bool:
+        self.episodes += int(np.sum(self.locals["dones"]))
+        if self.episodes >= self.next_check:
+            self.next_check += self.every
+            self.validate()
+        return True
+
+    def validate(self) -> float:
+        """Play the validation layouts now; keep the weights if they beat the best so far. Returns the score."""
+        started = time.perf_counter()
+        result = evaluate(self.model, self.n_episodes, seed=VALIDATION_SEED_START, env_kwargs=self.env_kwargs)
+        score = float(getattr(result, self.metric))
+        self.history.append({**result.summary(), "training_episodes": self.episodes})
+        if score > self.best_score:
+            self.best_score, self.best_episodes = score, self.episodes
+            self.best_weights = copy.deepcopy(self.model.policy.state_dict())
+        self.seconds += time.perf_counter() - started
+        if self.verbose:
+            print(f"validation at {self.episodes} episodes: {self.metric} {score:.1f} (best {self.best_score:.1f})")
+        return score
+
+    def _on_training_end(self) -> None:
+        self.validate()
+        self.final_weights = copy.deepcopy(self.model.policy.state_dict())  # for reporting the last snapshot too
+        if self.best_weights is not None:
+            self.model.policy.load_state_dict(self.best_weights)
