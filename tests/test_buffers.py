@@ -127,6 +127,25 @@ def test_episode_windows_open_at_episode_starts_from_the_zero_state():
     check_windows(buffer, newest_time=249, oldest_time=0)
 
 
+@pytest.mark.parametrize("full", [False, True])
+def test_balanced_sampling_trains_each_episode_equally_often(full):
+    # Env 0 alternates 5- and 45-step episodes: by steps the long ones would get 9x the training starts.
+    buffer = SequenceReplayBuffer(200 if full else 1000, OBS_SPACE, ACTION_SPACE, device="cpu", n_envs=1, seq_len=4,
+                                  burn_in=2, balance_episodes=True)  # fmt: skip
+    fill(buffer, 430, [[5, 45]])
+    check_windows(buffer, newest_time=429, oldest_time=230 if full else 0)
+    data = buffer.sample(20_000)
+    mask = data.loss_mask.numpy()
+    obs = data.observations.numpy()
+    train_row = mask.argmax(axis=0)
+    start_time = obs[0, np.arange(mask.shape[1]), 2] + train_row
+    in_short = (start_time % 50) < 5
+    assert in_short.mean() == pytest.approx(0.5, abs=0.03)
+    # Within an episode the training start is uniform: the short episodes' 5 steps share their half evenly.
+    counts = np.bincount((start_time[in_short] % 50).astype(int), minlength=5)
+    assert counts.min() > 0.8 * counts.max()
+
+
 def test_sampling_an_empty_buffer_is_a_clear_error():
     buffer = SequenceReplayBuffer(10, OBS_SPACE, ACTION_SPACE, device="cpu")
     with pytest.raises(RuntimeError, match="empty"):

@@ -52,6 +52,8 @@ class SequenceReplayBuffer(BaseBuffer):
     :param seq_len: trained steps per window.
     :param burn_in: steps before the trained part that only warm up the stored state.
     :param episode_windows: cut windows at episode starts instead of anywhere.
+    :param balance_episodes: draw a stored episode uniformly, then a training start uniformly within it, so a
+        200-step episode is trained on as often as a 20-step one (instead of ten times as often).
     :param optimize_memory_usage: unsupported (accepted for SB3's constructor call); must be False.
     """
 
@@ -65,6 +67,7 @@ class SequenceReplayBuffer(BaseBuffer):
         seq_len: int = 40,
         burn_in: int = 20,
         episode_windows: bool = False,
+        balance_episodes: bool = False,
         optimize_memory_usage: bool = False,
     ):
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
@@ -76,6 +79,7 @@ class SequenceReplayBuffer(BaseBuffer):
         self.seq_len = seq_len
         self.burn_in = 0 if episode_windows else burn_in
         self.episode_windows = episode_windows
+        self.balance_episodes = balance_episodes
         shape = (self.buffer_size, self.n_envs)
         self.observations = np.zeros((*shape, *self.obs_shape), dtype=observation_space.dtype)
         self.next_observations = np.zeros_like(self.observations)
@@ -153,11 +157,34 @@ class SequenceReplayBuffer(BaseBuffer):
             pick = starts[np.random.randint(0, len(starts), size=batch_size)]
             first, env = np.divmod(pick, self.n_envs)
             return env, first, first
+        if self.balance_episodes:
+            env, episode_start, length = self._episode_spans(count, oldest)
+            pick = np.random.randint(0, len(env), size=batch_size)
+            env, episode_start = env[pick], episode_start[pick]
+            train_start = episode_start + (np.random.rand(batch_size) * length[pick]).astype(np.int64)
+            return env, np.maximum(train_start - self.burn_in, episode_start), train_start
         env = np.random.randint(0, self.n_envs, size=batch_size)
         train_start = np.random.randint(0, count, size=batch_size)
         steps_into_episode = self.episode_step[(oldest + train_start) % self.buffer_size, env]
         first = np.maximum.reduce([train_start - self.burn_in, train_start - steps_into_episode, np.zeros_like(env)])
         return env, first, train_start
+
+    def _episode_spans(self, count: int, oldest: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every stored episode whose first step is still stored: its env, logical start and stored length."""
+        steps = np.roll(self.episode_step[:count], -oldest, axis=0)
+        ends = np.roll(self.episode_end[:count], -oldest, axis=0)
+        ends[-1] = True  # the newest stored step closes each env's unfinished episode
+        envs, starts, lengths = [], [], []
+        for env in range(self.n_envs):
+            first = np.flatnonzero(steps[:, env] == 0)
+            last = np.flatnonzero(ends[:, env])
+            last = last[np.searchsorted(last, first)]  # each episode's first end at or after its start
+            envs.append(np.full(len(first), env))
+            starts.append(first)
+            lengths.append(last - first + 1)
+        if not sum(len(x) for x in starts):
+            raise RuntimeError("the replay buffer holds no episode start yet; raise learning_starts")
+        return np.concatenate(envs), np.concatenate(starts), np.concatenate(lengths)
 
     def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> SequenceSamples:  # type: ignore[override]
         raise NotImplementedError("SequenceReplayBuffer samples windows, not single steps: use sample()")
