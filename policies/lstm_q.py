@@ -26,6 +26,8 @@ class LstmQNetwork(nn.Module):
     :param activation_fn: activation of the encoder and of the Q head.
     :param lstm_only_inputs: trailing entries of the flattened observation that skip the encoder and join the
         LSTM input directly (the previous action and reward of ``gh_harvest.wrappers``).
+    :param action_count_head: add ``count_head``, a linear read-out of the LSTM output that DRQN's
+        ``action_count_loss`` trains to tell how often each action was taken so far in the episode.
     """
 
     def __init__(
@@ -38,6 +40,7 @@ class LstmQNetwork(nn.Module):
         q_net_arch: list[int],
         activation_fn: type[nn.Module],
         lstm_only_inputs: int = 0,
+        action_count_head: bool = False,
     ):
         super().__init__()
         self.obs_shape = observation_space.shape
@@ -59,6 +62,7 @@ class LstmQNetwork(nn.Module):
             in_size = size
         head.append(nn.Linear(in_size, n_actions))
         self.q_head = nn.Sequential(*head)
+        self.count_head = nn.Linear(lstm_hidden_size, n_actions) if action_count_head else None
 
     def forward(
         self, obs: th.Tensor, state: tuple[th.Tensor, th.Tensor]
@@ -69,13 +73,19 @@ class LstmQNetwork(nn.Module):
         :param state: (h, c), each (n_lstm_layers, batch, lstm_hidden_size): the state before the first step.
         :return: Q-values (seq_len, batch, n_actions) and the state after the last step.
         """
+        out, state = self.features(obs, state)
+        return self.q_head(out), state
+
+    def features(
+        self, obs: th.Tensor, state: tuple[th.Tensor, th.Tensor]
+    ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        """The LSTM outputs (seq_len, batch, lstm_hidden_size) of a batch of sequences, and the final state."""
         seq_len, batch = obs.shape[:2]
         x = obs.reshape(seq_len, batch, -1).float()
         if self.scale_uint8:
             x = x / 255.0
         # One cuDNN/ATen LSTM call over the whole sequence: no Python loop over time.
-        out, state = self.lstm(self.encode(x), state)
-        return self.q_head(out), state
+        return self.lstm(self.encode(x), state)
 
     def encode(self, x: th.Tensor) -> th.Tensor:
         """The LSTM input of flat float observations ``(..., size)``: encoded features, then the LSTM-only entries."""
@@ -126,6 +136,7 @@ class LstmQPolicy(BasePolicy):
     :param activation_fn: activation function.
     :param lstm_only_inputs: trailing observation entries fed to the LSTM past the encoder (with
         ``gh_harvest.wrappers.VecPreviousActionReward``: ``n_actions + 1``, its previous action and reward).
+    :param action_count_head: a read-out of the LSTM for DRQN's auxiliary ``action_count_loss``.
     :param optimizer_class: torch optimiser class.
     :param optimizer_kwargs: its keyword arguments besides the learning rate.
     """
@@ -144,6 +155,7 @@ class LstmQPolicy(BasePolicy):
         q_net_arch: list[int] | None = None,
         activation_fn: type[nn.Module] = nn.ReLU,
         lstm_only_inputs: int = 0,
+        action_count_head: bool = False,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ):
@@ -164,6 +176,7 @@ class LstmQPolicy(BasePolicy):
         self.q_net_arch = [] if q_net_arch is None else list(q_net_arch)
         self.activation_fn = activation_fn
         self.lstm_only_inputs = lstm_only_inputs
+        self.action_count_head = action_count_head
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -185,6 +198,7 @@ class LstmQPolicy(BasePolicy):
             self.q_net_arch,
             self.activation_fn,
             self.lstm_only_inputs,
+            self.action_count_head,
         ).to(self.device)
 
     @property
@@ -207,6 +221,7 @@ class LstmQPolicy(BasePolicy):
             q_net_arch=self.q_net_arch,
             activation_fn=self.activation_fn,
             lstm_only_inputs=self.lstm_only_inputs,
+            action_count_head=self.action_count_head,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )

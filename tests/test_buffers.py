@@ -146,6 +146,25 @@ def test_balanced_sampling_trains_each_episode_equally_often(full):
     assert counts.min() > 0.8 * counts.max()
 
 
+def test_action_counts_are_the_earlier_actions_of_the_same_episode():
+    buffer = SequenceReplayBuffer(600, OBS_SPACE, ACTION_SPACE, device="cpu", n_envs=2, seq_len=10, burn_in=3)
+    fill(buffer, 300, [[5, 17, 3, 40], [1, 9]])
+    for env in range(2):
+        expected = np.zeros(4)
+        for t in range(300):
+            if buffer.episode_step[t, env] == 0:
+                expected[:] = 0
+            np.testing.assert_array_equal(buffer.action_counts[t, env], expected)
+            expected[buffer.actions[t, env]] += 1
+    data = buffer.sample(64)
+    rows = data.action_counts.numpy()  # (window, batch, 4)
+    valid = data.valid.numpy()
+    actions = data.actions.numpy()
+    for b in range(64):
+        for j in range(1, int(valid[:, b].sum())):
+            np.testing.assert_array_equal(rows[j, b] - rows[j - 1, b], np.eye(4)[actions[j - 1, b]])
+
+
 def test_sampling_an_empty_buffer_is_a_clear_error():
     buffer = SequenceReplayBuffer(10, OBS_SPACE, ACTION_SPACE, device="cpu")
     with pytest.raises(RuntimeError, match="empty"):

@@ -185,11 +185,35 @@ def test_callbacks_and_evaluate_policy_with_single_and_batched_envs(tmp_path):
         assert mean <= 1000 + 250 * 10
 
 
+def test_action_count_loss_teaches_the_lstm_to_count_its_actions(tmp_path):
+    model = small_drqn(HarvestVecEnv(4, seed=0, max_steps=20), action_count_loss=1.0, learning_starts=800,
+                       learning_rate=3e-3)  # fmt: skip
+    assert model.policy.action_count_head and model.q_net.count_head is not None
+    model.learn(800)
+    data = model.replay_buffer.sample(256)  # one fixed batch, judged before and after training
+    mask = data.loss_mask.unsqueeze(2)
+
+    def count_error() -> float:
+        with th.no_grad():
+            features, _ = model.q_net.features(data.observations, data.state)
+            predicted = model.q_net.count_head(features[:-1]) / 0.1
+        return float(((predicted - data.action_counts).abs() * mask).sum() / mask.sum())  # mean absolute count error
+
+    before = count_error()
+    model.learn(8000, reset_num_timesteps=False)
+    after = count_error()
+    assert after < 0.5 * before, (before, after)
+    model.save(tmp_path / "model.zip")
+    assert DRQN.load(tmp_path / "model.zip").q_net.count_head is not None
+
+
 def test_bad_settings_are_clear_errors():
     with pytest.raises(ValueError, match="exploration_decay"):
         DRQN("LstmQPolicy", HarvestEnv(), exploration_decay="cosine")
     with pytest.raises(ValueError, match="n_steps"):
         DRQN("LstmQPolicy", HarvestEnv(), n_steps=0)
+    with pytest.raises(ValueError, match="count_head"):
+        DRQN("LstmQPolicy", HarvestEnv(), action_count_loss=1.0, policy_kwargs={"action_count_head": False})
 
 
 def test_restarting_collection_never_joins_two_episodes(tmp_path):

@@ -27,6 +27,7 @@ class SequenceSamples(NamedTuple):
     valid: th.Tensor  # (window, batch) bool: the step is stored and belongs to the window's episode
     loss_mask: th.Tensor  # (window, batch) float32: valid steps that are trained on (after the burn-in)
     state: tuple[th.Tensor, th.Tensor]  # (h, c), each (n_layers, batch, hidden): the stored state before step 0
+    action_counts: th.Tensor  # (window, batch, n_actions) float32: each action's count in the episode before the step
 
 
 class SequenceReplayBuffer(BaseBuffer):
@@ -88,6 +89,10 @@ class SequenceReplayBuffer(BaseBuffer):
         self.terminated = np.zeros(shape, dtype=bool)
         self.episode_end = np.zeros(shape, dtype=bool)
         self.episode_step = np.zeros(shape, dtype=np.int64)
+        # How often each action was taken earlier in the step's episode: the target of DRQN's action-count loss.
+        self.n_actions = int(action_space.n)  # type: ignore[attr-defined]
+        self.action_counts = np.zeros((*shape, self.n_actions), dtype=np.float32)
+        self._running_counts = np.zeros((self.n_envs, self.n_actions), dtype=np.float32)
         # The LSTM state arrays take their size from the first state stored.
         self.hidden: np.ndarray | None = None
         self.cell: np.ndarray | None = None
@@ -130,6 +135,9 @@ class SequenceReplayBuffer(BaseBuffer):
         self.episode_step[p] = episode_step
         self.hidden[p] = h
         self.cell[p] = c
+        self._running_counts[np.asarray(episode_step).reshape(self.n_envs) == 0] = 0.0
+        self.action_counts[p] = self._running_counts
+        self._running_counts[np.arange(self.n_envs), self.actions[p]] += 1.0
         self.pos += 1
         if self.pos == self.buffer_size:
             self.full = True
@@ -223,4 +231,5 @@ class SequenceReplayBuffer(BaseBuffer):
             valid=time_first(valid),
             loss_mask=time_first((valid & trained).astype(np.float32)),
             state=(time_first(state[0]), time_first(state[1])),
+            action_counts=time_first(self.action_counts[physical, envs]),
         )

@@ -37,6 +37,8 @@ POLICY_ENTRY_POINT_GROUP = "gh_harvest.policies"
 EXPLORATION_DECAYS = ("linear", "exponential")
 # The exponential decay falls by e^-5 (to 0.7 % of the way) before snapping to the final value.
 _EXPONENTIAL_RATE = 5.0
+# Action counts are regressed in tens: an excursion of a few dozen steps gives targets of order one.
+ACTION_COUNT_SCALE = 0.1
 
 
 def policy_entry_points() -> list[EntryPoint]:
@@ -104,6 +106,10 @@ class DRQN(OffPolicyAlgorithm):
     :param double_q: Double-DQN target (the online network picks the next action, the target network values it).
     :param reward_scale: rewards are multiplied by this inside the learner (Q-values are in scaled units).
     :param max_grad_norm: gradient clipping norm.
+    :param action_count_loss: weight of an auxiliary, self-supervised loss (0: off): a linear read-out of the LSTM
+        output predicts how often each action was taken so far in the episode. The agent knows its own actions,
+        so this asks nothing of the env; on a grid those counts are the robot's displacement from the base,
+        which the way home needs. The policy gets its ``count_head`` (``action_count_head=True``) automatically.
     :param n_torch_threads: torch intra-op threads set on construction (None leaves torch's setting alone);
         one thread is much faster for these small networks on a shared CPU.
     """
@@ -139,6 +145,7 @@ class DRQN(OffPolicyAlgorithm):
         double_q: bool = True,
         reward_scale: float = 1.0,
         max_grad_norm: float = 10.0,
+        action_count_loss: float = 0.0,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -156,6 +163,10 @@ class DRQN(OffPolicyAlgorithm):
             raise ValueError(f"exploration_fraction must be between 0 and 1, got {exploration_fraction}")
         if n_steps < 1:
             raise ValueError(f"n_steps must be >= 1, got {n_steps}")
+        if action_count_loss < 0:
+            raise ValueError(f"action_count_loss must be >= 0, got {action_count_loss}")
+        if action_count_loss > 0:
+            policy_kwargs = {"action_count_head": True, **(policy_kwargs or {})}
         super().__init__(
             policy,
             env,
@@ -192,6 +203,7 @@ class DRQN(OffPolicyAlgorithm):
         self.double_q = double_q
         self.reward_scale = reward_scale
         self.max_grad_norm = max_grad_norm
+        self.action_count_loss = action_count_loss
         self.n_torch_threads = n_torch_threads
         self.exploration_rate = exploration_initial_eps
         self._n_calls = 0
@@ -223,6 +235,8 @@ class DRQN(OffPolicyAlgorithm):
         self._convert_train_freq()
         self.q_net = self.policy.q_net
         self.q_net_target = self.policy.q_net_target
+        if self.action_count_loss > 0 and getattr(self.q_net, "count_head", None) is None:
+            raise ValueError("action_count_loss needs a policy with a count_head (LstmQPolicy: action_count_head=True)")
         self._reset_rollout_state()
 
     def _reset_rollout_state(self) -> None:
@@ -438,11 +452,12 @@ class DRQN(OffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 16) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        losses, accuracies, q_means = [], [], []
+        losses, accuracies, q_means, count_losses = [], [], [], []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size)
             # One LSTM call per network over the whole window: rows 0..W-1 are the steps, rows 1..W their next obs.
-            q_values, _ = self.q_net(data.observations, data.state)
+            features, _ = self.q_net.features(data.observations, data.state)
+            q_values = self.q_net.q_head(features)
             with th.no_grad():
                 target_q, _ = self.q_net_target(data.observations, data.state)
                 if self.double_q:
@@ -455,7 +470,16 @@ class DRQN(OffPolicyAlgorithm):
             taken_q = step_q.gather(2, data.actions.unsqueeze(2)).squeeze(2)
             mask = data.loss_mask
             n_trained = mask.sum().clamp(min=1.0)
-            loss = (F.smooth_l1_loss(taken_q, targets, reduction="none") * mask).sum() / n_trained
+            td_loss = (F.smooth_l1_loss(taken_q, targets, reduction="none") * mask).sum() / n_trained
+            loss = td_loss
+            if self.action_count_loss > 0:
+                # Row j's LSTM output chose action j: it should know the counts of the actions before it.
+                predicted = self.q_net.count_head(features[:-1])
+                counts = data.action_counts * ACTION_COUNT_SCALE
+                count_error = F.smooth_l1_loss(predicted, counts, reduction="none").sum(dim=2)
+                count_loss = (count_error * mask).sum() / n_trained
+                count_losses.append(count_loss.item())
+                loss = loss + self.action_count_loss * count_loss
 
             self.policy.optimizer.zero_grad()
             loss.backward()
@@ -469,13 +493,15 @@ class DRQN(OffPolicyAlgorithm):
                 hits = (step_q.argmax(dim=2) == target_vector.argmax(dim=2)).float()
                 accuracies.append(((hits * mask).sum() / n_trained).item())
                 q_means.append(((taken_q.detach() * mask).sum() / n_trained).item())
-            losses.append(loss.item())
+            losses.append(td_loss.item())
 
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/loss", float(np.mean(losses)))
         self.logger.record("train/accuracy", float(np.mean(accuracies)))
         self.logger.record("train/q_mean", float(np.mean(q_means)))
+        if count_losses:
+            self.logger.record("train/action_count_loss", float(np.mean(count_losses)))
 
     def learn(
         self: SelfDRQN,
