@@ -118,7 +118,7 @@ def test_n_step_targets_bootstrap_on_truncation_not_on_termination():
     episode_end = th.tensor([[False, False], [True, True], [False, False], [False, False]])
     terminated = th.tensor([[0.0, 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]])  # window 0 truncated, window 1 not
     valid = th.tensor([[True, True], [True, True], [False, False], [False, False]])
-    data = SequenceSamples(None, None, rewards, terminated, episode_end, valid, valid.float(), None)  # type: ignore[arg-type]
+    data = SequenceSamples(None, None, rewards, terminated, episode_end, valid, valid.float(), None, None)  # type: ignore[arg-type]
     next_values = th.tensor([[10.0, 10.0], [20.0, 20.0], [99.0, 99.0], [99.0, 99.0]])
     targets = model.n_step_targets(data, next_values)
     # Step 0: r0 + g r1 + g^2 V(after step 1) when truncated; no bootstrap when terminated.
