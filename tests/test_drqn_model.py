@@ -26,3 +26,16 @@ def test_shipped_model_loads_and_reproduces_its_recorded_episodes():
     same = np.isclose(np.array(result.returns), recorded_returns)
     assert same.mean() >= 0.9, f"only {same.sum()} of {EPISODES} episodes replay as recorded"
     assert abs(result.success_rate - recorded_successes.mean()) <= 0.06
+
+
+def test_odometry_probe_runs_on_the_shipped_model():
+    import sys
+
+    sys.path.insert(0, str(MODELS.parent / "benchmarks"))
+    from probe_odometry import probe
+
+    result = probe(str(MODELS / "drqn-paper.zip"), episodes=40)
+    assert result["steps"] >= 40
+    # The shipped model's state holds some of the displacement (R^2 about 0.35 on 300 episodes); a probe
+    # whose states and offsets were misaligned would explain nothing on the held-out half.
+    assert 0.1 < result["r2_row"] < 1.0 and 0.1 < result["r2_col"] < 1.0

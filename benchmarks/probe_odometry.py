@@ -1,0 +1,62 @@
+"""Does a DRQN's LSTM state know where the base is? A linear probe of the robot's displacement from it.
+
+Plays greedy episodes on validation layouts (``reset(seed=VALIDATION_SEED_START + k)``), records the LSTM
+state (h and c) before every action with the robot's (row, column) offset from the base, fits a least-squares
+linear map on half of the steps and reports R^2 on the other half. The way home needs this displacement:
+a state that explains little of it cannot steer the robot back.
+
+    python benchmarks/probe_odometry.py models/drqn-paper.zip
+    python benchmarks/probe_odometry.py runs/x.zip --episodes 300
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch as th
+
+from gh_harvest import HarvestConfig, HarvestEnv
+from gh_harvest.evaluation import VALIDATION_SEED_START, evaluation_layouts, observation_wrapping
+from gh_harvest.training import load_model
+from gh_harvest.wrappers import PreviousActionReward
+
+
+def probe(model_path: str, episodes: int) -> dict[str, float]:
+    """R^2 of the row and column offsets from the base, predicted linearly from the LSTM state."""
+    model = load_model(model_path)
+    wrapped = observation_wrapping(model, HarvestConfig())["previous_action_reward"]
+    states, offsets = [], []
+    for layout in evaluation_layouts(episodes, seed=VALIDATION_SEED_START):
+        harvest = HarvestEnv()
+        env = PreviousActionReward(harvest) if wrapped else harvest
+        obs, _ = env.reset(options={"layout": layout})
+        state, start, done = None, np.ones(1, dtype=bool), False
+        while not done:
+            action, state = model.predict(obs[None], state=state, episode_start=start, deterministic=True)
+            row, col = harvest.world.to_row_col(harvest.world.position[0])
+            states.append(np.concatenate([state[0].ravel(), state[1].ravel()]))
+            offsets.append((row - layout.base[0], col - layout.base[1]))
+            obs, _, terminated, truncated, _ = env.step(int(action[0]))
+            start, done = np.zeros(1, dtype=bool), terminated or truncated
+    x = np.c_[np.array(states), np.ones(len(states))]
+    y = np.array(offsets, dtype=np.float64)
+    order = np.random.default_rng(0).permutation(len(x))
+    fit, test = order[: len(x) // 2], order[len(x) // 2 :]
+    weights, *_ = np.linalg.lstsq(x[fit], y[fit], rcond=None)
+    error = x[test] @ weights - y[test]
+    r2 = 1.0 - (error**2).mean(axis=0) / y[test].var(axis=0)
+    return {"steps": len(x), "r2_row": float(r2[0]), "r2_col": float(r2[1])}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("model", help="a DRQN model.zip")
+    parser.add_argument("--episodes", type=int, default=300)
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    print(probe(args.model, args.episodes))
+
+
+if __name__ == "__main__":
+    main()
