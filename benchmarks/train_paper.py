@@ -34,9 +34,9 @@ from gh_harvest import DRQN, HarvestConfig
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, evaluate
 from gh_harvest.make import make_vec_env
+from gh_harvest.run_config import load_preset
 from gh_harvest.training import build_algorithm
 
-PRESET = Path(__file__).resolve().parents[1] / "gh_harvest" / "presets" / "paper.yaml"
 GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}
 
 
@@ -90,7 +90,7 @@ def git_commit() -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="output path without suffix: writes OUT.zip and OUT.json")
-    parser.add_argument("--preset", default=str(PRESET))
+    parser.add_argument("--preset", default="paper", help="a preset of gh_harvest/presets: paper or odometry")
     parser.add_argument("--seed", type=int, default=None, help="default: the preset's")
     parser.add_argument("--episodes", type=int, default=None, help="default: the preset's (20000)")
     parser.add_argument("--n-envs", type=int, default=None, help="default: the preset's")
@@ -121,7 +121,8 @@ def main() -> int:
         if path.exists():
             print(f"error: {path} exists; choose another --out or move it away", file=sys.stderr)
             return 2
-    preset = yaml.safe_load(Path(args.preset).read_text())
+    commit = git_commit()  # the code that trains, before anyone edits the tree during a 20-minute run
+    preset = load_preset(args.preset)
     kwargs = dict(preset["drqn"])
     for item in args.set:
         key, sep, value = item.partition("=")
@@ -184,7 +185,7 @@ def main() -> int:
     model.save(model_path)
     record = {
         "command": shlex.join([Path(sys.executable).name, *sys.argv]),
-        "git_commit": git_commit(),
+        "git_commit": commit,
         "seed": seed,
         "episodes": episodes,
         "n_envs": n_envs,

@@ -43,11 +43,13 @@ def presets() -> list[str]:
 
 
 def load_preset(name: str) -> dict[str, Any]:
-    """A shipped preset by name (``paper``)."""
+    """A shipped preset by name (``paper``, ``odometry``); ``extends: NAME`` in one puts it on top of another."""
     path = PRESETS_DIR / f"{name}.yaml"
     if not path.is_file():
         raise UserError(f"unknown preset {name!r}; available presets: {', '.join(presets())}")
-    return read_yaml(path)
+    data = read_yaml(path)
+    base = data.pop("extends", None)
+    return merge(load_preset(base), data) if base else data
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:

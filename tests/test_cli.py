@@ -129,6 +129,22 @@ def test_recurrent_ppo_trains_and_evaluate_detects_each_algorithm(capsys, tmp_pa
     assert "recurrent-ppo" in out and "frontier" in out and "oracle" in out
 
 
+def test_the_odometry_preset_trains_and_evaluates_through_its_wrapper(capsys, tmp_path):
+    small = {
+        "drqn": {"learning_starts": 100, "batch_size": 4, "policy_kwargs": {"net_arch": [8], "lstm_hidden_size": 8}}
+    }
+    (tmp_path / "small.yaml").write_text(yaml.safe_dump(small))
+    run = tmp_path / "odometry"
+    args = ["--preset", "odometry", "--config", tmp_path / "small.yaml", "--run-dir", run, *TINY]
+    code, _, err = run_cli(capsys, "train", *args)
+    assert code == 0, err
+    assert "previous_action_reward: true" in (run / "config.yaml").read_text()
+    code, out, err = run_cli(capsys, "evaluate", "--model", run / "model.zip", "--episodes", "3", "--no-progress",
+                             "--gif", tmp_path / "episode.gif")  # fmt: skip
+    assert code == 0, err
+    assert "drqn" in out and (tmp_path / "episode.gif").is_file()
+
+
 def test_evaluate_a_planner_with_json_and_gif(capsys, tmp_path):
     code, out, err = run_cli(capsys, "evaluate", "--baseline", "frontier", "--episodes", "5", "--no-progress",
                              "--json", tmp_path / "f.json", "--gif", tmp_path / "e.gif")  # fmt: skip

@@ -109,3 +109,13 @@ def test_run_config_rejects_previous_action_reward_for_dqn_and_non_booleans():
 def test_lstm_only_inputs_must_leave_the_encoder_something():
     with pytest.raises(ValueError, match="lstm_only_inputs"):
         DRQN("LstmQPolicy", HarvestVecEnv(1, seed=0), policy_kwargs={"lstm_only_inputs": 27})
+
+
+def test_the_odometry_preset_is_the_paper_preset_plus_the_two_additions():
+    paper, odometry = resolve("paper"), resolve("odometry")
+    assert odometry["previous_action_reward"] is True and odometry["drqn"]["action_count_loss"] == 1.0
+    assert paper["previous_action_reward"] is False and "action_count_loss" not in paper["drqn"]
+    odometry["drqn"].pop("action_count_loss")
+    assert {**odometry, "previous_action_reward": False} == paper
+    with pytest.raises(UserError, match="odometry, paper"):
+        resolve("nonexistent")
