@@ -16,6 +16,7 @@ is made with the preset alone. Nothing is overwritten: an existing ``--out`` is 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import platform
@@ -159,10 +160,12 @@ def main() -> int:
     print(f"trained {model._episode_num} episodes, {model.num_timesteps:,} steps in {train_seconds:.0f}s", flush=True)
 
     result = evaluate(model, args.eval_episodes, seed=EVAL_SEED_START, env_kwargs=env_kwargs)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    model.save(model_path)  # now, before any weights are swapped in for reporting below
     selection: dict[str, Any] = {"kept": "last weights"}
     if keep_best is not None:
         # Reported, never chosen on: the held-out figures of the last weights beside the kept ones.
-        chosen = model.policy.state_dict()
+        chosen = copy.deepcopy(model.policy.state_dict())  # state_dict() holds references, not copies
         model.policy.load_state_dict(keep_best.final_weights)
         last = evaluate(model, args.eval_episodes, seed=EVAL_SEED_START, env_kwargs=env_kwargs)
         model.policy.load_state_dict(chosen)
@@ -181,8 +184,6 @@ def main() -> int:
         "mean_return": metrics["mean_return"] >= GOALS["mean_return"],
         "train_minutes": metrics["train_minutes"] <= GOALS["train_minutes"],
     }
-    out.parent.mkdir(parents=True, exist_ok=True)
-    model.save(model_path)
     record = {
         "command": shlex.join([Path(sys.executable).name, *sys.argv]),
         "git_commit": commit,

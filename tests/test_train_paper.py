@@ -1,0 +1,31 @@
+"""benchmarks/train_paper.py: the model it saves is the one its record describes, kept snapshot included."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from gh_harvest import DRQN
+from gh_harvest.evaluation import evaluate
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "train_paper.py"
+
+
+def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path):
+    out = tmp_path / "run-0.5"  # a dot in the name must not eat the suffix
+    small = ["--set", "learning_starts=100", "--set", "batch_size=4", "--set", "policy_kwargs={lstm_hidden_size: 8}"]
+    args = ["--out", str(out), "--preset", "odometry", "--episodes", "60", "--n-envs", "2", "--eval-episodes", "20",
+            "--validate-every", "15", "--validation-episodes", "5", "--print-every", "1000", *small]  # fmt: skip
+    done = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    record = json.loads(Path(f"{out}.json").read_text())
+    assert record["previous_action_reward"] is True and record["selection"]["kept"].startswith("best validation")
+    model = DRQN.load(f"{out}.zip", device="cpu")
+    result = evaluate(model, 20)
+    np.testing.assert_allclose(result.returns, record["per_episode"]["returns"])
+    again = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=60)
+    assert again.returncode == 2 and "exists" in again.stderr, "an existing record is never overwritten"
