@@ -32,6 +32,9 @@ RUN_KEYS = {
     "checkpoint_every": int,
     "frame_stack": int,
     "previous_action_reward": bool,
+    "validate_every": int,
+    "validate_from": int,
+    "validation_episodes": int,
 }
 # Constructor arguments the run itself supplies.
 _RUN_SUPPLIED = {"self", "env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model"}
@@ -111,9 +114,12 @@ def validate(config: dict[str, Any]) -> None:
             raise UserError(f"{key} must be true or false, got {value!r}")
         if kind is not bool and (isinstance(value, bool) or not isinstance(value, kind)):
             raise UserError(f"{key} must be {'an integer' if kind is int else 'a string'}, got {value!r}")
-    for key in ("episodes", "n_envs", "eval_episodes", "checkpoint_every", "frame_stack"):
+    for key in ("episodes", "n_envs", "eval_episodes", "checkpoint_every", "frame_stack", "validation_episodes"):
         if config[key] < 1:
             raise UserError(f"{key} must be a positive integer, got {config[key]}")
+    for key in ("validate_every", "validate_from"):
+        if config[key] < 0:
+            raise UserError(f"{key} must be 0 or more episodes, got {config[key]}")
     if config["algo"] not in ALGORITHMS:
         raise UserError(f"unknown algorithm {config['algo']!r}; choose one of {', '.join(ALGORITHMS)}")
     if config["previous_action_reward"] and config["algo"] == "dqn":

@@ -30,10 +30,11 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.save_util import load_from_pkl
 
+from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.config import HarvestConfig
 from gh_harvest.curves import plot_curves
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import EVAL_SEED_START, EvaluationResult, evaluate, format_markdown
+from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, EvaluationResult, evaluate, format_markdown
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
 from gh_harvest.run_config import to_yaml
@@ -296,13 +297,20 @@ def train(
         model.total_episodes = total
 
     monitor = EpisodeMonitor(total, episodes_done, run_dir, config["checkpoint_every"], on_progress)
+    callbacks: list[BaseCallback] = [monitor]
+    keep_best = None
+    if config["validate_every"]:
+        # Counts from this learn call: a resumed run restarts its choice among the snapshots still to come.
+        start = max(config["validate_from"] - episodes_done, config["validate_every"])
+        keep_best = KeepBestOnValidation(config["validate_every"], config["validation_episodes"], config["env"], start)
+        callbacks.append(keep_best)
     # A generous step cap: every episode ends within max_steps; the monitor stops at the episode budget.
     step_cap = (total - episodes_done) * config["env"].get("max_steps", 200) + config["n_envs"]
     learn_kwargs: dict[str, Any] = {"total_episodes": total} if algo == "drqn" else {}
     started, interrupted = time.perf_counter(), False
     try:
         if episodes_done < total:
-            model.learn(step_cap, callback=monitor, reset_num_timesteps=not resume, tb_log_name=algo, **learn_kwargs)
+            model.learn(step_cap, callback=callbacks, reset_num_timesteps=not resume, tb_log_name=algo, **learn_kwargs)
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -316,6 +324,10 @@ def train(
     evaluation = None
     if not interrupted:
         model.save(run_dir / "model.zip")
+        if keep_best is not None:
+            kept = {"kept_episodes": (keep_best.best_episodes or 0) + episodes_done, "metric": keep_best.metric}
+            record = {**kept, "seed_start": VALIDATION_SEED_START, "checks": keep_best.history}
+            (run_dir / "validation.json").write_text(json.dumps(record, indent=2) + "\n")
         plot_curves(run_dir / "episodes.csv", run_dir / "curves.png", title=f"{algo} on {config['env_id']}")
         evaluation = evaluate_run(model, config, run_dir, on_evaluation)
     return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)

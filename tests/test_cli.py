@@ -13,7 +13,9 @@ import yaml
 from PIL import Image
 from stable_baselines3.common.save_util import load_from_pkl
 
+from gh_harvest import DRQN
 from gh_harvest.cli import main
+from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
 from gh_harvest.training import load_model
 from gh_harvest.training import train as run_training
 
@@ -131,7 +133,8 @@ def test_recurrent_ppo_trains_and_evaluate_detects_each_algorithm(capsys, tmp_pa
 
 def test_the_odometry_preset_trains_and_evaluates_through_its_wrapper(capsys, tmp_path):
     small = {
-        "drqn": {"learning_starts": 100, "batch_size": 4, "policy_kwargs": {"net_arch": [8], "lstm_hidden_size": 8}}
+        "drqn": {"learning_starts": 100, "batch_size": 4, "policy_kwargs": {"net_arch": [8], "lstm_hidden_size": 8}},
+        **{"validate_every": 3, "validate_from": 0, "validation_episodes": 2},
     }
     (tmp_path / "small.yaml").write_text(yaml.safe_dump(small))
     run = tmp_path / "odometry"
@@ -139,6 +142,11 @@ def test_the_odometry_preset_trains_and_evaluates_through_its_wrapper(capsys, tm
     code, _, err = run_cli(capsys, "train", *args)
     assert code == 0, err
     assert "previous_action_reward: true" in (run / "config.yaml").read_text()
+    validation = json.loads((run / "validation.json").read_text())
+    assert len(validation["checks"]) >= 2 and validation["kept_episodes"] >= 3
+    best = max(check["mean_return"] for check in validation["checks"])
+    kept = DRQN.load(run / "model.zip", device="cpu")
+    assert evaluate(kept, 2, seed=VALIDATION_SEED_START).mean_return == best, "model.zip holds the kept snapshot"
     code, out, err = run_cli(capsys, "evaluate", "--model", run / "model.zip", "--episodes", "3", "--no-progress",
                              "--gif", tmp_path / "episode.gif")  # fmt: skip
     assert code == 0, err

@@ -5,5 +5,7 @@
 # asked to keep count of its own moves. See the README's "DRQN: measured" for what each changed.
 extends: paper
 previous_action_reward: true   # the one-hot previous action and the previous reward go to the LSTM
+validate_every: 500            # keep the best snapshot on 200 validation layouts, checked from episode 10,000
+validate_from: 10000
 drqn:
   action_count_loss: 1.0       # self-supervised: the LSTM output predicts each action's count so far

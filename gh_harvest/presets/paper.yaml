@@ -16,6 +16,11 @@ frame_stack: 4            # observations stacked for the memoryless dqn baseline
 # Recurrent agents (drqn, recurrent-ppo) may also see their previous action and reward (R2D2's inputs; drqn
 # feeds them to the LSTM past the encoder). Off: the paper's network sees the observation only.
 previous_action_reward: false
+# Keep the snapshot that plays best on validation layouts (reset(seed=2_000_000 + k), disjoint from training and
+# evaluation), checked every validate_every episodes from validate_from on; 0 keeps the last weights.
+validate_every: 0
+validate_from: 0
+validation_episodes: 200
 
 # Keyword arguments of each algorithm's constructor (``policy`` included).
 drqn:                     # values owned by the DRQN developer; the constructor's defaults otherwise
