@@ -1,4 +1,4 @@
-"""The shipped ``models/drqn-paper.zip`` loads with the current code and still plays as its record says."""
+"""The shipped models (``models/drqn-paper.zip``, ``models/drqn-odometry.zip``) load and still play as recorded."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from gh_harvest import DRQN
 from gh_harvest.evaluation import evaluate
@@ -14,11 +15,12 @@ MODELS = Path(__file__).resolve().parents[1] / "models"
 EPISODES = 50  # the first held-out episodes of the recorded 1,000
 
 
-def test_shipped_model_loads_and_reproduces_its_recorded_episodes():
-    record = json.loads((MODELS / "drqn-paper.json").read_text())
+@pytest.mark.parametrize("name", ["drqn-paper", "drqn-odometry"])
+def test_shipped_model_loads_and_reproduces_its_recorded_episodes(name):
+    record = json.loads((MODELS / f"{name}.json").read_text())
     for key in ("seed", "command", "git_commit", "metrics", "drqn_kwargs"):
         assert key in record
-    model = DRQN.load(MODELS / "drqn-paper.zip", device="cpu")
+    model = DRQN.load(MODELS / f"{name}.zip", device="cpu")
     result = evaluate(model, EPISODES, env_kwargs=record["env"])
     recorded_returns = np.array(record["per_episode"]["returns"][:EPISODES])
     recorded_successes = np.array(record["per_episode"]["successes"][:EPISODES])
