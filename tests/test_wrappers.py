@@ -111,11 +111,14 @@ def test_lstm_only_inputs_must_leave_the_encoder_something():
         DRQN("LstmQPolicy", HarvestVecEnv(1, seed=0), policy_kwargs={"lstm_only_inputs": 27})
 
 
-def test_the_odometry_preset_is_the_paper_preset_plus_the_two_additions():
+def test_the_odometry_preset_is_the_paper_preset_plus_its_additions():
     paper, odometry = resolve("paper"), resolve("odometry")
     assert odometry["previous_action_reward"] is True and odometry["drqn"]["action_count_loss"] == 1.0
+    assert (odometry["validate_every"], odometry["validate_from"]) == (500, 10000)
     assert paper["previous_action_reward"] is False and "action_count_loss" not in paper["drqn"]
+    assert paper["validate_every"] == 0
     odometry["drqn"].pop("action_count_loss")
-    assert {**odometry, "previous_action_reward": False} == paper
+    same_run_keys = {key: paper[key] for key in ("previous_action_reward", "validate_every", "validate_from")}
+    assert {**odometry, **same_run_keys} == paper
     with pytest.raises(UserError, match="odometry, paper"):
         resolve("nonexistent")
