@@ -279,7 +279,7 @@ def train(
     """
     torch.set_num_threads(1)
     algo, total = config["algo"], config["episodes"]
-    wrapping = observation_wrapping(config)
+    wrapping = run_wrapping(config)
     if resume:
         model, episodes_done = _resume(config, run_dir, wrapping)
         (run_dir / "config.yaml").write_text(to_yaml(config))  # a longer --episodes is now the run's length
@@ -333,8 +333,9 @@ def train(
     return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
 
 
-def observation_wrapping(config: dict[str, Any]) -> dict[str, Any]:
-    """``make_vec_env``'s wrapping for a run: frame stacking for dqn, the previous action and reward if asked."""
+def run_wrapping(config: dict[str, Any]) -> dict[str, Any]:
+    """``make_vec_env``'s wrapping for a run, from its config: frame stacking for dqn, the previous action and reward
+    if asked (``evaluation.observation_wrapping`` reads the same back from a trained model's observation space)."""
     return {
         "frame_stack": config["frame_stack"] if config["algo"] == "dqn" else 1,
         "previous_action_reward": config["previous_action_reward"],
