@@ -36,7 +36,7 @@ from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, evaluate
 from gh_harvest.make import make_vec_env
 from gh_harvest.run_config import load_preset
-from gh_harvest.training import build_algorithm
+from gh_harvest.training import build_algorithm, run_wrapping
 
 GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}
 
@@ -106,11 +106,11 @@ def main() -> int:
     parser.add_argument(
         "--validate-every",
         type=int,
-        default=0,
-        help="episodes between validations; keep the best snapshot (0: keep the last weights)",
+        default=None,
+        help="episodes between validations; keep the best snapshot (0: keep the last weights; default: the preset's)",
     )
-    parser.add_argument("--validate-from", type=int, default=0, help="first episode count to validate at")
-    parser.add_argument("--validation-episodes", type=int, default=200)
+    parser.add_argument("--validate-from", type=int, default=None, help="first episode count to validate at")
+    parser.add_argument("--validation-episodes", type=int, default=None)
     parser.add_argument("--eval-every", type=int, default=0, help="episodes between held-out checks (0: none)")
     parser.add_argument("--print-every", type=int, default=1000)
     args = parser.parse_args()
@@ -138,17 +138,23 @@ def main() -> int:
     max_steps = HarvestConfig.from_kwargs(**env_kwargs).max_steps
 
     th.set_num_threads(1)
-    previous = preset["previous_action_reward"] if args.previous_action_reward is None else args.previous_action_reward
-    config = {**preset, "algo": "drqn", "drqn": kwargs, "previous_action_reward": previous}
-    env = make_vec_env(n_envs, seed=seed, env_kwargs=env_kwargs, previous_action_reward=previous)
+    # Flags override the preset's run settings; unset ones keep the preset's, as gh-harvest train does.
+    flags = {"previous_action_reward": args.previous_action_reward, "validate_every": args.validate_every,
+             "validate_from": args.validate_from, "validation_episodes": args.validation_episodes}  # fmt: skip
+    config = {**preset, "algo": "drqn", "drqn": kwargs} | {
+        key: value for key, value in flags.items() if value is not None
+    }
+    env = make_vec_env(n_envs, seed=seed, env_kwargs=env_kwargs, **run_wrapping(config))
     model: DRQN = build_algorithm(config, env, seed)  # type: ignore[assignment]
     policy = kwargs.pop("policy")
     progress = ProgressPrinter(args.print_every, args.eval_every, 200, env_kwargs)
     callbacks: list[BaseCallback] = [progress]
     keep_best = None
-    if args.validate_every:
+    if config["validate_every"]:
         # Validation is part of training: its time counts (unlike the held-out checks of --eval-every).
-        keep_best = KeepBestOnValidation(args.validate_every, args.validation_episodes, env_kwargs, args.validate_from)
+        keep_best = KeepBestOnValidation(
+            config["validate_every"], config["validation_episodes"], env_kwargs, config["validate_from"]
+        )
         callbacks.append(keep_best)
     load_before = os.getloadavg()
     start, cpu_start = time.perf_counter(), time.process_time()
@@ -193,7 +199,7 @@ def main() -> int:
         "timesteps": model.num_timesteps,
         "policy": policy,
         "drqn_kwargs": kwargs,
-        "previous_action_reward": previous,
+        "previous_action_reward": config["previous_action_reward"],
         "env": env_kwargs,
         "evaluation": f"{args.eval_episodes} held-out layouts: episode k = HarvestEnv.reset(seed={EVAL_SEED_START}+k)",
         "metrics": metrics,
