@@ -74,7 +74,8 @@ class KeepBestOnValidation(BaseCallback):
         return score
 
     def _on_training_end(self) -> None:
-        self.validate()
+        if not self.history or self.history[-1]["training_episodes"] != self.episodes:
+            self.validate()  # the last weights, unless the final check just played them
         self.final_weights = copy.deepcopy(self.model.policy.state_dict())  # for reporting the last snapshot too
         if self.best_weights is not None:
             self.model.policy.load_state_dict(self.best_weights)

@@ -36,6 +36,8 @@ def test_the_best_validation_weights_are_restored_and_training_is_unchanged():
     for name, weight in plain.policy.state_dict().items():
         assert th.equal(weight, keep.final_weights[name]), name
     assert len(keep.history) >= 4 and keep.history[-1]["training_episodes"] >= 60
+    checked_at = [point["training_episodes"] for point in keep.history]
+    assert checked_at == sorted(set(checked_at)), "each snapshot is validated once"
     scores = [point["mean_return"] for point in keep.history]
     assert keep.best_score == max(scores)
     for name, weight in model.policy.state_dict().items():
