@@ -304,8 +304,9 @@ class DRQN(OffPolicyAlgorithm):
         h, c = self._lstm_state
         starts = np.flatnonzero(self._last_episode_starts)
         if len(starts):
-            h[:, starts] = 0.0  # in place: the previous step's state was already copied into the buffer
-            c[:, starts] = 0.0
+            with th.inference_mode():  # the state comes from policy.act, an inference tensor
+                h[:, starts] = 0.0  # in place: the previous step's state was already copied into the buffer
+                c[:, starts] = 0.0
         self._acting_state = (h, c)
         actions, self._lstm_state = self.policy.act(self._last_obs, self._acting_state)  # type: ignore[arg-type]
         rate = 1.0 if self.num_timesteps < learning_starts else self.exploration_rate
