@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -134,12 +135,31 @@ def validate(config: dict[str, Any]) -> None:
         section = config.get(algo, {})
         if not isinstance(section, dict):
             raise UserError(f"{algo} must be a mapping of constructor arguments")
+        if "learning_rate" in section:
+            learning_rate(section["learning_rate"])
         valid_args = constructor_arguments(algo)
         unknown = sorted(set(section) - set(valid_args))
         if unknown:
             raise UserError(
                 f"unknown {algo} setting(s) {', '.join(unknown)}; valid {algo} settings: {', '.join(valid_args)}"
             )
+
+
+def learning_rate(value: Any) -> float | Callable[[float], float]:
+    """A section's ``learning_rate``: a number, or rl-baselines3-zoo's ``lin_<start>`` (linear from start to 0).
+
+    DRQN counts the schedule's progress in episodes when it trains for a number of episodes (as ``train`` does).
+    """
+    if isinstance(value, str) and value.startswith("lin_"):
+        from stable_baselines3.common.utils import LinearSchedule  # imports torch: only when asked
+
+        try:
+            return LinearSchedule(float(value[len("lin_") :]), 0.0, 1.0)
+        except ValueError:
+            pass
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    raise UserError(f"learning_rate must be a number or lin_<start> (linear decay to 0), e.g. lin_0.001; got {value!r}")
 
 
 def env_kwargs(config: dict[str, Any]) -> dict[str, Any]:

@@ -37,7 +37,7 @@ from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, EvaluationResult, evaluate, format_markdown
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
-from gh_harvest.run_config import to_yaml
+from gh_harvest.run_config import learning_rate, to_yaml
 from gh_harvest.wrappers import extra_inputs
 
 EPISODE_COLUMNS = ("episode", "return", "steps", "success", "collisions", "fruits", "epsilon", "accuracy", "timesteps")
@@ -347,6 +347,8 @@ def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_lo
     algo = config["algo"]
     kwargs = dict(config.get(algo) or {})
     policy = kwargs.pop("policy")
+    if "learning_rate" in kwargs:
+        kwargs["learning_rate"] = learning_rate(kwargs["learning_rate"])
     if algo == "drqn" and config["previous_action_reward"]:
         # The wrapper's one-hot action and reward go to the LSTM directly, as in R2D2.
         policy_kwargs = dict(kwargs.get("policy_kwargs") or {})

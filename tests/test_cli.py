@@ -64,6 +64,19 @@ def test_train_writes_a_complete_rerunnable_run_dir(capsys, tmp_path):
     assert episode_rows(again) == episode_rows(run)
 
 
+def test_a_linear_learning_rate_schedule_decays_over_the_runs_episodes(capsys, tmp_path):
+    config = tmp_path / "lin.yaml"
+    config.write_text("drqn:\n  learning_rate: lin_0.002\n  learning_starts: 100\n  batch_size: 8\n")
+    run = tmp_path / "run"
+    code, _, err = run_cli(capsys, "train", "--config", config, "--run-dir", run, *TINY)
+    assert code == 0, err
+    assert yaml.safe_load((run / "config.yaml").read_text())["drqn"]["learning_rate"] == "lin_0.002"
+    model = load_model(run / "model.zip")
+    assert model.lr_schedule(1.0) == pytest.approx(0.002) and model.lr_schedule(0.25) == pytest.approx(0.0005)
+    # The last gradient step ran at the schedule's value for the episodes done by then (8 of 8: nearly 0).
+    assert model.policy.optimizer.param_groups[0]["lr"] < 0.002 * 2 / 8
+
+
 def test_nothing_is_overwritten_without_force(capsys, tmp_path):
     run = tmp_path / "run"
     assert run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)[0] == 0
@@ -185,6 +198,7 @@ def files(tmp_path_factory):
     (root / "bad_key.yaml").write_text("dqn:\n  learning_rte: 0.1\n")
     (root / "bad_top.yaml").write_text("epsiodes: 5\n")
     (root / "bad_syntax.yaml").write_text("env: [1\n")
+    (root / "bad_schedule.yaml").write_text("drqn:\n  learning_rate: linear_0.001\n")
     return root
 
 
@@ -203,6 +217,7 @@ BAD_INPUTS = {
     "bad config value": (["train", "--config", "{root}/bad_value.yaml"], "capacity"),
     "unknown algorithm key": (["train", "--config", "{root}/bad_key.yaml"], "valid dqn settings: batch_size"),
     "unknown top-level key": (["train", "--config", "{root}/bad_top.yaml"], "valid top-level settings"),
+    "bad learning-rate schedule": (["train", "--config", "{root}/bad_schedule.yaml"], "lin_<start>"),
     "bad yaml": (["train", "--config", "{root}/bad_syntax.yaml"], "not valid YAML"),
     "missing config": (["train", "--config", "{root}/none.yaml"], "cannot read"),
     "unknown algorithm": (["train", "--algo", "ppo"], "drqn, recurrent-ppo, dqn"),

@@ -162,6 +162,23 @@ def test_epsilon_decays_by_episodes_and_learning_stops_at_total_episodes():
     assert model.exploration_rate == 0.0, "half of 6 episodes done: epsilon reached its final value"
 
 
+def test_learning_rate_schedules_count_episodes_when_training_for_episodes():
+    from stable_baselines3.common.utils import LinearSchedule
+
+    # total_timesteps is only an upper bound here: counted in steps the rate would barely fall.
+    model = small_drqn(HarvestVecEnv(4, seed=0), learning_rate=LinearSchedule(1e-3, 0.0, 1.0), learning_starts=50)
+    rates = []
+    model.learn(
+        10**7,
+        total_episodes=12,
+        callback=lambda _locals, _globals: rates.append(model.policy.optimizer.param_groups[0]["lr"]) or True,
+    )
+    assert 12 <= model._episode_num < 12 + 4
+    assert rates[0] == pytest.approx(1e-3, rel=0.05)
+    assert model.policy.optimizer.param_groups[0]["lr"] < 1e-3 * 4 / 12, "the rate fell with the episodes done"
+    assert all(np.diff(rates) <= 0)
+
+
 def test_logs_the_papers_figures(tmp_path):
     model = small_drqn(HarvestVecEnv(4, seed=0))
     model.set_logger(configure(str(tmp_path), ["csv"]))

@@ -264,6 +264,17 @@ class DRQN(OffPolicyAlgorithm):
             done = 1.0 - self._current_progress_remaining
         return min(1.0, done / self.exploration_fraction)
 
+    def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
+        """SB3's progress (1 to 0), which feeds ``learning_rate`` schedules: by episodes with ``total_episodes``.
+
+        Counted in steps it would stop far from 0, since ``total_timesteps`` is then only an upper bound.
+        """
+        if self._total_episodes:
+            done = (self._episode_num - self._episodes_at_learn_start) / self._total_episodes
+            self._current_progress_remaining = max(0.0, 1.0 - done)
+        else:
+            super()._update_current_progress_remaining(num_timesteps, total_timesteps)
+
     def epsilon(self, progress: float) -> float:
         """Epsilon after ``progress`` (0 to 1) of the decay, linear or exponential, ending at the final value."""
         start, end = self.exploration_initial_eps, self.exploration_final_eps
