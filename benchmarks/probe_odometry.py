@@ -16,10 +16,10 @@ import argparse
 import numpy as np
 import torch as th
 
-from gh_harvest import HarvestConfig, HarvestEnv
+from gh_harvest import HarvestConfig
+from gh_harvest.episode import GreedyEpisode
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluation_layouts, observation_wrapping
 from gh_harvest.training import load_model
-from gh_harvest.wrappers import PreviousActionReward
 
 
 def probe(model_path: str, episodes: int) -> dict[str, float]:
@@ -28,17 +28,12 @@ def probe(model_path: str, episodes: int) -> dict[str, float]:
     wrapped = observation_wrapping(model, HarvestConfig())["previous_action_reward"]
     states, offsets = [], []
     for layout in evaluation_layouts(episodes, seed=VALIDATION_SEED_START):
-        harvest = HarvestEnv()
-        env = PreviousActionReward(harvest) if wrapped else harvest
-        obs, _ = env.reset(options={"layout": layout})
-        state, start, done = None, np.ones(1, dtype=bool), False
-        while not done:
-            action, state = model.predict(obs[None], state=state, episode_start=start, deterministic=True)
-            row, col = harvest.world.to_row_col(harvest.world.position[0])
+        episode = GreedyEpisode(model, layout, previous_action_reward=wrapped)
+        for _, state in episode:
+            world = episode.harvest.world
+            row, col = world.to_row_col(world.position[0])
             states.append(np.concatenate([state[0].ravel(), state[1].ravel()]))
             offsets.append((row - layout.base[0], col - layout.base[1]))
-            obs, _, terminated, truncated, _ = env.step(int(action[0]))
-            start, done = np.zeros(1, dtype=bool), terminated or truncated
     x = np.c_[np.array(states), np.ones(len(states))]
     y = np.array(offsets, dtype=np.float64)
     order = np.random.default_rng(0).permutation(len(x))

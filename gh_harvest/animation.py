@@ -7,11 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from gh_harvest.env import HarvestEnv
+from gh_harvest.episode import GreedyEpisode
 from gh_harvest.layout import Layout
-from gh_harvest.planners import Planner
 from gh_harvest.render import render_rgb
-from gh_harvest.wrappers import PreviousActionReward
 
 
 def play_frames(
@@ -21,27 +19,11 @@ def play_frames(
     frame_stack: int = 1,
     previous_action_reward: bool = False,
 ) -> tuple[list[np.ndarray], dict]:
-    """Play one greedy episode on ``layout``; the frames (first to last state) and the final ``info``.
-
-    Frame stacking follows SB3's ``VecFrameStack`` (zeros before the first observation), so a
-    frame-stacked DQN sees what it saw in training; ``previous_action_reward`` wraps the env as
-    ``make_vec_env`` does.
-    """
-    harvest = HarvestEnv(**(env_kwargs or {}))
-    env = PreviousActionReward(harvest) if previous_action_reward else harvest
-    obs, info = env.reset(options={"layout": layout})
-    if isinstance(agent, Planner):
-        agent.bind(harvest)
-    stacked = np.concatenate([np.zeros_like(obs)] * (frame_stack - 1) + [obs], axis=-1)
-    frames, state, start = [render_rgb(harvest.world, 0)], None, np.ones(1, dtype=bool)
-    done = False
-    while not done:
-        action, state = agent.predict(stacked[None], state=state, episode_start=start, deterministic=True)
-        obs, _, terminated, truncated, info = env.step(int(action[0]))
-        stacked = np.concatenate([stacked[..., obs.shape[-1] :], obs], axis=-1)
-        frames.append(render_rgb(harvest.world, 0))
-        start, done = np.zeros(1, dtype=bool), terminated or truncated
-    return frames, info
+    """Play one greedy episode on ``layout`` (see ``GreedyEpisode``): its frames, first to last state, and last info."""
+    episode = GreedyEpisode(agent, layout, env_kwargs, frame_stack, previous_action_reward)
+    frames = [render_rgb(episode.harvest.world, 0) for _ in episode]
+    frames.append(render_rgb(episode.harvest.world, 0))
+    return frames, episode.info
 
 
 def write_gif(frames: list[np.ndarray], path: str | Path, fps: int = 4) -> None:

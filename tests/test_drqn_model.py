@@ -41,3 +41,19 @@ def test_odometry_probe_runs_on_the_shipped_model():
     # The shipped model's state holds some of the displacement (R^2 about 0.35 on 300 episodes); a probe
     # whose states and offsets were misaligned would explain nothing on the held-out half.
     assert 0.1 < result["r2_row"] < 1.0 and 0.1 < result["r2_col"] < 1.0
+
+
+def test_failure_modes_count_the_same_failures_as_evaluate():
+    import sys
+
+    sys.path.insert(0, str(MODELS.parent / "benchmarks"))
+    from failure_modes import failure_modes
+
+    path = MODELS / "drqn-paper.zip"
+    result = failure_modes(str(path), episodes=30)
+    played = evaluate(DRQN.load(path, device="cpu"), 30)
+    assert result["failures"] == round(30 * (1 - played.success_rate)) > 0
+    assert sum(result["failures_by_final_load"].values()) == result["failures"]
+    cycling = next(value for key, value in result.items() if key.startswith("cycling"))
+    assert 0 <= cycling <= result["failures"]
+    assert 1 <= result["distinct_cells_in_last_50_steps_mean"] <= 50

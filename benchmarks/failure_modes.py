@@ -1,0 +1,67 @@
+"""How a model's failed held-out episodes end: the load carried, and whether the robot was stuck in a loop.
+
+Plays the greedy agent on the held-out layouts (``reset(seed=EVAL_SEED_START + k)``, as ``evaluate`` does)
+and, for each failed episode, records the load at the end and the distinct cells the robot stood on in its
+last ``--tail`` steps. A robot that searches or heads home keeps reaching new cells; one that covers only a
+handful of cells in 50 steps is cycling, and a greedy policy stays in such a cycle until the step limit.
+
+    python benchmarks/failure_modes.py models/drqn-odometry.zip
+    python benchmarks/failure_modes.py runs/x/model.zip --episodes 300
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections import Counter
+from typing import Any
+
+import numpy as np
+import torch as th
+
+from gh_harvest import HarvestConfig
+from gh_harvest.episode import GreedyEpisode
+from gh_harvest.evaluation import EVAL_SEED_START, evaluation_layouts, observation_wrapping
+from gh_harvest.training import load_model
+
+# At most this many distinct cells in the tail: a cycle (a search or a way home moves on to new cells).
+LOOP_CELLS = 10
+
+
+def failure_modes(model_path: str, episodes: int, tail: int = 50) -> dict[str, Any]:
+    """Counts of failed episodes by final load, and how many of them end cycling over few cells."""
+    model = load_model(model_path)
+    wrapping = observation_wrapping(model, HarvestConfig())
+    loads: Counter[int] = Counter()
+    tail_cells, covered = [], []
+    for layout in evaluation_layouts(episodes, seed=EVAL_SEED_START):
+        episode = GreedyEpisode(model, layout, **wrapping)
+        positions = [int(episode.harvest.world.position[0]) for _ in episode]
+        if episode.info.get("is_success"):
+            continue
+        loads[int(episode.harvest.world.load[0])] += 1
+        tail_cells.append(len(set(positions[-tail:])))
+        covered.append(len(set(positions)))
+    failures = len(tail_cells)
+    return {
+        "episodes": episodes,
+        "failures": failures,
+        "failures_by_final_load": {str(load): count for load, count in sorted(loads.items())},
+        f"distinct_cells_in_last_{tail}_steps_mean": float(np.mean(tail_cells)) if failures else None,
+        f"cycling (<= {LOOP_CELLS} cells in the last {tail} steps)": int(np.sum(np.array(tail_cells) <= LOOP_CELLS)),
+        "distinct_cells_per_failed_episode_mean": float(np.mean(covered)) if failures else None,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("model", help="a model.zip (any of the three algorithms)")
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--tail", type=int, default=50, help="last steps of a failed episode to count cells in")
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    print(json.dumps(failure_modes(args.model, args.episodes, args.tail), indent=2))
+
+
+if __name__ == "__main__":
+    main()
