@@ -243,8 +243,9 @@ class LstmQPolicy(BasePolicy):
     ) -> tuple[np.ndarray, tuple[th.Tensor, th.Tensor]]:
         """Greedy actions for a batch already in the policy's layout, the state kept in torch: the collection path.
 
-        Runs in ``torch.inference_mode`` (a quarter faster per step than ``no_grad`` here): the returned state is an
-        inference tensor, to be changed in place only inside inference mode (``DRQN._sample_action`` does so).
+        Runs in ``torch.inference_mode`` (the network step about a quarter faster than under ``no_grad`` here):
+        the returned state is an inference tensor, to be changed in place only inside inference mode
+        (``DRQN._sample_action`` does so).
         """
         with th.inference_mode():
             q_values, state = self.q_net.step(th.as_tensor(observation, device=state[0].device), state)
