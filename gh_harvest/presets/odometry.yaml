@@ -9,3 +9,6 @@ validate_every: 500            # keep the best snapshot on 200 validation layout
 validate_from: 10000
 drqn:
   action_count_loss: 1.0       # self-supervised: the LSTM output predicts each action's count so far
+  # Epsilon still falls from 0.99 to 0 over 80 % of the episodes, but fast at first: the same plateau sooner
+  # and 2-3 minutes cheaper (fewer 200-step random episodes) than the linear decay; see the README.
+  exploration_decay: exponential
