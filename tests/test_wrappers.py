@@ -117,7 +117,9 @@ def test_the_odometry_preset_is_the_paper_preset_plus_its_additions():
     assert (odometry["validate_every"], odometry["validate_from"]) == (500, 10000)
     assert paper["previous_action_reward"] is False and "action_count_loss" not in paper["drqn"]
     assert paper["validate_every"] == 0
+    assert odometry["drqn"]["exploration_decay"] == "exponential" and "exploration_decay" not in paper["drqn"]
     odometry["drqn"].pop("action_count_loss")
+    odometry["drqn"].pop("exploration_decay")
     same_run_keys = {key: paper[key] for key in ("previous_action_reward", "validate_every", "validate_from")}
     assert {**odometry, **same_run_keys} == paper
     with pytest.raises(UserError, match="odometry, paper"):
