@@ -254,14 +254,16 @@ class DRQN(OffPolicyAlgorithm):
 
     # --- exploration -------------------------------------------------------------------------------------------
 
+    def _episodes_done_fraction(self) -> float:
+        """The part of ``total_episodes`` finished since ``learn`` began (when ``learn`` got ``total_episodes``)."""
+        assert self._total_episodes
+        return (self._episode_num - self._episodes_at_learn_start) / self._total_episodes
+
     def exploration_progress(self) -> float:
         """How far epsilon has decayed, 0 to 1: by episodes when ``learn`` got ``total_episodes``, else by steps."""
         if self.exploration_fraction == 0.0:
             return 1.0
-        if self._total_episodes:
-            done = (self._episode_num - self._episodes_at_learn_start) / self._total_episodes
-        else:
-            done = 1.0 - self._current_progress_remaining
+        done = self._episodes_done_fraction() if self._total_episodes else 1.0 - self._current_progress_remaining
         return min(1.0, done / self.exploration_fraction)
 
     def _update_current_progress_remaining(self, num_timesteps: int, total_timesteps: int) -> None:
@@ -270,8 +272,7 @@ class DRQN(OffPolicyAlgorithm):
         Counted in steps it would stop far from 0, since ``total_timesteps`` is then only an upper bound.
         """
         if self._total_episodes:
-            done = (self._episode_num - self._episodes_at_learn_start) / self._total_episodes
-            self._current_progress_remaining = max(0.0, 1.0 - done)
+            self._current_progress_remaining = max(0.0, 1.0 - self._episodes_done_fraction())
         else:
             super()._update_current_progress_remaining(num_timesteps, total_timesteps)
 
