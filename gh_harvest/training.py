@@ -301,7 +301,7 @@ def train(
     keep_best = None
     if config["validate_every"]:
         # Counts from this learn call: a resumed run restarts its choice among the snapshots still to come.
-        start = max(config["validate_from"] - episodes_done, config["validate_every"])
+        start = config["validate_from"] - episodes_done  # the callback checks no sooner than validate_every
         keep_best = KeepBestOnValidation(config["validate_every"], config["validation_episodes"], config["env"], start)
         callbacks.append(keep_best)
     # A generous step cap: every episode ends within max_steps; the monitor stops at the episode budget.
