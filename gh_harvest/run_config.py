@@ -148,18 +148,23 @@ def validate(config: dict[str, Any]) -> None:
 def learning_rate(value: Any) -> float | Callable[[float], float]:
     """A section's ``learning_rate``: a number, or rl-baselines3-zoo's ``lin_<start>`` (linear from start to 0).
 
-    DRQN counts the schedule's progress in episodes when it trains for a number of episodes (as ``train`` does).
+    ``lin_<start>_<end>`` ends at ``end`` instead of 0 (annealing without stopping). DRQN counts the schedule's
+    progress in episodes when it trains for a number of episodes (as ``train`` does).
     """
     if isinstance(value, str) and value.startswith("lin_"):
         from stable_baselines3.common.utils import LinearSchedule  # imports torch: only when asked
 
+        start, _, end = value[len("lin_") :].partition("_")
         try:
-            return LinearSchedule(float(value[len("lin_") :]), 0.0, 1.0)
+            return LinearSchedule(float(start), float(end) if end else 0.0, 1.0)
         except ValueError:
             pass
     elif isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
-    raise UserError(f"learning_rate must be a number or lin_<start> (linear decay to 0), e.g. lin_0.001; got {value!r}")
+    raise UserError(
+        "learning_rate must be a number, lin_<start> (linear decay to 0) or lin_<start>_<end>, e.g. lin_0.001; "
+        f"got {value!r}"
+    )
 
 
 def env_kwargs(config: dict[str, Any]) -> dict[str, Any]:

@@ -260,3 +260,25 @@ def test_curves_roll_over_the_last_episodes(tmp_path):
     plot_curves(log, tmp_path / "curves.png", window=2)
     with Image.open(tmp_path / "curves.png") as picture:
         assert picture.size[0] > 500
+
+
+@pytest.mark.parametrize(
+    ("value", "start", "end"), [(0.001, 0.001, 0.001), ("lin_0.002", 0.002, 0.0), ("lin_0.001_0.0001", 0.001, 0.0001)]
+)
+def test_learning_rate_values_are_a_number_or_a_linear_schedule_to_zero_or_to_an_end(value, start, end):
+    from gh_harvest.run_config import learning_rate
+
+    rate = learning_rate(value)
+    schedule = rate if callable(rate) else (lambda progress_remaining: rate)
+    # SB3's progress_remaining runs from 1 (start of training) to 0 (end).
+    assert schedule(1.0) == pytest.approx(start) and schedule(0.0) == pytest.approx(end)
+    assert schedule(0.5) == pytest.approx((start + end) / 2)
+
+
+@pytest.mark.parametrize("value", ["lin_", "lin_0.001_x", "cos_0.001", True, None])
+def test_a_bad_learning_rate_value_is_a_user_error(value):
+    from gh_harvest.errors import UserError
+    from gh_harvest.run_config import learning_rate
+
+    with pytest.raises(UserError, match="lin_<start>_<end>"):
+        learning_rate(value)
