@@ -8,6 +8,7 @@ episode, mean return >= 700, within 20 minutes of training.
     python benchmarks/train_paper.py --out models/drqn-paper          # writes .zip and .json
     python benchmarks/train_paper.py --out /tmp/try --set seq_len=60 --set n_steps=5 --eval-every 2000
     python benchmarks/train_paper.py --out /tmp/try --previous-action-reward     # R2D2's extra LSTM inputs
+    python benchmarks/train_paper.py --out /tmp/try --preset odometry --save-snapshots   # + OUT.snapshots.pt
 
 ``--set key=value`` (YAML values) overrides a ``drqn`` keyword argument: for experiments; the shipped model
 is made with the preset alone. Nothing is overwritten: an existing ``--out`` is an error.
@@ -80,6 +81,20 @@ class ProgressPrinter(BaseCallback):
         return True
 
 
+class KeepBestKeepingAll(KeepBestOnValidation):
+    """``KeepBestOnValidation`` that also keeps a copy of every validated snapshot, for offline study."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self.snapshots: list[dict[str, Any]] = []
+
+    def validate(self) -> float:
+        score = super().validate()
+        weights = copy.deepcopy(self.model.policy.state_dict())
+        self.snapshots.append({"training_episodes": self.episodes, "score": score, "state_dict": weights})
+        return score
+
+
 def git_commit() -> str:
     """The current commit, with ``-dirty`` if tracked files changed."""
     root = Path(__file__).resolve().parents[1]
@@ -113,12 +128,15 @@ def main() -> int:
     parser.add_argument("--validation-episodes", type=int, default=None)
     parser.add_argument("--eval-every", type=int, default=0, help="episodes between held-out checks (0: none)")
     parser.add_argument("--print-every", type=int, default=1000)
+    parser.add_argument(
+        "--save-snapshots", action="store_true", help="also write every validated snapshot to OUT.snapshots.pt"
+    )
     args = parser.parse_args()
 
     out = Path(args.out)
     # OUT plus a suffix, never with_suffix: "--out runs/eps0.5" must not write runs/eps0.zip.
-    model_path, record_path = Path(f"{out}.zip"), Path(f"{out}.json")
-    for path in (model_path, record_path):
+    model_path, record_path, snapshots_path = Path(f"{out}.zip"), Path(f"{out}.json"), Path(f"{out}.snapshots.pt")
+    for path in (model_path, record_path, *([snapshots_path] if args.save_snapshots else [])):
         if path.exists():
             print(f"error: {path} exists; choose another --out or move it away", file=sys.stderr)
             return 2
@@ -152,9 +170,8 @@ def main() -> int:
     keep_best = None
     if config["validate_every"]:
         # Validation is part of training: its time counts (unlike the held-out checks of --eval-every).
-        keep_best = KeepBestOnValidation(
-            config["validate_every"], config["validation_episodes"], env_kwargs, config["validate_from"]
-        )
+        keeper = KeepBestKeepingAll if args.save_snapshots else KeepBestOnValidation
+        keep_best = keeper(config["validate_every"], config["validation_episodes"], env_kwargs, config["validate_from"])
         callbacks.append(keep_best)
     load_before = os.getloadavg()
     start, cpu_start = time.perf_counter(), time.process_time()
@@ -169,6 +186,8 @@ def main() -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     model.save(model_path)  # now, before any weights are swapped in for reporting below
     selection: dict[str, Any] = {"kept": "last weights"}
+    if isinstance(keep_best, KeepBestKeepingAll):
+        th.save(keep_best.snapshots, snapshots_path)
     if keep_best is not None:
         # Reported, never chosen on: the held-out figures of the last weights beside the kept ones.
         chosen = copy.deepcopy(model.policy.state_dict())  # state_dict() holds references, not copies
