@@ -20,8 +20,8 @@ def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path):
     out = tmp_path / "run-0.5"  # a dot in the name must not eat the suffix
     small = ["--set", "learning_starts=100", "--set", "batch_size=4", "--set", "policy_kwargs={lstm_hidden_size: 8}"]
     args = ["--out", str(out), "--preset", "odometry", "--episodes", "60", "--n-envs", "2", "--eval-episodes", "20",
-            "--validate-every", "15", "--validation-episodes", "5", "--print-every", "1000", "--save-snapshots",
-            *small]  # fmt: skip
+            "--validate-every", "15", "--validate-from", "15", "--validation-episodes", "5", "--print-every", "1000",
+            "--save-snapshots", *small]  # fmt: skip
     done = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     record = json.loads(Path(f"{out}.json").read_text())
@@ -33,6 +33,7 @@ def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path):
     snapshots = th.load(f"{out}.snapshots.pt")
     validations = record["selection"]["validation"]
     assert [s["training_episodes"] for s in snapshots] == [v["training_episodes"] for v in validations]
+    assert len(snapshots) >= 4, "validated at 15, 30, 45 and 60 episodes"
     kept_at = int(record["selection"]["kept"].split(" at ")[1].split()[0])
     kept = next(s["state_dict"] for s in snapshots if s["training_episodes"] == kept_at)
     for name, value in model.policy.state_dict().items():
