@@ -117,6 +117,12 @@ def main() -> int:
         default=None,
         help="feed the previous action and reward to the LSTM (default: the preset's, off)",
     )
+    parser.add_argument(
+        "--visit-targets",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="give drqn's auxiliary_loss its targets (where the robot has stood; default: the preset's, off)",
+    )
     parser.add_argument("--eval-episodes", type=int, default=1000)
     parser.add_argument(
         "--validate-every",
@@ -157,8 +163,9 @@ def main() -> int:
 
     th.set_num_threads(1)
     # Flags override the preset's run settings; unset ones keep the preset's, as gh-harvest train does.
-    flags = {"previous_action_reward": args.previous_action_reward, "validate_every": args.validate_every,
-             "validate_from": args.validate_from, "validation_episodes": args.validation_episodes}  # fmt: skip
+    flags = {"previous_action_reward": args.previous_action_reward, "visit_targets": args.visit_targets,
+             "validate_every": args.validate_every, "validate_from": args.validate_from,
+             "validation_episodes": args.validation_episodes}  # fmt: skip
     config = {**preset, "algo": "drqn", "drqn": kwargs} | {
         key: value for key, value in flags.items() if value is not None
     }
@@ -219,6 +226,7 @@ def main() -> int:
         "policy": policy,
         "drqn_kwargs": kwargs,
         "previous_action_reward": config["previous_action_reward"],
+        "visit_targets": config["visit_targets"],
         "env": env_kwargs,
         "evaluation": f"{args.eval_episodes} held-out layouts: episode k = HarvestEnv.reset(seed={EVAL_SEED_START}+k)",
         "metrics": metrics,

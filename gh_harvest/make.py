@@ -39,10 +39,12 @@ def make_vec_env(
     env_kwargs: dict[str, Any] | None = None,
     frame_stack: int = 1,
     previous_action_reward: bool = False,
+    visit_targets: bool = False,
 ) -> VecEnv:
     """``n_envs`` greenhouses in one ``HarvestVecEnv``, stacking the last ``frame_stack`` observations if > 1,
-    and appending each env's previous action and reward (``VecPreviousActionReward``) if asked."""
-    venv: VecEnv = HarvestVecEnv(n_envs, seed=seed, **(env_kwargs or {}))
+    and appending each env's previous action and reward (``VecPreviousActionReward``) if asked; ``visit_targets``
+    adds DRQN's ``auxiliary_loss`` targets to the infos (``HarvestVecEnv``)."""
+    venv: VecEnv = HarvestVecEnv(n_envs, seed=seed, visit_targets=visit_targets, **(env_kwargs or {}))
     if frame_stack > 1:
         venv = VecFrameStack(venv, frame_stack, channels_order="last")
     if previous_action_reward:

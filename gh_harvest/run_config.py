@@ -33,6 +33,7 @@ RUN_KEYS = {
     "checkpoint_every": int,
     "frame_stack": int,
     "previous_action_reward": bool,
+    "visit_targets": bool,
     "validate_every": int,
     "validate_from": int,
     "validation_episodes": int,
@@ -125,6 +126,11 @@ def validate(config: dict[str, Any]) -> None:
         raise UserError(f"unknown algorithm {config['algo']!r}; choose one of {', '.join(ALGORITHMS)}")
     if config["previous_action_reward"] and config["algo"] == "dqn":
         raise UserError("previous_action_reward is for the recurrent algorithms (drqn, recurrent-ppo), not dqn")
+    if config["visit_targets"] and config["algo"] != "drqn":
+        raise UserError("visit_targets feeds drqn's auxiliary_loss; set it for algo drqn only")
+    auxiliary_loss = (config.get("drqn") or {}).get("auxiliary_loss", 0)
+    if config["algo"] == "drqn" and auxiliary_loss and not config["visit_targets"]:
+        raise UserError("drqn's auxiliary_loss needs visit_targets: true (the env then gives its targets)")
     if not isinstance(config.get("env", {}), dict):
         raise UserError("env must be a mapping of HarvestConfig settings")
     try:

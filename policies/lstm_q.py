@@ -28,6 +28,8 @@ class LstmQNetwork(nn.Module):
         LSTM input directly (the previous action and reward of ``gh_harvest.wrappers``).
     :param action_count_head: add ``count_head``, a linear read-out of the LSTM output that DRQN's
         ``action_count_loss`` trains to tell how often each action was taken so far in the episode.
+    :param auxiliary_targets: size of ``auxiliary_head``, a linear read-out of the LSTM output (logits) that
+        DRQN's ``auxiliary_loss`` trains on the env's ``info["auxiliary_target"]`` (0: none).
     """
 
     def __init__(
@@ -41,6 +43,7 @@ class LstmQNetwork(nn.Module):
         activation_fn: type[nn.Module],
         lstm_only_inputs: int = 0,
         action_count_head: bool = False,
+        auxiliary_targets: int = 0,
     ):
         super().__init__()
         self.obs_shape = observation_space.shape
@@ -63,6 +66,7 @@ class LstmQNetwork(nn.Module):
         head.append(nn.Linear(in_size, n_actions))
         self.q_head = nn.Sequential(*head)
         self.count_head = nn.Linear(lstm_hidden_size, n_actions) if action_count_head else None
+        self.auxiliary_head = nn.Linear(lstm_hidden_size, auxiliary_targets) if auxiliary_targets else None
 
     def forward(
         self, obs: th.Tensor, state: tuple[th.Tensor, th.Tensor]
@@ -137,6 +141,7 @@ class LstmQPolicy(BasePolicy):
     :param lstm_only_inputs: trailing observation entries fed to the LSTM past the encoder (with
         ``gh_harvest.wrappers.VecPreviousActionReward``: ``n_actions + 1``, its previous action and reward).
     :param action_count_head: a read-out of the LSTM for DRQN's auxiliary ``action_count_loss``.
+    :param auxiliary_targets: size of the read-out for DRQN's ``auxiliary_loss`` (0: none).
     :param optimizer_class: torch optimiser class.
     :param optimizer_kwargs: its keyword arguments besides the learning rate.
     """
@@ -156,6 +161,7 @@ class LstmQPolicy(BasePolicy):
         activation_fn: type[nn.Module] = nn.ReLU,
         lstm_only_inputs: int = 0,
         action_count_head: bool = False,
+        auxiliary_targets: int = 0,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
     ):
@@ -177,6 +183,7 @@ class LstmQPolicy(BasePolicy):
         self.activation_fn = activation_fn
         self.lstm_only_inputs = lstm_only_inputs
         self.action_count_head = action_count_head
+        self.auxiliary_targets = auxiliary_targets
         self._build(lr_schedule)
 
     def _build(self, lr_schedule: Schedule) -> None:
@@ -199,6 +206,7 @@ class LstmQPolicy(BasePolicy):
             self.activation_fn,
             self.lstm_only_inputs,
             self.action_count_head,
+            self.auxiliary_targets,
         ).to(self.device)
 
     @property
@@ -222,6 +230,7 @@ class LstmQPolicy(BasePolicy):
             activation_fn=self.activation_fn,
             lstm_only_inputs=self.lstm_only_inputs,
             action_count_head=self.action_count_head,
+            auxiliary_targets=self.auxiliary_targets,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )

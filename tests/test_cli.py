@@ -199,6 +199,8 @@ def files(tmp_path_factory):
     (root / "bad_top.yaml").write_text("epsiodes: 5\n")
     (root / "bad_syntax.yaml").write_text("env: [1\n")
     (root / "bad_schedule.yaml").write_text("drqn:\n  learning_rate: linear_0.001\n")
+    (root / "aux_without_targets.yaml").write_text("drqn:\n  auxiliary_loss: 1.0\n")
+    (root / "targets_for_dqn.yaml").write_text("algo: dqn\nvisit_targets: true\n")
     return root
 
 
@@ -218,6 +220,8 @@ BAD_INPUTS = {
     "unknown algorithm key": (["train", "--config", "{root}/bad_key.yaml"], "valid dqn settings: batch_size"),
     "unknown top-level key": (["train", "--config", "{root}/bad_top.yaml"], "valid top-level settings"),
     "bad learning-rate schedule": (["train", "--config", "{root}/bad_schedule.yaml"], "lin_<start>"),
+    "auxiliary loss without targets": (["train", "--config", "{root}/aux_without_targets.yaml"], "visit_targets: true"),
+    "visit targets for dqn": (["train", "--config", "{root}/targets_for_dqn.yaml"], "algo drqn only"),
     "bad yaml": (["train", "--config", "{root}/bad_syntax.yaml"], "not valid YAML"),
     "missing config": (["train", "--config", "{root}/none.yaml"], "cannot read"),
     "unknown algorithm": (["train", "--algo", "ppo"], "drqn, recurrent-ppo, dqn"),

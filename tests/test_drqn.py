@@ -17,6 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
 from gh_harvest.drqn.buffers import SequenceSamples
+from gh_harvest.wrappers import VecPreviousActionReward
 
 TINY = {"net_arch": [16], "lstm_hidden_size": 16}
 
@@ -224,6 +225,37 @@ def test_action_count_loss_teaches_the_lstm_to_count_its_actions(tmp_path):
     assert DRQN.load(tmp_path / "model.zip").q_net.count_head is not None
 
 
+def test_auxiliary_loss_teaches_the_lstm_where_the_robot_has_stood(tmp_path):
+    # Where it has been follows from its moves, so it sees its previous action (and reward), as in the presets.
+    env = VecPreviousActionReward(HarvestVecEnv(4, seed=0, max_steps=20, visit_targets=True))
+    model = small_drqn(env, auxiliary_loss=1.0, auxiliary_targets=5, learning_starts=800, learning_rate=3e-3,
+                       reward_scale=0.01, policy_kwargs={**TINY, "lstm_only_inputs": 5})  # fmt: skip
+    model.learn(800)
+    data = model.replay_buffer.sample(256)
+    assert data.auxiliary_targets is not None and data.auxiliary_targets.shape == (*data.rewards.shape, 5)
+    stood = float(data.auxiliary_targets[data.valid].mean())
+    assert 0.05 < stood < 0.95, "both classes occur"
+
+    def wrong_guesses() -> float:
+        """Fraction of the trained steps' targets that the head's logits get on the wrong side of 0."""
+        with th.no_grad():
+            features, _ = model.q_net.features(data.observations, data.state)
+            guess = model.q_net.auxiliary_head(features[:-1]) > 0
+        wrong = (guess != (data.auxiliary_targets > 0.5)).float().mean(dim=2)
+        return float((wrong * data.loss_mask).sum() / data.loss_mask.sum())
+
+    before = wrong_guesses()
+    model.learn(8000, reset_num_timesteps=False)
+    after = wrong_guesses()
+    # Better than at the start, and than the best constant guess (all 0 or all 1).
+    assert after < 0.6 * before and after < 0.7 * min(stood, 1 - stood), (before, after, stood)
+    assert model.logger.name_to_value["train/auxiliary_loss"] > 0
+    model.save(tmp_path / "model.zip")
+    assert DRQN.load(tmp_path / "model.zip").q_net.auxiliary_head is not None
+    with pytest.raises(ValueError, match="auxiliary_target"):  # an env without the targets
+        small_drqn(HarvestVecEnv(2, seed=0), auxiliary_loss=1.0, auxiliary_targets=5).learn(50)
+
+
 def test_bad_settings_are_clear_errors():
     with pytest.raises(ValueError, match="exploration_decay"):
         DRQN("LstmQPolicy", HarvestEnv(), exploration_decay="cosine")
@@ -231,6 +263,8 @@ def test_bad_settings_are_clear_errors():
         DRQN("LstmQPolicy", HarvestEnv(), n_steps=0)
     with pytest.raises(ValueError, match="count_head"):
         DRQN("LstmQPolicy", HarvestEnv(), action_count_loss=1.0, policy_kwargs={"action_count_head": False})
+    with pytest.raises(ValueError, match="auxiliary_targets"):
+        DRQN("LstmQPolicy", HarvestEnv(), auxiliary_loss=1.0)
 
 
 def test_restarting_collection_never_joins_two_episodes(tmp_path):

@@ -28,6 +28,7 @@ class SequenceSamples(NamedTuple):
     loss_mask: th.Tensor  # (window, batch) float32: valid steps that are trained on (after the burn-in)
     state: tuple[th.Tensor, th.Tensor]  # (h, c), each (n_layers, batch, hidden): the stored state before step 0
     action_counts: th.Tensor  # (window, batch, n_actions) float32: each action's count in the episode before the step
+    auxiliary_targets: th.Tensor | None = None  # (window, batch, k) float32: each step's info["auxiliary_target"]
 
 
 class SequenceReplayBuffer(BaseBuffer):
@@ -55,6 +56,7 @@ class SequenceReplayBuffer(BaseBuffer):
     :param episode_windows: cut windows at episode starts instead of anywhere.
     :param balance_episodes: draw a stored episode uniformly, then a training start uniformly within it, so a
         200-step episode is trained on as often as a 20-step one (instead of ten times as often).
+    :param auxiliary_targets: entries of each step's ``info["auxiliary_target"]`` to store (0: none stored).
     :param optimize_memory_usage: unsupported (accepted for SB3's constructor call); must be False.
     """
 
@@ -69,6 +71,7 @@ class SequenceReplayBuffer(BaseBuffer):
         burn_in: int = 20,
         episode_windows: bool = False,
         balance_episodes: bool = False,
+        auxiliary_targets: int = 0,
         optimize_memory_usage: bool = False,
     ):
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
@@ -93,6 +96,7 @@ class SequenceReplayBuffer(BaseBuffer):
         self.n_actions = int(action_space.n)  # type: ignore[attr-defined]
         self.action_counts = np.zeros((*shape, self.n_actions), dtype=np.float32)
         self._running_counts = np.zeros((self.n_envs, self.n_actions), dtype=np.float32)
+        self.auxiliary_targets = np.zeros((*shape, auxiliary_targets), dtype=np.float32) if auxiliary_targets else None
         # The LSTM state arrays take their size from the first state stored.
         self.hidden: np.ndarray | None = None
         self.cell: np.ndarray | None = None
@@ -138,6 +142,14 @@ class SequenceReplayBuffer(BaseBuffer):
         self._running_counts[np.asarray(episode_step).reshape(self.n_envs) == 0] = 0.0
         self.action_counts[p] = self._running_counts
         self._running_counts[np.arange(self.n_envs), self.actions[p]] += 1.0
+        if self.auxiliary_targets is not None:
+            try:
+                self.auxiliary_targets[p] = [info["auxiliary_target"] for info in infos]
+            except KeyError:
+                raise ValueError(
+                    "auxiliary targets are stored but a step's info has no 'auxiliary_target' "
+                    "(HarvestVecEnv(visit_targets=True) provides them)"
+                ) from None
         self.pos += 1
         if self.pos == self.buffer_size:
             self.full = True
@@ -232,4 +244,7 @@ class SequenceReplayBuffer(BaseBuffer):
             loss_mask=time_first((valid & trained).astype(np.float32)),
             state=(time_first(state[0]), time_first(state[1])),
             action_counts=time_first(self.action_counts[physical, envs]),
+            auxiliary_targets=None
+            if self.auxiliary_targets is None
+            else time_first(self.auxiliary_targets[physical, envs]),
         )

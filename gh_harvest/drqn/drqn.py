@@ -110,6 +110,12 @@ class DRQN(OffPolicyAlgorithm):
         output predicts how often each action was taken so far in the episode. The agent knows its own actions,
         so this asks nothing of the env; on a grid those counts are the robot's displacement from the base,
         which the way home needs. The policy gets its ``count_head`` (``action_count_head=True``) automatically.
+    :param auxiliary_loss: weight of a second self-supervised loss (0: off): a linear read-out of the LSTM output
+        predicts, by binary cross-entropy, each step's ``info["auxiliary_target"]`` (``auxiliary_targets`` entries
+        in [0, 1]). ``HarvestVecEnv(visit_targets=True)`` gives whether the robot has stood on each neighbouring
+        cell and on its own before: the memory of where it has been, which a searching robot needs.
+    :param auxiliary_targets: entries of ``info["auxiliary_target"]``; the replay buffer stores them and the
+        policy gets an ``auxiliary_head`` of that size.
     :param n_torch_threads: torch intra-op threads set on construction (None leaves torch's setting alone);
         one thread is much faster for these small networks on a shared CPU.
     """
@@ -146,6 +152,8 @@ class DRQN(OffPolicyAlgorithm):
         reward_scale: float = 1.0,
         max_grad_norm: float = 10.0,
         action_count_loss: float = 0.0,
+        auxiliary_loss: float = 0.0,
+        auxiliary_targets: int = 0,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -167,6 +175,14 @@ class DRQN(OffPolicyAlgorithm):
             raise ValueError(f"action_count_loss must be >= 0, got {action_count_loss}")
         if action_count_loss > 0:
             policy_kwargs = {"action_count_head": True, **(policy_kwargs or {})}
+        if auxiliary_loss < 0 or (auxiliary_loss > 0 and auxiliary_targets < 1):
+            raise ValueError(
+                f"auxiliary_loss must be >= 0 and needs auxiliary_targets >= 1, got {auxiliary_loss} and "
+                f"{auxiliary_targets}"
+            )
+        if auxiliary_targets:
+            policy_kwargs = {"auxiliary_targets": auxiliary_targets, **(policy_kwargs or {})}
+            replay_buffer_kwargs = {"auxiliary_targets": auxiliary_targets, **(replay_buffer_kwargs or {})}
         super().__init__(
             policy,
             env,
@@ -204,6 +220,8 @@ class DRQN(OffPolicyAlgorithm):
         self.reward_scale = reward_scale
         self.max_grad_norm = max_grad_norm
         self.action_count_loss = action_count_loss
+        self.auxiliary_loss = auxiliary_loss
+        self.auxiliary_targets = auxiliary_targets
         self.n_torch_threads = n_torch_threads
         self.exploration_rate = exploration_initial_eps
         self._n_calls = 0
@@ -237,6 +255,8 @@ class DRQN(OffPolicyAlgorithm):
         self.q_net_target = self.policy.q_net_target
         if self.action_count_loss > 0 and getattr(self.q_net, "count_head", None) is None:
             raise ValueError("action_count_loss needs a policy with a count_head (LstmQPolicy: action_count_head=True)")
+        if self.auxiliary_loss > 0 and getattr(self.q_net, "auxiliary_head", None) is None:
+            raise ValueError("auxiliary_loss needs a policy with an auxiliary_head (LstmQPolicy: auxiliary_targets=k)")
         self._reset_rollout_state()
 
     def _reset_rollout_state(self) -> None:
@@ -465,7 +485,7 @@ class DRQN(OffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 16) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
-        losses, accuracies, q_means, count_losses = [], [], [], []
+        losses, accuracies, q_means, count_losses, auxiliary_losses = [], [], [], [], []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size)
             # One LSTM call per network over the whole window: rows 0..W-1 are the steps, rows 1..W their next obs.
@@ -493,6 +513,13 @@ class DRQN(OffPolicyAlgorithm):
                 count_loss = (count_error * mask).sum() / n_trained
                 count_losses.append(count_loss.item())
                 loss = loss + self.action_count_loss * count_loss
+            if self.auxiliary_loss > 0:
+                assert data.auxiliary_targets is not None
+                logits = self.q_net.auxiliary_head(features[:-1])
+                bce = F.binary_cross_entropy_with_logits(logits, data.auxiliary_targets, reduction="none").sum(dim=2)
+                auxiliary = (bce * mask).sum() / n_trained
+                auxiliary_losses.append(auxiliary.item())
+                loss = loss + self.auxiliary_loss * auxiliary
 
             self.policy.optimizer.zero_grad()
             loss.backward()
@@ -515,6 +542,8 @@ class DRQN(OffPolicyAlgorithm):
         self.logger.record("train/q_mean", float(np.mean(q_means)))
         if count_losses:
             self.logger.record("train/action_count_loss", float(np.mean(count_losses)))
+        if auxiliary_losses:
+            self.logger.record("train/auxiliary_loss", float(np.mean(auxiliary_losses)))
 
     def learn(
         self: SelfDRQN,
