@@ -38,5 +38,14 @@ def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path):
     kept = next(s["state_dict"] for s in snapshots if s["training_episodes"] == kept_at)
     for name, value in model.policy.state_dict().items():
         th.testing.assert_close(value, kept[name])
+    # study_snapshots.py choosing again on the run's own 5 validation layouts keeps the run's snapshot.
+    study = Path(__file__).resolve().parents[1] / "benchmarks" / "study_snapshots.py"
+    args_study = [str(out), "--reselect", "5", "--eval-episodes", "20", "--average", "1"]
+    done = subprocess.run([sys.executable, str(study), *args_study], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    rows = [json.loads(line) for line in done.stdout.splitlines()]
+    assert rows[-1]["episode"] == kept_at
+    assert rows[-1]["held_out_return"] == record["metrics"]["mean_return"]
+    assert rows[0]["from_episode"] == validations[-1]["training_episodes"]  # the average of one: the last weights
     again = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "exists" in again.stderr, "an existing record is never overwritten"
