@@ -106,7 +106,7 @@ def git_commit() -> str:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="output path without suffix: writes OUT.zip and OUT.json")
-    parser.add_argument("--preset", default="paper", help="a preset of gh_harvest/presets: paper or odometry")
+    parser.add_argument("--preset", default="paper", help="a preset of gh_harvest/presets: paper, odometry or visits")
     parser.add_argument("--seed", type=int, default=None, help="default: the preset's")
     parser.add_argument("--episodes", type=int, default=None, help="default: the preset's (20000)")
     parser.add_argument("--n-envs", type=int, default=None, help="default: the preset's")

@@ -1,4 +1,4 @@
-"""The shipped models (``models/drqn-paper.zip``, ``models/drqn-odometry.zip``) load and still play as recorded."""
+"""The shipped models (``models/drqn-{paper,odometry,visits}.zip``) load and still play as recorded."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ MODELS = Path(__file__).resolve().parents[1] / "models"
 EPISODES = 50  # the first held-out episodes of the recorded 1,000
 
 
-@pytest.mark.parametrize("name", ["drqn-paper", "drqn-odometry"])
+@pytest.mark.parametrize("name", ["drqn-paper", "drqn-odometry", "drqn-visits"])
 def test_shipped_model_loads_and_reproduces_its_recorded_episodes(name):
     record = json.loads((MODELS / f"{name}.json").read_text())
     for key in ("seed", "command", "git_commit", "metrics", "drqn_kwargs"):
@@ -28,6 +28,18 @@ def test_shipped_model_loads_and_reproduces_its_recorded_episodes(name):
     same = np.isclose(np.array(result.returns), recorded_returns)
     assert same.mean() >= 0.9, f"only {same.sum()} of {EPISODES} episodes replay as recorded"
     assert abs(result.success_rate - recorded_successes.mean()) <= 0.06
+
+
+def test_the_visits_preset_holds_the_settings_the_shipped_visits_model_was_trained_with():
+    from gh_harvest.run_config import load_preset
+
+    # Trained before the preset existed, with --preset odometry plus flags; --preset visits names the same run.
+    record, preset = json.loads((MODELS / "drqn-visits.json").read_text()), load_preset("visits")
+    kwargs = dict(preset["drqn"])
+    assert kwargs.pop("policy") == record["policy"] and kwargs == record["drqn_kwargs"]
+    for key in ("episodes", "n_envs", "previous_action_reward", "visit_targets"):
+        assert preset[key] == record[key], key
+    assert record["selection"]["kept"].startswith("best validation")
 
 
 def test_odometry_probe_runs_on_the_shipped_model():

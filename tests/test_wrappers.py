@@ -124,3 +124,11 @@ def test_the_odometry_preset_is_the_paper_preset_plus_its_additions():
     assert {**odometry, **same_run_keys} == paper
     with pytest.raises(UserError, match="odometry, paper"):
         resolve("nonexistent")
+
+
+def test_the_visits_preset_is_the_odometry_preset_plus_visit_targets_and_a_q_head_layer():
+    odometry, visits = resolve("odometry"), resolve("visits")
+    assert visits["visit_targets"] is True and odometry["visit_targets"] is False
+    assert visits["drqn"].pop("auxiliary_loss") == 1.0 and "auxiliary_loss" not in odometry["drqn"]
+    assert visits["drqn"]["policy_kwargs"].pop("q_net_arch") == [64]
+    assert {**visits, "visit_targets": False} == odometry

@@ -1,0 +1,11 @@
+# The odometry preset (the paper's protocol, the previous action and reward as LSTM inputs, the action-count
+# loss, exponential epsilon decay) plus a memory of where the robot has been. The odometry models' failures are
+# mostly searches that cycle over a few cells; here the LSTM is also asked, per step, whether the robot has
+# stood on each neighbouring cell and on its own before (a function of its own path, given to the learner only),
+# and a hidden layer in the Q head reads its state. Measured in the README's "DRQN: measured".
+extends: odometry
+visit_targets: true            # the env gives the learner each step's visit targets (never the observation)
+drqn:
+  auxiliary_loss: 1.0          # binary cross-entropy of a read-out of the LSTM output against those targets
+  policy_kwargs:
+    q_net_arch: [64]           # without the visit targets this head alone did worse (seed 0: 86.4 %)
