@@ -49,7 +49,7 @@ class HarvestVecEnv(VecEnv):
         self.world = World(self.config, n_envs, *shape)
         self._rngs = [seeding.np_random(None if seed is None else seed + i)[0] for i in range(n_envs)]
         self._actions = np.zeros(n_envs, dtype=np.int64)
-        self.visit_targets = visit_targets
+        self.world.track_visits = visit_targets
         n_actions = len(action_names(self.config))
         super().__init__(n_envs, observation_space(self.config), spaces.Discrete(n_actions))
 
@@ -72,7 +72,7 @@ class HarvestVecEnv(VecEnv):
         self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
 
     def step_wait(self) -> VecEnvStepReturn:
-        targets = self.world.visit_targets() if self.visit_targets else None  # of the observation acted on
+        targets = self.world.visit_targets() if self.world.track_visits else None  # of the observation acted on
         reward, terminated, truncated, _, _ = self.world.step(self._actions)
         obs = self.world.observe()
         done = terminated | truncated

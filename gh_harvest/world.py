@@ -115,7 +115,9 @@ class World:
         self.unripe = np.zeros(n * self.cells_per_env, dtype=np.uint8)
         # Steps until an emptied plant bears again (0: not regrowing).
         self.regrow_timer = np.zeros(n * self.cells_per_env, dtype=np.int32)
-        # Cells the robot has stood on this episode, before its current one (for ``visit_targets``).
+        # Cells the robot has stood on this episode, before its current one (for ``visit_targets``); kept only
+        # when ``track_visits`` is set, so the rules' hot path pays nothing for them otherwise.
+        self.track_visits = False
         self.visited = np.zeros(n * self.cells_per_env, dtype=bool)
         self.keys = np.zeros(n, dtype=np.uint64)  # per-episode ripening key
         self.started = np.zeros(n, dtype=bool)  # greenhouse i has had an episode (a persistent one goes on)
@@ -267,7 +269,8 @@ class World:
         ripen and emptied plants regrow.
         """
         config = self.config
-        self.visited[self.env_starts + self.position] = True
+        if self.track_visits:
+            self.visited[self.env_starts + self.position] = True
         target = self.position + self.move_offsets[actions]
         flat_target = self.env_starts + target
         code = self.cells[flat_target]
@@ -309,6 +312,8 @@ class World:
         A function of the robot's own path (its moves, and which of them collided), which it could integrate from
         its actions and rewards: a self-supervised target for a recurrent agent's memory of where it has been.
         """
+        if not self.track_visits:
+            raise RuntimeError("visit_targets needs track_visits = True from the episode's start")
         here = self.env_starts + self.position
         return self.visited[here[:, None] + np.append(self.move_offsets[: VISIT_TARGETS - 1], 0)].astype(np.float32)
 
