@@ -8,10 +8,15 @@ would have kept (best mean return) played on the held-out ones. Training does no
 validation layouts (they are played on their own envs, and greedily), so this is exactly what
 ``--validation-episodes N`` would have kept, without its training time.
 
+``--max-collisions C``: the snapshot that ``KeepBestOnValidation(max_collisions=C)`` would have kept (those with at
+most C collisions per validation episode first), chosen on the run's own validation figures (from its record), or
+with ``--reselect N`` on N validation layouts; training does not depend on the choice, so this is exact.
+
 Held-out figures are reported, never chosen on.
 
     python benchmarks/study_snapshots.py runs/odometry-seed-4 --average 1 3 5 10 21
     python benchmarks/study_snapshots.py runs/odometry-seed-4 --reselect 1000
+    python benchmarks/study_snapshots.py runs/odometry-seed-4 --max-collisions 0.05 [--reselect 1000]
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from typing import Any
 import torch as th
 
 from gh_harvest import DRQN
+from gh_harvest.callbacks import validation_rank
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, EvaluationResult, evaluate
 
 
@@ -47,14 +53,16 @@ def main() -> int:
     parser.add_argument("run", help="the --out of train_paper.py (without suffix)")
     parser.add_argument("--average", type=int, nargs="+", metavar="K", help="average the last K snapshots")
     parser.add_argument("--reselect", type=int, metavar="N", help="choose again on N validation layouts")
+    parser.add_argument("--max-collisions", type=float, metavar="C", help="choose again, preferring <= C collisions")
     parser.add_argument("--validation-episodes", type=int, default=200, help="for --average")
     parser.add_argument("--eval-episodes", type=int, default=1000)
     args = parser.parse_args()
-    if not args.average and not args.reselect:
-        parser.error("give --average K ... or --reselect N")
+    if not args.average and not args.reselect and args.max_collisions is None:
+        parser.error("give --average K ..., --reselect N or --max-collisions C")
     th.set_num_threads(1)
     snapshots: list[dict[str, Any]] = th.load(f"{args.run}.snapshots.pt")
-    env_kwargs = json.loads(Path(f"{args.run}.json").read_text())["env"]
+    record = json.loads(Path(f"{args.run}.json").read_text())
+    env_kwargs = record["env"]
     model = DRQN.load(f"{args.run}.zip", device="cpu")
 
     def play(weights: dict[str, th.Tensor], episodes: int, seed: int) -> EvaluationResult:
@@ -68,16 +76,24 @@ def main() -> int:
         row |= figures(play(weights, args.validation_episodes, VALIDATION_SEED_START), "validation")
         row |= figures(play(weights, args.eval_episodes, EVAL_SEED_START), "held_out")
         print(json.dumps(row), flush=True)
-    if args.reselect:
-        scores = []
-        for snapshot in snapshots:
-            validation = play(snapshot["state_dict"], args.reselect, VALIDATION_SEED_START)
-            scores.append(validation.mean_return)
-            row = {"episode": snapshot["training_episodes"]} | figures(validation, f"validation_{args.reselect}")
-            print(json.dumps(row), flush=True)
-        best = snapshots[max(range(len(scores)), key=scores.__getitem__)]
-        row = {"kept_on_validation": args.reselect, "episode": best["training_episodes"]}
-        row |= figures(play(best["state_dict"], args.eval_episodes, EVAL_SEED_START), "held_out")
+    if args.reselect or args.max_collisions is not None:
+        if args.reselect:
+            validations = []
+            for snapshot in snapshots:
+                validations.append(play(snapshot["state_dict"], args.reselect, VALIDATION_SEED_START).summary())
+                row = {"episode": snapshot["training_episodes"]}
+                print(json.dumps(row | {f"validation_{args.reselect}": validations[-1]}), flush=True)
+        else:  # the run's own validation figures
+            validations = record["selection"]["validation"]
+            if [v["training_episodes"] for v in validations] != [s["training_episodes"] for s in snapshots]:
+                raise SystemExit(f"error: {args.run}.json's validation history does not match its snapshots")
+        ranks = [validation_rank(v, "mean_return", args.max_collisions) for v in validations]
+        best = max(range(len(ranks)), key=ranks.__getitem__)  # the first of equals, as KeepBestOnValidation
+        row = {"validation_episodes": validations[best]["episodes"], "max_collisions": args.max_collisions}
+        row |= {"kept_episode": snapshots[best]["training_episodes"]}
+        row |= {"validation_return": validations[best]["mean_return"]}
+        row |= {"validation_collisions": validations[best]["collisions_per_episode"]}
+        row |= figures(play(snapshots[best]["state_dict"], args.eval_episodes, EVAL_SEED_START), "held_out")
         print(json.dumps(row), flush=True)
     return 0
 

@@ -132,6 +132,12 @@ def main() -> int:
     )
     parser.add_argument("--validate-from", type=int, default=None, help="first episode count to validate at")
     parser.add_argument("--validation-episodes", type=int, default=None)
+    parser.add_argument(
+        "--validation-max-collisions",
+        type=float,
+        default=None,
+        help="keep snapshots with at most this many collisions per validation episode first (default: the preset's)",
+    )
     parser.add_argument("--eval-every", type=int, default=0, help="episodes between held-out checks (0: none)")
     parser.add_argument("--print-every", type=int, default=1000)
     parser.add_argument(
@@ -165,7 +171,8 @@ def main() -> int:
     # Flags override the preset's run settings; unset ones keep the preset's, as gh-harvest train does.
     flags = {"previous_action_reward": args.previous_action_reward, "visit_targets": args.visit_targets,
              "validate_every": args.validate_every, "validate_from": args.validate_from,
-             "validation_episodes": args.validation_episodes}  # fmt: skip
+             "validation_episodes": args.validation_episodes,
+             "validation_max_collisions": args.validation_max_collisions}  # fmt: skip
     config = {**preset, "algo": "drqn", "drqn": kwargs} | {
         key: value for key, value in flags.items() if value is not None
     }
@@ -178,7 +185,14 @@ def main() -> int:
     if config["validate_every"]:
         # Validation is part of training: its time counts (unlike the held-out checks of --eval-every).
         keeper = KeepBestKeepingAll if args.save_snapshots else KeepBestOnValidation
-        keep_best = keeper(config["validate_every"], config["validation_episodes"], env_kwargs, config["validate_from"])
+        limit = config.get("validation_max_collisions")
+        keep_best = keeper(
+            config["validate_every"],
+            config["validation_episodes"],
+            env_kwargs,
+            config["validate_from"],
+            max_collisions=limit,
+        )
         callbacks.append(keep_best)
     load_before = os.getloadavg()
     start, cpu_start = time.perf_counter(), time.process_time()
@@ -203,6 +217,7 @@ def main() -> int:
         model.policy.load_state_dict(chosen)
         selection = {
             "kept": f"best validation {keep_best.metric} at {keep_best.best_episodes} episodes",
+            "max_collisions": keep_best.max_collisions,
             "validation_seed_start": VALIDATION_SEED_START,
             "validation_seconds": keep_best.seconds,
             "validation": keep_best.history,

@@ -5,6 +5,10 @@ This callback plays the model every ``every`` training episodes on validation la
 ``HarvestEnv.reset(seed=VALIDATION_SEED_START + k)``: never trained on, and disjoint from the evaluation
 layouts, so choosing on them leaves the held-out figures unbiased) and, when training ends, puts back the
 weights that scored best. Its evaluation time is part of the training time.
+
+With ``max_collisions``, the choice is constrained: snapshots whose validation collisions per episode stay
+within it rank above all others (a greedy policy's collisions rise late in training, when epsilon is 0, while
+its return may still rise), then by the metric.
 """
 
 from __future__ import annotations
@@ -19,6 +23,15 @@ from stable_baselines3.common.callbacks import BaseCallback
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
 
 
+def validation_rank(summary: dict[str, Any], metric: str, max_collisions: float | None) -> tuple[bool, float]:
+    """How a validated snapshot ranks (higher is better): within ``max_collisions`` (when set) first, then ``metric``.
+
+    :param summary: ``EvaluationResult.summary()`` of its validation.
+    """
+    within = max_collisions is None or summary["collisions_per_episode"] <= max_collisions
+    return within, float(summary[metric])
+
+
 class KeepBestOnValidation(BaseCallback):
     """Validate every ``every`` episodes from ``start`` on; restore the best weights at the end of training.
 
@@ -27,6 +40,7 @@ class KeepBestOnValidation(BaseCallback):
     :param env_kwargs: the training env's ``HarvestConfig`` settings.
     :param start: first episode count at which to validate (earlier weights are rarely the best).
     :param metric: ``EvaluationResult`` field to maximise; ``mean_return`` weighs success, speed and collisions.
+    :param max_collisions: if set, snapshots with at most this many collisions per validation episode are preferred.
     """
 
     def __init__(
@@ -36,16 +50,21 @@ class KeepBestOnValidation(BaseCallback):
         env_kwargs: dict[str, Any] | None = None,
         start: int = 0,
         metric: str = "mean_return",
+        max_collisions: float | None = None,
         verbose: int = 0,
     ):
         super().__init__(verbose)
         if every < 1 or n_episodes < 1:
             raise ValueError(f"every and n_episodes must be positive, got {every} and {n_episodes}")
+        if max_collisions is not None and max_collisions < 0:
+            raise ValueError(f"max_collisions must be >= 0 or None, got {max_collisions}")
         self.every, self.n_episodes, self.metric = every, n_episodes, metric
+        self.max_collisions = max_collisions
         self.env_kwargs = dict(env_kwargs or {})
         self.episodes = 0
         self.next_check = max(start, every)
         self.best_score = -np.inf
+        self.best_rank: tuple[bool, float] = (False, -np.inf)
         self.best_episodes: int | None = None
         self.best_weights: dict[str, Any] | None = None
         self.final_weights: dict[str, Any] | None = None
@@ -63,10 +82,12 @@ class KeepBestOnValidation(BaseCallback):
         """Play the validation layouts now; keep the weights if they beat the best so far. Returns the score."""
         started = time.perf_counter()
         result = evaluate(self.model, self.n_episodes, seed=VALIDATION_SEED_START, env_kwargs=self.env_kwargs)
-        score = float(getattr(result, self.metric))
-        self.history.append({**result.summary(), "training_episodes": self.episodes})
-        if score > self.best_score:
-            self.best_score, self.best_episodes = score, self.episodes
+        summary = result.summary()
+        rank = validation_rank(summary, self.metric, self.max_collisions)
+        score = rank[1]
+        self.history.append({**summary, "training_episodes": self.episodes})
+        if rank > self.best_rank:
+            self.best_rank, self.best_score, self.best_episodes = rank, score, self.episodes
             self.best_weights = copy.deepcopy(self.model.policy.state_dict())
         self.seconds += time.perf_counter() - started
         if self.verbose:

@@ -38,6 +38,8 @@ RUN_KEYS = {
     "validate_from": int,
     "validation_episodes": int,
 }
+# Settings that may be absent (a run directory written before they existed) or null.
+OPTIONAL_RUN_KEYS = ("validation_max_collisions",)
 # Constructor arguments the run itself supplies.
 _RUN_SUPPLIED = {"self", "env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model"}
 
@@ -104,7 +106,7 @@ def resolve(
 
 def validate(config: dict[str, Any]) -> None:
     """Raise ``UserError`` naming the valid choices for any unknown key or bad value."""
-    valid = sorted([*RUN_KEYS, "env", *ALGORITHMS])
+    valid = sorted([*RUN_KEYS, *OPTIONAL_RUN_KEYS, "env", *ALGORITHMS])
     unknown = sorted(set(config) - set(valid))
     if unknown:
         raise UserError(f"unknown setting(s) {', '.join(unknown)}; valid top-level settings: {', '.join(valid)}")
@@ -122,6 +124,9 @@ def validate(config: dict[str, Any]) -> None:
     for key in ("validate_every", "validate_from"):
         if config[key] < 0:
             raise UserError(f"{key} must be 0 or more episodes, got {config[key]}")
+    limit = config.get("validation_max_collisions")
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit < 0):
+        raise UserError(f"validation_max_collisions must be a number >= 0 or null, got {limit!r}")
     if config["algo"] not in ALGORITHMS:
         raise UserError(f"unknown algorithm {config['algo']!r}; choose one of {', '.join(ALGORITHMS)}")
     if config["previous_action_reward"] and config["algo"] == "dqn":

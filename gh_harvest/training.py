@@ -303,7 +303,13 @@ def train(
     if config["validate_every"]:
         # Counts from this learn call: a resumed run restarts its choice among the snapshots still to come.
         start = config["validate_from"] - episodes_done  # the callback checks no sooner than validate_every
-        keep_best = KeepBestOnValidation(config["validate_every"], config["validation_episodes"], config["env"], start)
+        keep_best = KeepBestOnValidation(
+            config["validate_every"],
+            config["validation_episodes"],
+            config["env"],
+            start,
+            max_collisions=config.get("validation_max_collisions"),
+        )
         callbacks.append(keep_best)
     # A generous step cap: every episode ends within max_steps; the monitor stops at the episode budget.
     step_cap = (total - episodes_done) * config["env"].get("max_steps", 200) + config["n_envs"]
@@ -326,7 +332,8 @@ def train(
     if not interrupted:
         model.save(run_dir / "model.zip")
         if keep_best is not None:
-            kept = {"kept_episodes": (keep_best.best_episodes or 0) + episodes_done, "metric": keep_best.metric}
+            kept = {"kept_episodes": (keep_best.best_episodes or 0) + episodes_done, "metric": keep_best.metric,
+                    "max_collisions": keep_best.max_collisions}  # fmt: skip
             record = {**kept, "seed_start": VALIDATION_SEED_START, "checks": keep_best.history}
             (run_dir / "validation.json").write_text(json.dumps(record, indent=2) + "\n")
         plot_curves(run_dir / "episodes.csv", run_dir / "curves.png", title=f"{algo} on {config['env_id']}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 import torch as th
 
@@ -49,3 +51,39 @@ def test_the_best_validation_weights_are_restored_and_training_is_unchanged():
 def test_bad_intervals_are_refused():
     with pytest.raises(ValueError, match="positive"):
         KeepBestOnValidation(every=0)
+
+
+class ScriptedValidation:
+    """An ``EvaluationResult`` stand-in with a given mean return and collisions per episode."""
+
+    def __init__(self, mean_return: float, collisions: float):
+        self.figures = {"episodes": 10, "mean_return": mean_return, "collisions_per_episode": collisions}
+
+    def summary(self) -> dict[str, float]:
+        return dict(self.figures)
+
+
+@pytest.mark.parametrize(
+    ("max_collisions", "script", "kept"),
+    [
+        (None, [(100, 0.0), (300, 0.2), (200, 0.05), (250, 0.1)], 2),  # the highest return
+        (0.05, [(100, 0.0), (300, 0.2), (200, 0.05), (250, 0.1)], 3),  # the highest return within the limit
+        (0.05, [(100, 0.3), (300, 0.2), (200, 0.1)], 2),  # none within it: the highest return
+        (0.05, [(200, 0.0), (200, 0.0)], 1),  # the first of equals
+    ],
+)
+def test_max_collisions_prefers_the_snapshots_within_it(monkeypatch, max_collisions, script, kept):
+    results = iter(ScriptedValidation(*figures) for figures in script)
+    monkeypatch.setattr("gh_harvest.callbacks.evaluate", lambda *args, **kwargs: next(results))
+    keep = KeepBestOnValidation(every=1, max_collisions=max_collisions)
+    keep.model = SimpleNamespace(policy=SimpleNamespace(state_dict=lambda: {"checked_at": th.tensor(keep.episodes)}))
+    for episodes in range(1, len(script) + 1):
+        keep.episodes = episodes
+        keep.validate()
+    assert keep.best_episodes == kept and keep.best_weights == {"checked_at": th.tensor(kept)}
+    assert keep.best_score == script[kept - 1][0]
+
+
+def test_a_negative_collision_limit_is_refused():
+    with pytest.raises(ValueError, match="max_collisions"):
+        KeepBestOnValidation(every=1, max_collisions=-0.1)

@@ -147,7 +147,7 @@ def test_recurrent_ppo_trains_and_evaluate_detects_each_algorithm(capsys, tmp_pa
 def test_the_odometry_preset_trains_and_evaluates_through_its_wrapper(capsys, tmp_path):
     small = {
         "drqn": {"learning_starts": 100, "batch_size": 4, "policy_kwargs": {"net_arch": [8], "lstm_hidden_size": 8}},
-        **{"validate_every": 3, "validate_from": 0, "validation_episodes": 2},
+        **{"validate_every": 3, "validate_from": 0, "validation_episodes": 2, "validation_max_collisions": 0.0},
     }
     (tmp_path / "small.yaml").write_text(yaml.safe_dump(small))
     run = tmp_path / "odometry"
@@ -156,8 +156,10 @@ def test_the_odometry_preset_trains_and_evaluates_through_its_wrapper(capsys, tm
     assert code == 0, err
     assert "previous_action_reward: true" in (run / "config.yaml").read_text()
     validation = json.loads((run / "validation.json").read_text())
-    assert len(validation["checks"]) >= 2 and validation["kept_episodes"] >= 3
-    best = max(check["mean_return"] for check in validation["checks"])
+    assert len(validation["checks"]) >= 2 and validation["kept_episodes"] >= 3 and validation["max_collisions"] == 0
+    # The best return among the collision-free snapshots (among all when none is).
+    pool = [check for check in validation["checks"] if check["collisions_per_episode"] == 0] or validation["checks"]
+    best = max(check["mean_return"] for check in pool)
     kept = DRQN.load(run / "model.zip", device="cpu")
     assert evaluate(kept, 2, seed=VALIDATION_SEED_START).mean_return == best, "model.zip holds the kept snapshot"
     code, out, err = run_cli(capsys, "evaluate", "--model", run / "model.zip", "--episodes", "3", "--no-progress",
@@ -201,6 +203,7 @@ def files(tmp_path_factory):
     (root / "bad_schedule.yaml").write_text("drqn:\n  learning_rate: linear_0.001\n")
     (root / "aux_without_targets.yaml").write_text("drqn:\n  auxiliary_loss: 1.0\n")
     (root / "targets_for_dqn.yaml").write_text("algo: dqn\nvisit_targets: true\n")
+    (root / "negative_collision_limit.yaml").write_text("validation_max_collisions: -1\n")
     return root
 
 
@@ -222,6 +225,7 @@ BAD_INPUTS = {
     "bad learning-rate schedule": (["train", "--config", "{root}/bad_schedule.yaml"], "lin_<start>"),
     "auxiliary loss without targets": (["train", "--config", "{root}/aux_without_targets.yaml"], "visit_targets: true"),
     "visit targets for dqn": (["train", "--config", "{root}/targets_for_dqn.yaml"], "algo drqn only"),
+    "negative collision limit": (["train", "--config", "{root}/negative_collision_limit.yaml"], ">= 0 or null"),
     "bad yaml": (["train", "--config", "{root}/bad_syntax.yaml"], "not valid YAML"),
     "missing config": (["train", "--config", "{root}/none.yaml"], "cannot read"),
     "unknown algorithm": (["train", "--algo", "ppo"], "drqn, recurrent-ppo, dqn"),

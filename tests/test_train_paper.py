@@ -44,8 +44,15 @@ def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path):
     done = subprocess.run([sys.executable, str(study), *args_study], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     rows = [json.loads(line) for line in done.stdout.splitlines()]
-    assert rows[-1]["episode"] == kept_at
+    assert rows[-1]["kept_episode"] == kept_at
     assert rows[-1]["held_out_return"] == record["metrics"]["mean_return"]
     assert rows[0]["from_episode"] == validations[-1]["training_episodes"]  # the average of one: the last weights
+    # --max-collisions 0 on the record's own validation figures: the best return among collision-free snapshots.
+    args_study = [str(out), "--max-collisions", "0", "--eval-episodes", "20"]
+    done = subprocess.run([sys.executable, str(study), *args_study], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    row = json.loads(done.stdout.splitlines()[-1])
+    pool = [v for v in validations if v["collisions_per_episode"] == 0] or validations
+    assert row["kept_episode"] == max(pool, key=lambda v: v["mean_return"])["training_episodes"]
     again = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "exists" in again.stderr, "an existing record is never overwritten"

@@ -24,6 +24,8 @@ visit_targets: false
 validate_every: 0
 validate_from: 0
 validation_episodes: 200
+# With a number: snapshots with at most this many collisions per validation episode are kept first (null: any).
+validation_max_collisions: null
 
 # Keyword arguments of each algorithm's constructor (``policy`` included).
 drqn:                     # values owned by the DRQN developer; the constructor's defaults otherwise
