@@ -126,9 +126,11 @@ def test_the_odometry_preset_is_the_paper_preset_plus_its_additions():
         resolve("nonexistent")
 
 
-def test_the_visits_preset_is_the_odometry_preset_plus_visit_targets_and_a_q_head_layer():
+def test_the_visits_preset_is_the_odometry_preset_plus_visit_targets_a_q_head_layer_and_a_collision_limit():
     odometry, visits = resolve("odometry"), resolve("visits")
     assert visits["visit_targets"] is True and odometry["visit_targets"] is False
     assert visits["drqn"].pop("auxiliary_loss") == 1.0 and "auxiliary_loss" not in odometry["drqn"]
     assert visits["drqn"]["policy_kwargs"].pop("q_net_arch") == [64]
-    assert {**visits, "visit_targets": False} == odometry
+    assert (visits["validation_episodes"], visits["validation_max_collisions"]) == (1000, 0.05)
+    assert (odometry["validation_episodes"], odometry["validation_max_collisions"]) == (200, None)
+    assert {**visits, "visit_targets": False, "validation_episodes": 200, "validation_max_collisions": None} == odometry

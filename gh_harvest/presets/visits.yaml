@@ -5,6 +5,11 @@
 # and a hidden layer in the Q head reads its state. Measured in the README's "DRQN: measured".
 extends: odometry
 visit_targets: true            # the env gives the learner each step's visit targets (never the observation)
+# Once epsilon is 0 the greedy policy's collisions creep up while its return may still rise: keep the best-return
+# snapshot among those within the collision goal, judged on 1,000 validation layouts (on 200, 0.05 collisions per
+# episode is ten collisions, too few to tell apart). About half a minute of validation per run.
+validation_episodes: 1000
+validation_max_collisions: 0.05
 drqn:
   auxiliary_loss: 1.0          # binary cross-entropy of a read-out of the LSTM output against those targets
   policy_kwargs:
