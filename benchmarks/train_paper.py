@@ -6,12 +6,13 @@ Protocol: the ``paper`` preset (Table I greenhouse, 20,000 training episodes, it
 episode, mean return >= 700, within 20 minutes of training.
 
     python benchmarks/train_paper.py --out models/drqn-paper          # writes .zip and .json
-    python benchmarks/train_paper.py --out /tmp/try --set seq_len=60 --set n_steps=5 --eval-every 2000
+    python benchmarks/train_paper.py --out /tmp/try --set seq_len=60 --set policy_kwargs.lstm_hidden_size=96
     python benchmarks/train_paper.py --out /tmp/try --previous-action-reward     # R2D2's extra LSTM inputs
     python benchmarks/train_paper.py --out /tmp/try --preset odometry --save-snapshots   # + OUT.snapshots.pt
 
-``--set key=value`` (YAML values) overrides a ``drqn`` keyword argument: for experiments; the shipped model
-is made with the preset alone. Nothing is overwritten: an existing ``--out`` is an error.
+``--set key=value`` (YAML values) overrides a ``drqn`` keyword argument, ``--set policy_kwargs.key=value`` one
+entry of its ``policy_kwargs`` (the others stay the preset's): for experiments; the shipped model is made with
+the preset alone. Nothing is overwritten: an existing ``--out`` is an error.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, evalua
 from gh_harvest.make import make_vec_env
 from gh_harvest.run_config import load_preset
 from gh_harvest.training import build_algorithm, run_wrapping
+from tuning.space import set_path
 
 GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}
 
@@ -154,13 +156,17 @@ def main() -> int:
             return 2
     commit = git_commit()  # the code that trains, before anyone edits the tree during a 20-minute run
     preset = load_preset(args.preset)
-    kwargs = dict(preset["drqn"])
+    kwargs = copy.deepcopy(preset["drqn"])
     for item in args.set:
         key, sep, value = item.partition("=")
         if not sep:
             print(f"error: --set takes KEY=VALUE, got {item!r}", file=sys.stderr)
             return 2
-        kwargs[key] = yaml.safe_load(value)
+        try:
+            set_path(kwargs, key, yaml.safe_load(value))
+        except (AttributeError, TypeError):
+            print(f"error: --set {key}: {key.rpartition('.')[0]} is not a mapping of settings", file=sys.stderr)
+            return 2
     seed = preset["seed"] if args.seed is None else args.seed
     episodes = preset["episodes"] if args.episodes is None else args.episodes
     n_envs = preset["n_envs"] if args.n_envs is None else args.n_envs

@@ -18,7 +18,7 @@ SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "train_paper.py"
 
 def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path):
     out = tmp_path / "run-0.5"  # a dot in the name must not eat the suffix
-    small = ["--set", "learning_starts=100", "--set", "batch_size=4", "--set", "policy_kwargs={lstm_hidden_size: 8}"]
+    small = ["--set", "learning_starts=100", "--set", "batch_size=4", "--set", "policy_kwargs.lstm_hidden_size=8"]
     args = ["--out", str(out), "--preset", "odometry", "--episodes", "60", "--n-envs", "2", "--eval-episodes", "20",
             "--validate-every", "15", "--validate-from", "15", "--validation-episodes", "5", "--print-every", "1000",
             "--save-snapshots", *small]  # fmt: skip
@@ -26,6 +26,8 @@ def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path):
     assert done.returncode == 0, done.stderr
     record = json.loads(Path(f"{out}.json").read_text())
     assert record["previous_action_reward"] is True and record["selection"]["kept"].startswith("best validation")
+    # A dotted --set changes one policy_kwargs entry and keeps the preset's others.
+    assert record["drqn_kwargs"]["policy_kwargs"] == {"net_arch": [64], "lstm_hidden_size": 8}
     model = DRQN.load(f"{out}.zip", device="cpu")
     result = evaluate(model, 20)
     np.testing.assert_allclose(result.returns, record["per_episode"]["returns"])
