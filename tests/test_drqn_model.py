@@ -33,13 +33,15 @@ def test_shipped_model_loads_and_reproduces_its_recorded_episodes(name):
 def test_the_visits_preset_holds_the_settings_the_shipped_visits_model_was_trained_with():
     from gh_harvest.run_config import load_preset
 
-    # Trained before the preset existed, with --preset odometry plus flags; --preset visits names the same run.
     record, preset = json.loads((MODELS / "drqn-visits.json").read_text()), load_preset("visits")
+    assert "--preset visits" in record["command"] and "--set" not in record["command"]
     kwargs = dict(preset["drqn"])
     assert kwargs.pop("policy") == record["policy"] and kwargs == record["drqn_kwargs"]
     for key in ("episodes", "n_envs", "previous_action_reward", "visit_targets"):
         assert preset[key] == record[key], key
-    assert record["selection"]["kept"].startswith("best validation")
+    selection = record["selection"]
+    assert selection["kept"].startswith("best validation") and selection["max_collisions"] == 0.05
+    assert {check["episodes"] for check in selection["validation"]} == {preset["validation_episodes"]}
 
 
 def test_odometry_probe_runs_on_the_shipped_model():
