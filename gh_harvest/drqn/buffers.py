@@ -227,24 +227,30 @@ class SequenceReplayBuffer(BaseBuffer):
         valid = stored & (ended_before == 0)
         trained = (logical >= train_start[:, None]) & (logical < train_start[:, None] + self.seq_len)
 
-        first_obs = self.observations[physical[:, 0], env_idx][:, None]
-        observations = np.concatenate([first_obs, self.next_observations[physical, envs]], axis=1)
+        # Gathered time first, (window, batch, ...), as the LSTM takes them: indexing with the transposed
+        # indices writes that layout directly.
+        steps, step_envs = physical.T, env_idx[None, :]
+        first_obs = self.observations[physical[:, 0], env_idx][None]
+        observations = np.concatenate([first_obs, self.next_observations[steps, step_envs]])
         state = (self.hidden[physical[:, 0], env_idx], self.cell[physical[:, 0], env_idx])  # (batch, layers, hidden)
 
+        def tensor(x: np.ndarray) -> th.Tensor:
+            return th.as_tensor(x, device=self.device)
+
         def time_first(x: np.ndarray) -> th.Tensor:
-            return th.as_tensor(np.ascontiguousarray(np.swapaxes(x, 0, 1)), device=self.device)
+            return tensor(np.ascontiguousarray(np.swapaxes(x, 0, 1)))
 
         return SequenceSamples(
-            observations=time_first(observations),
-            actions=time_first(self.actions[physical, envs]),
-            rewards=time_first(self.rewards[physical, envs]),
-            terminated=time_first(self.terminated[physical, envs].astype(np.float32)),
+            observations=tensor(observations),
+            actions=tensor(self.actions[steps, step_envs]),
+            rewards=tensor(self.rewards[steps, step_envs]),
+            terminated=tensor(self.terminated[steps, step_envs].astype(np.float32)),
             episode_end=time_first(episode_end),
             valid=time_first(valid),
             loss_mask=time_first((valid & trained).astype(np.float32)),
             state=(time_first(state[0]), time_first(state[1])),
-            action_counts=time_first(self.action_counts[physical, envs]),
+            action_counts=tensor(self.action_counts[steps, step_envs]),
             auxiliary_targets=None
             if self.auxiliary_targets is None
-            else time_first(self.auxiliary_targets[physical, envs]),
+            else tensor(self.auxiliary_targets[steps, step_envs]),
         )

@@ -362,9 +362,12 @@ class DRQN(OffPolicyAlgorithm):
             reward_ = self._vec_normalize_env.get_original_reward()
         else:
             self._last_original_obs, new_obs_, reward_ = self._last_obs, new_obs, reward
-        next_obs = deepcopy(new_obs_)
+        next_obs = new_obs_  # the buffer copies it; a copy is needed only to patch in terminal observations
+        finished = np.flatnonzero(dones)
+        if len(finished):
+            next_obs = deepcopy(new_obs_)
         # The VecEnv has already reset finished envs: their true next observation is the terminal one.
-        for i in np.flatnonzero(dones):
+        for i in finished:
             terminal = infos[i].get("terminal_observation")
             if terminal is not None:
                 if self._vec_normalize_env is not None:
