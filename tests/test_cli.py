@@ -144,17 +144,19 @@ def test_recurrent_ppo_trains_and_evaluate_detects_each_algorithm(capsys, tmp_pa
     assert "recurrent-ppo" in out and "frontier" in out and "oracle" in out
 
 
-def test_the_odometry_preset_trains_and_evaluates_through_its_wrapper(capsys, tmp_path):
+@pytest.mark.parametrize("preset", ["odometry", "visits"])
+def test_the_odometry_and_visits_presets_train_and_evaluate_through_their_wrapper(capsys, tmp_path, preset):
     small = {
         "drqn": {"learning_starts": 100, "batch_size": 4, "policy_kwargs": {"net_arch": [8], "lstm_hidden_size": 8}},
         **{"validate_every": 3, "validate_from": 0, "validation_episodes": 2, "validation_max_collisions": 0.0},
     }
     (tmp_path / "small.yaml").write_text(yaml.safe_dump(small))
-    run = tmp_path / "odometry"
-    args = ["--preset", "odometry", "--config", tmp_path / "small.yaml", "--run-dir", run, *TINY]
+    run = tmp_path / preset
+    args = ["--preset", preset, "--config", tmp_path / "small.yaml", "--run-dir", run, *TINY]
     code, _, err = run_cli(capsys, "train", *args)
     assert code == 0, err
-    assert "previous_action_reward: true" in (run / "config.yaml").read_text()
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    assert config["previous_action_reward"] is True and config["visit_targets"] is (preset == "visits")
     validation = json.loads((run / "validation.json").read_text())
     assert len(validation["checks"]) >= 2 and validation["kept_episodes"] >= 3 and validation["max_collisions"] == 0
     # The best return among the collision-free snapshots (among all when none is).
