@@ -276,3 +276,32 @@ def test_max_trials_caps_the_study_so_rerunning_the_command_finishes_it(tmp_path
     tune(config=config, out=out, n_trials=5, max_trials=2, **TINY_OPTIONS)  # already done: runs nothing
     tune(config=config, out=out, n_trials=5, max_trials=3, **TINY_OPTIONS)
     assert [t.state for t in load_study(_journal(out)).trials] == [TrialState.COMPLETE] * 3
+
+
+def test_layer_lists_are_searched_as_categorical_choices(tmp_path):
+    # Optuna's categorical choices are primitives: a list is searched as its JSON text, and trains as the list.
+    space = tmp_path / "space.yaml"
+    space.write_text(
+        "params:\n"
+        "  encoder: {target: drqn.policy_kwargs.net_arch, type: categorical, choices: [[16], [16, 16]]}\n"
+        "  q_head: {target: drqn.policy_kwargs.q_net_arch, type: categorical, choices: [null, [8]]}\n"
+    )
+    out = tmp_path / "out"
+    tune(
+        config=write_tiny_config(tmp_path),
+        out=out,
+        space=space,
+        n_trials=4,
+        sampler="random",
+        pruner="none",
+        **TINY_OPTIONS,
+    )
+    trials = load_study(_journal(out)).get_trials()
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 4
+    assert trials[0].params == {"encoder": "[16]", "q_head": None}, "trial 0 replays the base config"
+    for trial in trials:
+        policy_kwargs = trial.user_attrs["config"]["drqn"]["policy_kwargs"]
+        assert policy_kwargs["net_arch"] == json.loads(trial.params["encoder"])
+        assert policy_kwargs.get("q_net_arch") == (None if trial.params["q_head"] is None else [8])
+    best = yaml.safe_load((out / "best.yaml").read_text())["drqn"]["policy_kwargs"]
+    assert best["net_arch"] in ([16], [16, 16]), "best.yaml trains the list, not its text"

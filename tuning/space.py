@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -36,10 +37,16 @@ class Parameter:
     choices: tuple[Any, ...] = ()
     relative_to: str | None = None
 
+    @property
+    def labels(self) -> tuple[Any, ...]:
+        """A categorical parameter's choices as Optuna stores them: lists and mappings as their JSON text."""
+        return tuple(choice_label(choice) for choice in self.choices)
+
     def suggest(self, trial: Any) -> Any:
         """Ask ``trial`` (an ``optuna.Trial``) for this parameter's value."""
         if self.kind == "categorical":
-            return trial.suggest_categorical(self.name, list(self.choices))
+            label = trial.suggest_categorical(self.name, list(self.labels))
+            return self.choices[self.labels.index(label)]
         if self.kind == "int":
             return trial.suggest_int(self.name, int(self.low), int(self.high), step=int(self.step or 1), log=self.log)
         return trial.suggest_float(self.name, self.low, self.high, step=self.step, log=self.log)
@@ -104,7 +111,7 @@ class SearchSpace:
         return result
 
     def base_values(self, config: Mapping[str, Any], default: Callable[[str], Any]) -> dict[str, Any]:
-        """The parameter values that reproduce ``config`` (trial 0); ``default(target)`` fills unset targets.
+        """The Optuna parameters that reproduce ``config`` (trial 0); ``default(target)`` fills unset targets.
 
         Raises ``UserError`` when a base value lies outside its parameter's range: trial 0 must be
         a point of the space, or the study's comparison with the base config would be meaningless.
@@ -123,7 +130,7 @@ class SearchSpace:
                     f"{self.source}: {p.name} = {value!r} in the base config is outside {allowed}; "
                     "widen the range (trial 0 replays the base config)"
                 )
-            values[p.name] = value
+            values[p.name] = choice_label(value) if p.kind == "categorical" else value
         return values
 
     def check_config(self, config: Mapping[str, Any]) -> None:
@@ -160,7 +167,11 @@ def _parse_parameter(source: str, name: str, spec: Any) -> Parameter:
         raise UserError(f"{where}: target must be a dotted config path such as env.reward_goal")
     if kind == "categorical":
         choices = spec.get("choices")
-        if not isinstance(choices, list) or not choices or len(set(map(repr, choices))) != len(choices):
+        if (
+            not isinstance(choices, list)
+            or not choices
+            or len(set(map(repr, map(choice_label, choices)))) != len(choices)
+        ):
             raise UserError(f"{where}: choices must be a non-empty list of distinct values")
         return Parameter(name, target, kind, choices=tuple(choices))
     low, high = spec.get("low"), spec.get("high")
@@ -188,6 +199,17 @@ def _check_targets(source: str, params: list[Parameter]) -> None:
     for p in params:
         if p.relative_to is not None and p.relative_to in targets:
             raise UserError(f"{source}: {p.name} is relative to {p.relative_to}, which is searched too; fix it")
+
+
+def choice_label(choice: Any) -> Any:
+    """How Optuna holds a categorical choice: as is if it can (None, bool, int, float, str), else its JSON text.
+
+    Optuna's categorical distributions take only those primitive types; a layer list such as ``[64, 64]`` is
+    searched as the string ``"[64, 64]"`` and written to the config as the list.
+    """
+    if choice is None or isinstance(choice, (bool, int, float, str)):
+        return choice
+    return json.dumps(choice, sort_keys=True)
 
 
 def get_path(config: Mapping[str, Any], path: str) -> Any:

@@ -4,6 +4,8 @@
 # path into the training config (`env.<HarvestConfig field>` or `drqn.<DRQN keyword>`, nested
 # mappings such as `drqn.policy_kwargs.lstm_hidden_size` included). Trial 0 replays the base
 # config (the paper's Table I), so every base value must lie inside its parameter's range.
+# Categorical choices may be lists or mappings (layer sizes: `choices: [[64], [64, 64]]`); Optuna holds
+# them as their JSON text.
 #
 # Rewards are searched relative to r_f (`relative_to: env.reward_fruit`, which stays fixed at
 # the base config's 250): multiplying every reward by one constant only rescales the Q-values,
