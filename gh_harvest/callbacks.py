@@ -63,13 +63,17 @@ class KeepBestOnValidation(BaseCallback):
         self.env_kwargs = dict(env_kwargs or {})
         self.episodes = 0
         self.next_check = max(start, every)
-        self.best_score = -np.inf
         self.best_rank: tuple[bool, float] = (False, -np.inf)
         self.best_episodes: int | None = None
         self.best_weights: dict[str, Any] | None = None
         self.final_weights: dict[str, Any] | None = None
         self.history: list[dict[str, Any]] = []
         self.seconds = 0.0
+
+    @property
+    def best_score(self) -> float:
+        """The kept snapshot's validation ``metric`` (-inf before the first validation)."""
+        return self.best_rank[1]
 
     def _on_step(self) -> bool:
         self.episodes += int(np.sum(self.locals["dones"]))
@@ -87,7 +91,7 @@ class KeepBestOnValidation(BaseCallback):
         score = rank[1]
         self.history.append({**summary, "training_episodes": self.episodes})
         if rank > self.best_rank:
-            self.best_rank, self.best_score, self.best_episodes = rank, score, self.episodes
+            self.best_rank, self.best_episodes = rank, self.episodes
             self.best_weights = copy.deepcopy(self.model.policy.state_dict())
         self.seconds += time.perf_counter() - started
         if self.verbose:
