@@ -179,7 +179,7 @@ def main() -> int:
              "validate_every": args.validate_every, "validate_from": args.validate_from,
              "validation_episodes": args.validation_episodes,
              "validation_max_collisions": args.validation_max_collisions}  # fmt: skip
-    config = {**preset, "algo": "drqn", "drqn": kwargs} | {
+    config = {**preset, "algo": "drqn", "drqn": kwargs, "env": env_kwargs} | {
         key: value for key, value in flags.items() if value is not None
     }
     env = make_vec_env(n_envs, seed=seed, env_kwargs=env_kwargs, **run_wrapping(config))
@@ -191,14 +191,7 @@ def main() -> int:
     if config["validate_every"]:
         # Validation is part of training: its time counts (unlike the held-out checks of --eval-every).
         keeper = KeepBestKeepingAll if args.save_snapshots else KeepBestOnValidation
-        limit = config.get("validation_max_collisions")
-        keep_best = keeper(
-            config["validate_every"],
-            config["validation_episodes"],
-            env_kwargs,
-            config["validate_from"],
-            max_collisions=limit,
-        )
+        keep_best = keeper.from_run_config(config, config["validate_from"])
         callbacks.append(keep_best)
     load_before = os.getloadavg()
     start, cpu_start = time.perf_counter(), time.process_time()

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import copy
 import time
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -69,6 +69,18 @@ class KeepBestOnValidation(BaseCallback):
         self.final_weights: dict[str, Any] | None = None
         self.history: list[dict[str, Any]] = []
         self.seconds = 0.0
+
+    @classmethod
+    def from_run_config(cls, config: dict[str, Any], start: int) -> Self:
+        """The callback a run config asks for: ``validate_every``, ``validation_episodes`` and
+        ``validation_max_collisions`` (absent: no limit) on its ``env`` settings, checking from episode ``start``."""
+        return cls(
+            config["validate_every"],
+            config["validation_episodes"],
+            config["env"],
+            start,
+            max_collisions=config.get("validation_max_collisions"),
+        )
 
     @property
     def best_score(self) -> float:

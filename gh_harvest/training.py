@@ -303,13 +303,7 @@ def train(
     if config["validate_every"]:
         # Counts from this learn call: a resumed run restarts its choice among the snapshots still to come.
         start = config["validate_from"] - episodes_done  # the callback checks no sooner than validate_every
-        keep_best = KeepBestOnValidation(
-            config["validate_every"],
-            config["validation_episodes"],
-            config["env"],
-            start,
-            max_collisions=config.get("validation_max_collisions"),
-        )
+        keep_best = KeepBestOnValidation.from_run_config(config, start)
         callbacks.append(keep_best)
     # A generous step cap: every episode ends within max_steps; the monitor stops at the episode budget.
     step_cap = (total - episodes_done) * config["env"].get("max_steps", 200) + config["n_envs"]
