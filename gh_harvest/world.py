@@ -89,6 +89,8 @@ class World:
         self.move_offsets = MOVES[:, 0] * self.padded_width + MOVES[:, 1]
         if config.pick_action:
             self.move_offsets = np.append(self.move_offsets, 0)  # picking stays on the cell
+        # The cells visit_targets reads, relative to the robot's: up, down, left, right, its own.
+        self.visit_offsets = np.append(self.move_offsets[: VISIT_TARGETS - 1], 0)
         span = np.arange(-self.pad, self.pad + 1)
         self.window_offsets = (span[:, None] * self.padded_width + span[None, :]).ravel()
         self.env_starts = np.arange(n) * self.cells_per_env
@@ -315,7 +317,7 @@ class World:
         if not self.track_visits:
             raise RuntimeError("visit_targets needs track_visits = True from the episode's start")
         here = self.env_starts + self.position
-        return self.visited[here[:, None] + np.append(self.move_offsets[: VISIT_TARGETS - 1], 0)].astype(np.float32)
+        return self.visited[here[:, None] + self.visit_offsets].astype(np.float32)
 
     def _ripen(self) -> None:
         """Each unripe fruit advances one stage with chance ``ripen_prob``; at the last it is ripe."""
