@@ -2,8 +2,8 @@
 
 Training and evaluation must see the same observations, so both build their envs here: the env id's
 registered keyword arguments (so variants work) under any overrides, ``HarvestVecEnv`` for the batch,
-frame stacking (along the colour axis) for the memoryless DQN baseline, and the previous action and
-reward as inputs for recurrent agents that ask for them.
+frame stacking (along the colour axis) for the memoryless DQN baseline, the previous action and
+reward as inputs for recurrent agents that ask for them, and DRQN's visit targets.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
 from gh_harvest.errors import UserError
 from gh_harvest.vec_env import HarvestVecEnv
+from gh_harvest.visits import VecVisitTargets
 from gh_harvest.wrappers import VecPreviousActionReward
 
 DEFAULT_ENV_ID = "GreenhouseHarvest-v0"
@@ -43,8 +44,9 @@ def make_vec_env(
 ) -> VecEnv:
     """``n_envs`` greenhouses in one ``HarvestVecEnv``, stacking the last ``frame_stack`` observations if > 1,
     and appending each env's previous action and reward (``VecPreviousActionReward``) if asked; ``visit_targets``
-    adds DRQN's ``auxiliary_loss`` targets to the infos (``HarvestVecEnv``)."""
-    venv: VecEnv = HarvestVecEnv(n_envs, seed=seed, visit_targets=visit_targets, **(env_kwargs or {}))
+    adds DRQN's ``auxiliary_loss`` targets to the infos (``VecVisitTargets``, on the raw windows)."""
+    harvest = HarvestVecEnv(n_envs, seed=seed, **(env_kwargs or {}))
+    venv: VecEnv = VecVisitTargets(harvest, (harvest.world.height, harvest.world.width)) if visit_targets else harvest
     if frame_stack > 1:
         venv = VecFrameStack(venv, frame_stack, channels_order="last")
     if previous_action_reward:

@@ -135,7 +135,7 @@ def validate(config: dict[str, Any]) -> None:
         raise UserError("visit_targets feeds drqn's auxiliary_loss; set it for algo drqn only")
     auxiliary_loss = (config.get("drqn") or {}).get("auxiliary_loss", 0)
     if config["algo"] == "drqn" and auxiliary_loss and not config["visit_targets"]:
-        raise UserError("drqn's auxiliary_loss needs visit_targets: true (the env then gives its targets)")
+        raise UserError("drqn's auxiliary_loss needs visit_targets: true (VecVisitTargets then gives its targets)")
     if not isinstance(config.get("env", {}), dict):
         raise UserError("env must be a mapping of HarvestConfig settings")
     try:

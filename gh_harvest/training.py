@@ -38,7 +38,7 @@ from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, Evalua
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
 from gh_harvest.run_config import learning_rate, to_yaml
-from gh_harvest.world import VISIT_TARGETS
+from gh_harvest.visits import VISIT_TARGETS
 from gh_harvest.wrappers import extra_inputs
 
 EPISODE_COLUMNS = ("episode", "return", "steps", "success", "collisions", "fruits", "epsilon", "accuracy", "timesteps")

@@ -26,10 +26,6 @@ class HarvestVecEnv(VecEnv):
     ``make_vec_env`` seeds). To keep ``step`` free of per-env Python work, the full ``info``
     dict (``is_success``, ``fruits_collected``, ...) is filled only on an episode's last step;
     the per-step counters are the arrays ``world.load``, ``world.collisions`` and so on.
-
-    ``visit_targets=True`` adds ``info["auxiliary_target"]`` to every step: ``World.visit_targets`` of the
-    observation the action was taken from (whether the robot had stood on each neighbouring cell and its own),
-    the target of ``DRQN(auxiliary_loss=...)``. Nothing of it reaches the observation.
     """
 
     def __init__(
@@ -37,7 +33,6 @@ class HarvestVecEnv(VecEnv):
         n_envs: int,
         seed: int | None = None,
         render_mode: str | None = None,
-        visit_targets: bool = False,
         **env_kwargs: Any,
     ):
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
@@ -49,7 +44,6 @@ class HarvestVecEnv(VecEnv):
         self.world = World(self.config, n_envs, *shape)
         self._rngs = [seeding.np_random(None if seed is None else seed + i)[0] for i in range(n_envs)]
         self._actions = np.zeros(n_envs, dtype=np.int64)
-        self.world.track_visits = visit_targets
         n_actions = len(action_names(self.config))
         super().__init__(n_envs, observation_space(self.config), spaces.Discrete(n_actions))
 
@@ -72,7 +66,6 @@ class HarvestVecEnv(VecEnv):
         self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
 
     def step_wait(self) -> VecEnvStepReturn:
-        targets = self.world.visit_targets() if self.world.track_visits else None  # of the observation acted on
         reward, terminated, truncated, _, _ = self.world.step(self._actions)
         obs = self.world.observe()
         done = terminated | truncated
@@ -83,9 +76,6 @@ class HarvestVecEnv(VecEnv):
             infos[i]["TimeLimit.truncated"] = bool(truncated[i])
             self._new_episode(i)
             obs[i] = self.world.observe_one(i)
-        if targets is not None:
-            for i, info in enumerate(infos):
-                info["auxiliary_target"] = targets[i]
         return obs, reward, done, infos
 
     def close(self) -> None:

@@ -35,7 +35,6 @@ _ROBOT, _ROBOT_FULL = np.array(ROBOT_COLOR, dtype=np.uint8), np.array(ROBOT_FULL
 ACTION_NAMES = ("up", "down", "left", "right")
 PICK = 4
 MOVES = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)])
-VISIT_TARGETS = 5  # entries of World.visit_targets: the four neighbours, then the robot's own cell
 
 
 def action_names(config: HarvestConfig) -> tuple[str, ...]:
@@ -89,8 +88,6 @@ class World:
         self.move_offsets = MOVES[:, 0] * self.padded_width + MOVES[:, 1]
         if config.pick_action:
             self.move_offsets = np.append(self.move_offsets, 0)  # picking stays on the cell
-        # The cells visit_targets reads, relative to the robot's: up, down, left, right, its own.
-        self.visit_offsets = np.append(self.move_offsets[: VISIT_TARGETS - 1], 0)
         span = np.arange(-self.pad, self.pad + 1)
         self.window_offsets = (span[:, None] * self.padded_width + span[None, :]).ravel()
         self.env_starts = np.arange(n) * self.cells_per_env
@@ -117,10 +114,6 @@ class World:
         self.unripe = np.zeros(n * self.cells_per_env, dtype=np.uint8)
         # Steps until an emptied plant bears again (0: not regrowing).
         self.regrow_timer = np.zeros(n * self.cells_per_env, dtype=np.int32)
-        # Cells the robot has stood on this episode, before its current one (for ``visit_targets``); kept only
-        # when ``track_visits`` is set, so the rules' hot path pays nothing for them otherwise.
-        self.track_visits = False
-        self.visited = np.zeros(n * self.cells_per_env, dtype=bool)
         self.keys = np.zeros(n, dtype=np.uint64)  # per-episode ripening key
         self.started = np.zeros(n, dtype=bool)  # greenhouse i has had an episode (a persistent one goes on)
 
@@ -202,7 +195,6 @@ class World:
         ``fruits`` is the fruit on the field, when the caller knows it.
         """
         self.position[i] = self.base[i]
-        self.visited[i * self.cells_per_env : (i + 1) * self.cells_per_env] = False
         self.load[i] = self.steps[i] = self.collisions[i] = self.fruits_collected[i] = 0
         self.fruits_total[i] = int(self.fruit_grid(i).sum()) if fruits is None else fruits
         self.started[i] = True
@@ -271,8 +263,6 @@ class World:
         ripen and emptied plants regrow.
         """
         config = self.config
-        if self.track_visits:
-            self.visited[self.env_starts + self.position] = True
         target = self.position + self.move_offsets[actions]
         flat_target = self.env_starts + target
         code = self.cells[flat_target]
@@ -306,18 +296,6 @@ class World:
             + config.reward_goal * terminated
         )
         return reward.astype(np.float32), terminated, truncated, collided, collected
-
-    def visit_targets(self) -> np.ndarray:
-        """(n, 5) float32: whether each robot stood earlier this episode on the cell up, down, left, right of it, and
-        on its own cell.
-
-        A function of the robot's own path (its moves, and which of them collided), which it could integrate from
-        its actions and rewards: a self-supervised target for a recurrent agent's memory of where it has been.
-        """
-        if not self.track_visits:
-            raise RuntimeError("visit_targets needs track_visits = True from the episode's start")
-        here = self.env_starts + self.position
-        return self.visited[here[:, None] + self.visit_offsets].astype(np.float32)
 
     def _ripen(self) -> None:
         """Each unripe fruit advances one stage with chance ``ripen_prob``; at the last it is ripe."""

@@ -17,6 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
 from gh_harvest.drqn.buffers import SequenceSamples
+from gh_harvest.visits import VecVisitTargets
 from gh_harvest.wrappers import VecPreviousActionReward
 
 TINY = {"net_arch": [16], "lstm_hidden_size": 16}
@@ -227,7 +228,7 @@ def test_action_count_loss_teaches_the_lstm_to_count_its_actions(tmp_path):
 
 def test_auxiliary_loss_teaches_the_lstm_where_the_robot_has_stood(tmp_path):
     # Where it has been follows from its moves, so it sees its previous action (and reward), as in the presets.
-    env = VecPreviousActionReward(HarvestVecEnv(4, seed=0, max_steps=20, visit_targets=True))
+    env = VecPreviousActionReward(VecVisitTargets(HarvestVecEnv(4, seed=0, max_steps=20), (10, 10)))
     model = small_drqn(env, auxiliary_loss=1.0, auxiliary_targets=5, learning_starts=800, learning_rate=3e-3,
                        reward_scale=0.01, policy_kwargs={**TINY, "lstm_only_inputs": 5})  # fmt: skip
     model.learn(800)

@@ -105,32 +105,3 @@ def test_get_attr_and_render():
 def test_bad_n_envs_is_a_clear_error():
     with pytest.raises(ValueError, match="n_envs must be a positive integer"):
         HarvestVecEnv(0)
-
-
-def test_visit_targets_tell_where_the_robot_has_stood_and_leave_the_episode_unchanged():
-    layout = "....F\n.B...\n....F"
-    up, down, left, right = 0, 1, 2, 3
-    actions = [right, left, up, down, down]
-    plain, visiting = (
-        HarvestVecEnv(1, seed=0, layout=layout),
-        HarvestVecEnv(1, seed=0, layout=layout, visit_targets=True),
-    )
-    observations = [plain.reset(), visiting.reset()]
-    targets = []
-    for action in actions:
-        a, b = plain.step(np.array([action])), visiting.step(np.array([action]))
-        for without, with_targets in zip(a[:3], b[:3], strict=True):  # observations, rewards, dones: all the same
-            np.testing.assert_array_equal(without, with_targets)
-        assert "auxiliary_target" not in a[3][0]
-        targets.append(b[3][0]["auxiliary_target"].tolist())
-    np.testing.assert_array_equal(observations[0], observations[1])
-    # Each step's target belongs to the observation acted on: (up, down, left, right, own cell) stood on before.
-    assert targets == [
-        [0, 0, 0, 0, 0],  # at the base, at the start: nowhere yet
-        [0, 0, 1, 0, 0],  # right of the base: the base is to its left
-        [0, 0, 0, 1, 1],  # back on the base: stood there, and on the cell to its right
-        [0, 1, 0, 0, 0],  # above the base
-        [1, 0, 0, 1, 1],  # the base again: the cells above it and right of it were stood on
-    ]
-    visiting.reset()  # a new episode forgets the old path
-    assert visiting.step(np.array([up]))[3][0]["auxiliary_target"].tolist() == [0, 0, 0, 0, 0]

@@ -148,7 +148,7 @@ class SequenceReplayBuffer(BaseBuffer):
             except KeyError:
                 raise ValueError(
                     "auxiliary targets are stored but a step's info has no 'auxiliary_target' "
-                    "(HarvestVecEnv(visit_targets=True) provides them)"
+                    "(gh_harvest.visits.VecVisitTargets provides them)"
                 ) from None
         self.pos += 1
         if self.pos == self.buffer_size:

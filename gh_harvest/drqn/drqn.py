@@ -112,8 +112,9 @@ class DRQN(OffPolicyAlgorithm):
         which the way home needs. The policy gets its ``count_head`` (``action_count_head=True``) automatically.
     :param auxiliary_loss: weight of a second self-supervised loss (0: off): a linear read-out of the LSTM output
         predicts, by binary cross-entropy, each step's ``info["auxiliary_target"]`` (``auxiliary_targets`` entries
-        in [0, 1]). ``HarvestVecEnv(visit_targets=True)`` gives whether the robot has stood on each neighbouring
-        cell and on its own before: the memory of where it has been, which a searching robot needs.
+        in [0, 1]). ``gh_harvest.visits.VecVisitTargets`` gives whether the robot has stood on each neighbouring
+        cell and on its own before, tracked from its own view and moves: the memory of where it has been, which a
+        searching robot needs.
     :param auxiliary_targets: entries of ``info["auxiliary_target"]``; the replay buffer stores them and the
         policy gets an ``auxiliary_head`` of that size.
     :param n_torch_threads: torch intra-op threads set on construction (None leaves torch's setting alone);

@@ -16,8 +16,8 @@ frame_stack: 4            # observations stacked for the memoryless dqn baseline
 # Recurrent agents (drqn, recurrent-ppo) may also see their previous action and reward (R2D2's inputs; drqn
 # feeds them to the LSTM past the encoder). Off: the paper's network sees the observation only.
 previous_action_reward: false
-# drqn only: the env tells the learner, per step, whether the robot had stood on each neighbouring cell and on its
-# own (World.visit_targets), the targets of drqn's auxiliary_loss. Never part of the observation.
+# drqn only: the targets of drqn's auxiliary_loss, per step, whether the robot had stood on each neighbouring cell and
+# on its own, tracked from its own view and moves (gh_harvest.visits.VecVisitTargets). Never part of the observation.
 visit_targets: false
 # Keep the snapshot that plays best on validation layouts (reset(seed=2_000_000 + k), disjoint from training and
 # evaluation), checked every validate_every episodes from validate_from on; 0 keeps the last weights.
