@@ -7,6 +7,9 @@ The algorithms run interleaved, ``--repeats`` rounds, and the table shows each o
 
     python benchmarks/bench_algorithms.py            # ~1-2 minutes on 2 cores
     python benchmarks/bench_algorithms.py --steps 20000 --repeats 3
+    python benchmarks/bench_algorithms.py --drqn-variant train_freq=80   # adds a DRQN row with that setting
+
+The goal lines judge DRQN on its defaults; a ``--drqn-variant`` row is there for scale only.
 """
 
 from __future__ import annotations
@@ -14,9 +17,11 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import sys
 import time
 
 import torch as th
+import yaml
 from sb3_contrib import RecurrentPPO
 from stable_baselines3 import DQN
 
@@ -48,7 +53,19 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=3_000, help="untimed env steps first (past learning_starts)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--drqn-variant", action="append", default=[], metavar="KEY=VALUE", help="also time DRQN with these kwargs"
+    )
     args = parser.parse_args()
+    variant: dict[str, object] = {}
+    for item in args.drqn_variant:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            sys.exit(f"error: --drqn-variant takes KEY=VALUE, got {item!r}")
+        variant[key] = yaml.safe_load(value)
+    if variant:
+        label = "DRQN " + ", ".join(f"{key}={value}" for key, value in variant.items())
+        ALGORITHMS[label] = lambda env, seed: DRQN("LstmQPolicy", env, seed=seed, **variant)
     th.set_num_threads(1)  # all three alike; more threads made DQN ~25x slower on this 2-core machine
 
     rates: dict[str, list[float]] = {name: [] for name in ALGORITHMS}
@@ -61,16 +78,19 @@ def main() -> None:
     load_after = os.getloadavg()[0]
 
     median = {name: statistics.median(values) for name, values in rates.items()}
-    drqn, dqn, ppo = (median[name] for name in ALGORITHMS)
+    drqn, dqn, ppo = (median[name] for name in list(ALGORITHMS)[:3])
     print(
         f"HarvestVecEnv({args.n_envs}), {args.steps} timed env steps (RecurrentPPO: {ROLLOUTS_OF_PPO} rollouts, "
         f"{ROLLOUTS_OF_PPO * ppo_rollout}) x {args.repeats} rounds, torch threads 1"
     )
     print(f"load average (1 min) before {load_before:.2f}, after {load_after:.2f} on {os.cpu_count()} cores")
-    print(f"{'algorithm':<30} {'env steps/s (median)':>22} {'all rounds':>28} {'DRQN / this':>12}")
+    width = max(30, *(len(name) for name in ALGORITHMS))
+    print(
+        f"{'algorithm':<{width}} {'env steps/s (median)':>22} {'all rounds':>28} {'DRQN / this':>12} {'this / DQN':>11}"
+    )
     for name, value in median.items():
         rounds = ", ".join(f"{v:,.0f}" for v in rates[name])
-        print(f"{name:<30} {value:>22,.0f} {rounds:>28} {drqn / value:>12.2f}")
+        print(f"{name:<{width}} {value:>22,.0f} {rounds:>28} {drqn / value:>12.2f} {value / dqn:>11.2f}")
     print(
         f"goal: DRQN >= DQN ({'met' if drqn >= dqn else 'NOT met'}), "
         f"DRQN >= 10x RecurrentPPO ({'met' if drqn >= 10 * ppo else 'NOT met'})"
