@@ -35,9 +35,10 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from gh_harvest import DRQN, HarvestConfig
 from gh_harvest.callbacks import KeepBestOnValidation
+from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, evaluate
 from gh_harvest.make import make_vec_env
-from gh_harvest.run_config import load_preset
+from gh_harvest.run_config import load_preset, validate
 from gh_harvest.training import build_algorithm, run_wrapping
 from tuning.space import set_path
 
@@ -125,6 +126,12 @@ def main() -> int:
         default=None,
         help="give drqn's auxiliary_loss its targets (where the robot has stood; default: the preset's, off)",
     )
+    parser.add_argument(
+        "--home-targets",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="add the base's direction to the visit targets (default: the preset's, off)",
+    )
     parser.add_argument("--eval-episodes", type=int, default=1000)
     parser.add_argument(
         "--validate-every",
@@ -176,12 +183,18 @@ def main() -> int:
     th.set_num_threads(1)
     # Flags override the preset's run settings; unset ones keep the preset's, as gh-harvest train does.
     flags = {"previous_action_reward": args.previous_action_reward, "visit_targets": args.visit_targets,
+             "home_targets": args.home_targets,
              "validate_every": args.validate_every, "validate_from": args.validate_from,
              "validation_episodes": args.validation_episodes,
              "validation_max_collisions": args.validation_max_collisions}  # fmt: skip
     config = {**preset, "algo": "drqn", "drqn": kwargs, "env": env_kwargs} | {
         key: value for key, value in flags.items() if value is not None
     }
+    try:
+        validate(config)  # the rules gh-harvest train applies (a collision limit >= 0, home targets on visit targets)
+    except UserError as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
     env = make_vec_env(n_envs, seed=seed, env_kwargs=env_kwargs, **run_wrapping(config))
     model: DRQN = build_algorithm(config, env, seed)  # type: ignore[assignment]
     policy = kwargs.pop("policy")
@@ -241,6 +254,7 @@ def main() -> int:
         "drqn_kwargs": kwargs,
         "previous_action_reward": config["previous_action_reward"],
         "visit_targets": config["visit_targets"],
+        "home_targets": config["home_targets"],
         "env": env_kwargs,
         "evaluation": f"{args.eval_episodes} held-out layouts: episode k = HarvestEnv.reset(seed={EVAL_SEED_START}+k)",
         "metrics": metrics,

@@ -41,12 +41,16 @@ def make_vec_env(
     frame_stack: int = 1,
     previous_action_reward: bool = False,
     visit_targets: bool = False,
+    home_targets: bool = False,
 ) -> VecEnv:
     """``n_envs`` greenhouses in one ``HarvestVecEnv``, stacking the last ``frame_stack`` observations if > 1,
     and appending each env's previous action and reward (``VecPreviousActionReward``) if asked; ``visit_targets``
-    adds DRQN's ``auxiliary_loss`` targets to the infos (``VecVisitTargets``, on the raw windows)."""
+    adds DRQN's ``auxiliary_loss`` targets to the infos (``VecVisitTargets``, on the raw windows), ``home_targets``
+    the direction of the base to them."""
     harvest = HarvestVecEnv(n_envs, seed=seed, **(env_kwargs or {}))
-    venv: VecEnv = VecVisitTargets(harvest, (harvest.world.height, harvest.world.width)) if visit_targets else harvest
+    venv: VecEnv = harvest
+    if visit_targets:
+        venv = VecVisitTargets(harvest, (harvest.world.height, harvest.world.width), home_direction=home_targets)
     if frame_stack > 1:
         venv = VecFrameStack(venv, frame_stack, channels_order="last")
     if previous_action_reward:

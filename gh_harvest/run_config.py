@@ -39,7 +39,7 @@ RUN_KEYS = {
     "validation_episodes": int,
 }
 # Settings that may be absent (a run directory written before they existed) or null.
-OPTIONAL_RUN_KEYS = ("validation_max_collisions",)
+OPTIONAL_RUN_KEYS = ("validation_max_collisions", "home_targets")
 # Constructor arguments the run itself supplies.
 _RUN_SUPPLIED = {"self", "env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model"}
 
@@ -133,6 +133,11 @@ def validate(config: dict[str, Any]) -> None:
         raise UserError("previous_action_reward is for the recurrent algorithms (drqn, recurrent-ppo), not dqn")
     if config["visit_targets"] and config["algo"] != "drqn":
         raise UserError("visit_targets feeds drqn's auxiliary_loss; set it for algo drqn only")
+    home_targets = config.get("home_targets", False)
+    if not isinstance(home_targets, bool):
+        raise UserError(f"home_targets must be true or false, got {home_targets!r}")
+    if home_targets and not config["visit_targets"]:
+        raise UserError("home_targets adds to the visit targets; set visit_targets: true too")
     auxiliary_loss = (config.get("drqn") or {}).get("auxiliary_loss", 0)
     if config["algo"] == "drqn" and auxiliary_loss and not config["visit_targets"]:
         raise UserError("drqn's auxiliary_loss needs visit_targets: true (VecVisitTargets then gives its targets)")

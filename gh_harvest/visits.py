@@ -4,8 +4,9 @@ The robot starts every episode on the base, and a move fails exactly when the ce
 or the field's edge in the window it acted on (both red; nothing else is). So the agent side can track the cells
 it has stood on, relative to the base, from the observations and its own actions alone, with nothing from the
 env's state. ``VecVisitTargets`` does that for a batch and puts each step's targets in ``info["auxiliary_target"]``:
-whether the robot had stood, earlier in the episode, on the cell up, down, left and right of it, and on its own.
-They are learning targets only; nothing of them reaches the observation.
+whether the robot had stood, earlier in the episode, on the cell up, down, left and right of it, and on its own;
+with ``home_direction``, then whether the base lies above, below, left and right of it (the way home, which a full
+robot must find without seeing the base). They are learning targets only; nothing of them reaches the observation.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 from gh_harvest.world import MOVES, RED
 
 VISIT_TARGETS = 5  # entries of each step's targets: the four neighbours (in action order), then the robot's own cell
+HOME_TARGETS = 4  # with home_direction, after those: the base lies in a row above, below, a column left, right
 
 
 class VecVisitTargets(VecEnvWrapper):
@@ -29,9 +31,10 @@ class VecVisitTargets(VecEnvWrapper):
     :param venv: a greenhouse ``VecEnv`` with its raw ``(side, side, 3)`` colour windows (before any other
         observation wrapper) and the four moves as actions 0-3 (a fifth action, the pick, stays in place).
     :param field_shape: the field's (height, width), which bounds how far from the base the robot gets.
+    :param home_direction: add the ``HOME_TARGETS`` entries (see the module) after the ``VISIT_TARGETS``.
     """
 
-    def __init__(self, venv: VecEnv, field_shape: tuple[int, int]):
+    def __init__(self, venv: VecEnv, field_shape: tuple[int, int], home_direction: bool = False):
         space = venv.observation_space
         if not (
             isinstance(space, spaces.Box) and len(space.shape) == 3 and space.shape[0] >= 3 and space.shape[2] == 3
@@ -41,18 +44,21 @@ class VecVisitTargets(VecEnvWrapper):
         super().__init__(venv)
         height, width = field_shape
         # A memory grid centred on the base, (2 * height + 1) x (2 * width + 1): each reachable cell and its neighbours.
-        self._centre = height * (2 * width + 1) + width
+        self._row_length = 2 * width + 1
+        self._centre = height * self._row_length + width
+        self.home_direction = home_direction
+        self.n_targets = VISIT_TARGETS + (HOME_TARGETS if home_direction else 0)
         moves = np.zeros((int(venv.action_space.n), 2), dtype=np.int64)  # the pick (if any) stays on its cell
         moves[: len(MOVES)] = MOVES
         self._moves = moves
-        self._step_offsets = moves[:, 0] * (2 * width + 1) + moves[:, 1]
+        self._step_offsets = moves[:, 0] * self._row_length + moves[:, 1]
         self._target_offsets = np.append(self._step_offsets[: len(MOVES)], 0)
         self._radius = space.shape[0] // 2
         self._rows = np.arange(venv.num_envs)
-        self._visited = np.zeros((venv.num_envs, (2 * height + 1) * (2 * width + 1)), dtype=bool)
+        self._visited = np.zeros((venv.num_envs, (2 * height + 1) * self._row_length), dtype=bool)
         self._position = np.full(venv.num_envs, self._centre, dtype=np.int64)
         self._last_obs = np.zeros((venv.num_envs, *space.shape), dtype=space.dtype)
-        self._targets = np.zeros((venv.num_envs, VISIT_TARGETS), dtype=np.float32)
+        self._targets = np.zeros((venv.num_envs, self.n_targets), dtype=np.float32)
 
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
@@ -64,7 +70,13 @@ class VecVisitTargets(VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
         here = self._position
-        self._targets = self._visited[self._rows[:, None], here[:, None] + self._target_offsets].astype(np.float32)
+        stood = self._visited[self._rows[:, None], here[:, None] + self._target_offsets]
+        if self.home_direction:
+            rows = here // self._row_length - self._centre // self._row_length  # the robot's offset from the base
+            columns = here % self._row_length - self._centre % self._row_length
+            home = np.stack([rows > 0, rows < 0, columns > 0, columns < 0], axis=1)  # the base is up, down, left, right
+            stood = np.concatenate([stood, home], axis=1)
+        self._targets = stood.astype(np.float32)
         self._visited[self._rows, here] = True
         heading = self._last_obs[
             self._rows, self._radius + self._moves[actions, 0], self._radius + self._moves[actions, 1]

@@ -170,6 +170,17 @@ def test_the_odometry_and_visits_presets_train_and_evaluate_through_their_wrappe
     assert "drqn" in out and (tmp_path / "episode.gif").is_file()
 
 
+def test_home_targets_train_a_wider_auxiliary_head_and_are_recorded(capsys, tmp_path):
+    small = {"home_targets": True, "drqn": {"learning_starts": 100, "batch_size": 4}}
+    (tmp_path / "home.yaml").write_text(yaml.safe_dump(small))
+    run = tmp_path / "home"
+    code, _, err = run_cli(capsys, "train", "--preset", "visits", "--config", tmp_path / "home.yaml", "--run-dir", run,
+                           *TINY)  # fmt: skip
+    assert code == 0, err
+    assert yaml.safe_load((run / "config.yaml").read_text())["home_targets"] is True
+    assert DRQN.load(run / "model.zip", device="cpu").q_net.auxiliary_head.out_features == 9
+
+
 def test_evaluate_a_planner_with_json_and_gif(capsys, tmp_path):
     code, out, err = run_cli(capsys, "evaluate", "--baseline", "frontier", "--episodes", "5", "--no-progress",
                              "--json", tmp_path / "f.json", "--gif", tmp_path / "e.gif")  # fmt: skip
@@ -206,6 +217,7 @@ def files(tmp_path_factory):
     (root / "aux_without_targets.yaml").write_text("drqn:\n  auxiliary_loss: 1.0\n")
     (root / "targets_for_dqn.yaml").write_text("algo: dqn\nvisit_targets: true\n")
     (root / "negative_collision_limit.yaml").write_text("validation_max_collisions: -1\n")
+    (root / "home_without_visits.yaml").write_text("home_targets: true\n")
     return root
 
 
@@ -228,6 +240,7 @@ BAD_INPUTS = {
     "auxiliary loss without targets": (["train", "--config", "{root}/aux_without_targets.yaml"], "visit_targets: true"),
     "visit targets for dqn": (["train", "--config", "{root}/targets_for_dqn.yaml"], "algo drqn only"),
     "negative collision limit": (["train", "--config", "{root}/negative_collision_limit.yaml"], ">= 0 or null"),
+    "home targets without visit targets": (["train", "--config", "{root}/home_without_visits.yaml"], "visit_targets"),
     "bad yaml": (["train", "--config", "{root}/bad_syntax.yaml"], "not valid YAML"),
     "missing config": (["train", "--config", "{root}/none.yaml"], "cannot read"),
     "unknown algorithm": (["train", "--algo", "ppo"], "drqn, recurrent-ppo, dqn"),

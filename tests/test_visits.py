@@ -8,14 +8,14 @@ import pytest
 
 from gh_harvest import HarvestVecEnv
 from gh_harvest.make import make_vec_env
-from gh_harvest.visits import VISIT_TARGETS, VecVisitTargets
+from gh_harvest.visits import HOME_TARGETS, VISIT_TARGETS, VecVisitTargets
 from gh_harvest.wrappers import VecPreviousActionReward
 
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 
 
-def with_targets(venv: HarvestVecEnv) -> VecVisitTargets:
-    return VecVisitTargets(venv, (venv.world.height, venv.world.width))
+def with_targets(venv: HarvestVecEnv, home_direction: bool = False) -> VecVisitTargets:
+    return VecVisitTargets(venv, (venv.world.height, venv.world.width), home_direction=home_direction)
 
 
 def test_targets_follow_the_path_count_a_failed_move_as_staying_and_leave_the_episode_unchanged():
@@ -46,11 +46,26 @@ def test_targets_follow_the_path_count_a_failed_move_as_staying_and_leave_the_ep
     assert visiting.step(np.array([UP]))[3][0]["auxiliary_target"].tolist() == [0, 0, 0, 0, 0]
 
 
+def test_home_targets_say_where_the_base_lies_after_the_visit_targets():
+    homing = with_targets(HarvestVecEnv(1, seed=0, layout="....F\n.B...\n....F"), home_direction=True)
+    homing.reset()
+    targets = [homing.step(np.array([action]))[3][0]["auxiliary_target"] for action in [RIGHT, RIGHT, UP, DOWN, DOWN]]
+    assert homing.n_targets == VISIT_TARGETS + HOME_TARGETS and targets[0].shape == (9,)
+    # Whether the base lies above, below, left or right of the robot, at the observation acted on.
+    assert [t[VISIT_TARGETS:].tolist() for t in targets] == [
+        [0, 0, 0, 0],  # on the base
+        [0, 0, 1, 0],  # one right of it
+        [0, 0, 1, 0],  # two right
+        [0, 1, 1, 0],  # above and right of it: the base is below, to the left
+        [0, 0, 1, 0],  # back in its row
+    ]
+
+
 @pytest.mark.parametrize("env_id", [name for name in gym.registry if name.startswith("GreenhouseHarvest")])
 def test_targets_equal_the_worlds_own_record_of_the_path_on_random_play(env_id):
     """The dead reckoning against the truth: the world's positions, over collisions, pick actions and autoresets."""
     venv = HarvestVecEnv(8, seed=3, **gym.spec(env_id).kwargs)
-    visiting = with_targets(venv)
+    visiting = with_targets(venv, home_direction=True)
     world = venv.world
     neighbours = np.append(world.move_offsets[:4], 0)  # up, down, left, right, own: in the padded flat layout
     stood: list[set[int]] = [set() for _ in range(venv.num_envs)]
@@ -59,13 +74,17 @@ def test_targets_equal_the_worlds_own_record_of_the_path_on_random_play(env_id):
     episodes = collisions = ones = 0
     for _ in range(1500):
         here = world.position.copy()
-        expected = np.array([[cell in stood[i] for cell in here[i] + neighbours] for i in range(venv.num_envs)])
+        stood_near = [[cell in stood[i] for cell in here[i] + neighbours] for i in range(venv.num_envs)]
+        rows, columns = np.divmod(here, world.padded_width)
+        base_rows, base_columns = np.divmod(world.base, world.padded_width)
+        home = np.stack([rows > base_rows, rows < base_rows, columns > base_columns, columns < base_columns], axis=1)
+        expected = np.concatenate([np.array(stood_near, dtype=bool).reshape(-1, VISIT_TARGETS), home], axis=1)
         collided_before = world.collisions.copy()
         _, _, dones, infos = visiting.step(rng.integers(venv.action_space.n, size=venv.num_envs))
         got = np.array([info["auxiliary_target"] for info in infos])
         np.testing.assert_array_equal(got, expected.astype(np.float32))
         collisions += int(np.sum((world.collisions > collided_before) & ~dones))  # failed moves (autoreset zeroes)
-        ones += int(got.sum())
+        ones += int(got[:, :VISIT_TARGETS].sum())
         for i in range(venv.num_envs):
             stood[i] = set() if dones[i] else stood[i] | {int(here[i])}
         episodes += int(dones.sum())

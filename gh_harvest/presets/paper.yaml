@@ -19,6 +19,8 @@ previous_action_reward: false
 # drqn only: the targets of drqn's auxiliary_loss, per step, whether the robot had stood on each neighbouring cell and
 # on its own, tracked from its own view and moves (gh_harvest.visits.VecVisitTargets). Never part of the observation.
 visit_targets: false
+# With visit_targets: four more targets, whether the base lies above, below, left and right of the robot.
+home_targets: false
 # Keep the snapshot that plays best on validation layouts (reset(seed=2_000_000 + k), disjoint from training and
 # evaluation), checked every validate_every episodes from validate_from on; 0 keeps the last weights.
 validate_every: 0
