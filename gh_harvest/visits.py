@@ -17,7 +17,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
 from gh_harvest.world import MOVES, RED
 
-VISIT_TARGETS = 5  # entries of each step's targets: the four neighbours (in action order), then the robot's own cell
+VISIT_TARGETS = 9  # entries of each step's targets: the four neighbours (in action order), then the robot's own cell
 
 
 class VecVisitTargets(VecEnvWrapper):
@@ -42,6 +42,7 @@ class VecVisitTargets(VecEnvWrapper):
         height, width = field_shape
         # A memory grid centred on the base, (2 * height + 1) x (2 * width + 1): each reachable cell and its neighbours.
         self._centre = height * (2 * width + 1) + width
+        self._row_len = 2 * width + 1
         moves = np.zeros((int(venv.action_space.n), 2), dtype=np.int64)  # the pick (if any) stays on its cell
         moves[: len(MOVES)] = MOVES
         self._moves = moves
@@ -64,7 +65,11 @@ class VecVisitTargets(VecEnvWrapper):
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
         here = self._position
-        self._targets = self._visited[self._rows[:, None], here[:, None] + self._target_offsets].astype(np.float32)
+        stood = self._visited[self._rows[:, None], here[:, None] + self._target_offsets]
+        dr = here // self._row_len - self._centre // self._row_len
+        dc = here % self._row_len - self._centre % self._row_len
+        home = np.stack([dr > 0, dr < 0, dc > 0, dc < 0], axis=1)  # the base is up, down, left, right of the robot
+        self._targets = np.concatenate([stood, home], axis=1).astype(np.float32)
         self._visited[self._rows, here] = True
         heading = self._last_obs[
             self._rows, self._radius + self._moves[actions, 0], self._radius + self._moves[actions, 1]
