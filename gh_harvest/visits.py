@@ -45,6 +45,7 @@ class VecVisitTargets(VecEnvWrapper):
         height, width = field_shape
         # A memory grid centred on the base, (2 * height + 1) x (2 * width + 1): each reachable cell and its neighbours.
         self._row_length = 2 * width + 1
+        self._base_row, self._base_column = height, width
         self._centre = height * self._row_length + width
         self.home_direction = home_direction
         self.n_targets = VISIT_TARGETS + (HOME_TARGETS if home_direction else 0)
@@ -72,8 +73,8 @@ class VecVisitTargets(VecEnvWrapper):
         here = self._position
         stood = self._visited[self._rows[:, None], here[:, None] + self._target_offsets]
         if self.home_direction:
-            rows = here // self._row_length - self._centre // self._row_length  # the robot's offset from the base
-            columns = here % self._row_length - self._centre % self._row_length
+            rows = here // self._row_length - self._base_row  # the robot's offset from the base
+            columns = here % self._row_length - self._base_column
             home = np.stack([rows > 0, rows < 0, columns > 0, columns < 0], axis=1)  # the base is up, down, left, right
             stood = np.concatenate([stood, home], axis=1)
         self._targets = stood.astype(np.float32)
