@@ -73,13 +73,13 @@ class KeepBestOnValidation(BaseCallback):
     @classmethod
     def from_run_config(cls, config: dict[str, Any], start: int) -> Self:
         """The callback a run config asks for: ``validate_every``, ``validation_episodes`` and
-        ``validation_max_collisions`` (absent: no limit) on its ``env`` settings, checking from episode ``start``."""
+        ``validation_max_collisions`` (None: no limit) on its ``env`` settings, checking from episode ``start``."""
         return cls(
             config["validate_every"],
             config["validation_episodes"],
             config["env"],
             start,
-            max_collisions=config.get("validation_max_collisions"),
+            max_collisions=config["validation_max_collisions"],
         )
 
     @property

@@ -64,7 +64,8 @@ def train(
         saved = resume / "config.yaml"
         if not saved.is_file():
             raise UserError(f"{resume} is not a run directory (no config.yaml); pass the directory of a stopped run")
-        resolved = run_config.merge(run_config.read_yaml(saved), {k: v for k, v in flags.items() if v is not None})
+        saved_settings = run_config.with_defaults(run_config.read_yaml(saved))  # a run from before a setting existed
+        resolved = run_config.merge(saved_settings, {k: v for k, v in flags.items() if v is not None})
         run_config.validate(resolved)
         target = resume
     else:

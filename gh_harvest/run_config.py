@@ -38,8 +38,8 @@ RUN_KEYS = {
     "validate_from": int,
     "validation_episodes": int,
 }
-# Settings that may be absent (a run directory written before they existed) or null.
-OPTIONAL_RUN_KEYS = ("validation_max_collisions", "home_targets")
+# Settings a run directory written before they existed lacks, with the value that means "off" (``with_defaults``).
+OPTIONAL_RUN_KEYS: dict[str, Any] = {"validation_max_collisions": None, "home_targets": False}
 # Constructor arguments the run itself supplies.
 _RUN_SUPPLIED = {"self", "env", "seed", "device", "tensorboard_log", "verbose", "_init_setup_model"}
 
@@ -77,6 +77,11 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
+def with_defaults(config: dict[str, Any]) -> dict[str, Any]:
+    """``config`` with each optional run setting it lacks at its default: what an older run directory meant."""
+    return {**OPTIONAL_RUN_KEYS, **config}
+
+
 def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     """``base`` with ``override`` on top; sections (mappings) merge key by key."""
     merged = copy.deepcopy(base)
@@ -95,7 +100,7 @@ def resolve(
     config = load_preset(preset)
     if config_file is not None:
         config = merge(config, read_yaml(config_file))
-    config = merge(config, {key: value for key, value in (overrides or {}).items() if value is not None})
+    config = with_defaults(merge(config, {key: value for key, value in (overrides or {}).items() if value is not None}))
     validate(config)
     # Fully resolved: every HarvestConfig field, with the registered and given settings as written
     # (a named layout stays its name rather than the map it expands to).
@@ -124,7 +129,8 @@ def validate(config: dict[str, Any]) -> None:
     for key in ("validate_every", "validate_from"):
         if config[key] < 0:
             raise UserError(f"{key} must be 0 or more episodes, got {config[key]}")
-    limit = config.get("validation_max_collisions")
+    config = with_defaults(config)
+    limit = config["validation_max_collisions"]
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit < 0):
         raise UserError(f"validation_max_collisions must be a number >= 0 or null, got {limit!r}")
     if config["algo"] not in ALGORITHMS:
@@ -133,7 +139,7 @@ def validate(config: dict[str, Any]) -> None:
         raise UserError("previous_action_reward is for the recurrent algorithms (drqn, recurrent-ppo), not dqn")
     if config["visit_targets"] and config["algo"] != "drqn":
         raise UserError("visit_targets feeds drqn's auxiliary_loss; set it for algo drqn only")
-    home_targets = config.get("home_targets", False)
+    home_targets = config["home_targets"]
     if not isinstance(home_targets, bool):
         raise UserError(f"home_targets must be true or false, got {home_targets!r}")
     if home_targets and not config["visit_targets"]:

@@ -38,7 +38,6 @@ from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, Evalua
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
 from gh_harvest.run_config import learning_rate, to_yaml
-from gh_harvest.visits import HOME_TARGETS, VISIT_TARGETS
 from gh_harvest.wrappers import extra_inputs
 
 EPISODE_COLUMNS = ("episode", "return", "steps", "success", "collisions", "fruits", "epsilon", "accuracy", "timesteps")
@@ -342,7 +341,7 @@ def run_wrapping(config: dict[str, Any]) -> dict[str, Any]:
         "frame_stack": config["frame_stack"] if config["algo"] == "dqn" else 1,
         "previous_action_reward": config["previous_action_reward"],
         "visit_targets": config["visit_targets"],
-        "home_targets": config.get("home_targets", False),  # absent from run directories written before it
+        "home_targets": config["home_targets"],
     }
 
 
@@ -359,8 +358,7 @@ def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_lo
         policy_kwargs.setdefault("lstm_only_inputs", extra_inputs(venv.action_space))
         kwargs["policy_kwargs"] = policy_kwargs
     if algo == "drqn" and config["visit_targets"]:
-        home = HOME_TARGETS if config.get("home_targets", False) else 0
-        kwargs.setdefault("auxiliary_targets", VISIT_TARGETS + home)
+        kwargs.setdefault("auxiliary_targets", venv.n_targets)  # VecVisitTargets', under any wrapper above it
     try:
         return algorithm_class(algo)(
             policy, venv, seed=seed, device=config["device"], tensorboard_log=tensorboard_log, **kwargs

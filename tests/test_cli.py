@@ -112,8 +112,13 @@ def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, al
     first_part = load_from_pkl(run / "checkpoints" / "replay_buffer.pkl")
     assert first_part.pos > 0
 
+    # Written before the optional settings existed: the run resumes with them off, and its config now says so.
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    older = {key: value for key, value in saved.items() if key not in ("home_targets", "validation_max_collisions")}
+    (run / "config.yaml").write_text(yaml.safe_dump(older))
     code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
     assert code == 0, err
+    assert yaml.safe_load((run / "config.yaml").read_text()) == saved
     rows = episode_rows(run)
     assert [row["episode"] for row in rows] == [str(k) for k in range(1, 13)]
     timesteps = [int(row["timesteps"]) for row in rows]
