@@ -46,6 +46,22 @@ def steps_per_second(name: str, n_envs: int, steps: int, warmup: int, seed: int)
     return (model.num_timesteps - start_steps) / (time.perf_counter() - start)
 
 
+def parse_variant(items: list[str]) -> dict[str, object]:
+    """DRQN keyword arguments from ``--drqn-variant KEY=VALUE`` items (values read as YAML); exits on a bad item."""
+    variant: dict[str, object] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            sys.exit(f"error: --drqn-variant takes KEY=VALUE, got {item!r}")
+        variant[key] = yaml.safe_load(value)
+    return variant
+
+
+def variant_label(variant: dict[str, object]) -> str:
+    """The table row name of a DRQN variant."""
+    return "DRQN " + ", ".join(f"{key}={value}" for key, value in variant.items())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n-envs", type=int, default=8)
@@ -57,14 +73,9 @@ def main() -> None:
         "--drqn-variant", action="append", default=[], metavar="KEY=VALUE", help="also time DRQN with these kwargs"
     )
     args = parser.parse_args()
-    variant: dict[str, object] = {}
-    for item in args.drqn_variant:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            sys.exit(f"error: --drqn-variant takes KEY=VALUE, got {item!r}")
-        variant[key] = yaml.safe_load(value)
+    variant = parse_variant(args.drqn_variant)
     if variant:
-        label = "DRQN " + ", ".join(f"{key}={value}" for key, value in variant.items())
+        label = variant_label(variant)
         ALGORITHMS[label] = lambda env, seed: DRQN("LstmQPolicy", env, seed=seed, **variant)
     th.set_num_threads(1)  # all three alike; more threads made DQN ~25x slower on this 2-core machine
 
