@@ -4,11 +4,12 @@ Masked CartPole (the cart's position and the pole's angle only, no velocities) i
 recurrent agent uses its memory: a policy of the current observation alone cannot tell which way the pole is
 falling. Each algorithm trains for ``--steps`` env steps on ``--n-envs`` envs, at its constructor's defaults,
 then plays ``--eval-episodes`` greedy episodes on fresh seeds (return = steps balanced, at most 500; random play
-averages about 22). SB3 DQN gets the last 4 observations stacked, as gh-harvest's memoryless baseline does;
-sb3-contrib RecurrentPPO is optional (``--recurrent-ppo``): at its defaults it trains about 50x slower.
+averages about 22). SB3 DQN gets the last 4 observations stacked, as gh-harvest's memoryless baseline does,
+once at its defaults and once with rl-baselines3-zoo's tuned CartPole-v1 hyperparameters; sb3-contrib
+RecurrentPPO is optional (``--recurrent-ppo``): at its defaults it trains about 50x slower.
 
-    python benchmarks/bench_pomdp.py                                # 3 seeds, 100,000 steps: ~2 minutes
-    python benchmarks/bench_pomdp.py --drqn-variant train_freq=4    # adds a DRQN row with that setting
+    python benchmarks/bench_pomdp.py                                # 3 seeds, 300,000 steps: ~6 minutes
+    python benchmarks/bench_pomdp.py --drqn-variant n_steps=1 --drqn-variant reward_scale=1.0   # a DRQN row more
 """
 
 from __future__ import annotations
@@ -32,6 +33,12 @@ from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 from gh_harvest import DRQN
 
 EVAL_SEED_OFFSET = 10_000  # evaluation envs are seeded far from the training ones
+# rl-baselines3-zoo's hyperparams/dqn.yml for CartPole-v1: the tuned peer, beside SB3's defaults.
+ZOO_DQN_CARTPOLE = {
+    "learning_rate": 2.3e-3, "batch_size": 64, "buffer_size": 100_000, "learning_starts": 1000, "gamma": 0.99,
+    "target_update_interval": 10, "train_freq": 256, "gradient_steps": 128, "exploration_fraction": 0.16,
+    "exploration_final_eps": 0.04, "policy_kwargs": {"net_arch": [256, 256]},
+}  # fmt: skip
 
 
 class HideVelocities(gym.ObservationWrapper):
@@ -69,7 +76,7 @@ def run(make: Maker, frame_stack: int, args: argparse.Namespace, seed: int) -> t
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=100_000, help="training env steps per run")
+    parser.add_argument("--steps", type=int, default=300_000, help="training env steps per run")
     parser.add_argument("--n-envs", type=int, default=8)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--eval-episodes", type=int, default=20)
@@ -82,6 +89,10 @@ def main() -> None:
     rows: dict[str, tuple[Maker, int]] = {
         "DRQN (LstmQPolicy)": (lambda env, seed: DRQN("LstmQPolicy", env, seed=seed), 1),
         "DQN (MlpPolicy), 4 stacked": (lambda env, seed: DQN("MlpPolicy", env, seed=seed), 4),
+        "DQN, zoo's CartPole settings, 4 stacked": (
+            lambda env, seed: DQN("MlpPolicy", env, seed=seed, **ZOO_DQN_CARTPOLE),  # type: ignore[arg-type]
+            4,
+        ),
     }
     variant = parse_variant(args.drqn_variant)
     if variant:

@@ -114,7 +114,7 @@ def test_collection_stores_the_state_that_acted_even_on_random_steps():
 
 
 def test_n_step_targets_bootstrap_on_truncation_not_on_termination():
-    model = small_drqn(HarvestVecEnv(1, seed=0), gamma=0.5, n_steps=2)
+    model = small_drqn(HarvestVecEnv(1, seed=0), gamma=0.5, n_steps=2, reward_scale=1.0)  # unscaled arithmetic
     # One window of 4 steps: steps 0-1 end a truncated episode... encoded as two windows (batch 2).
     rewards = th.tensor([[1.0, 1.0], [2.0, 2.0], [4.0, 4.0], [8.0, 8.0]])
     episode_end = th.tensor([[False, False], [True, True], [False, False], [False, False]])

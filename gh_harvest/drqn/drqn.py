@@ -94,6 +94,7 @@ class DRQN(OffPolicyAlgorithm):
     :param train_freq: collect this many env steps (per env) between trainings, or ``(n, "episode")``.
     :param gradient_steps: gradient steps per training (-1: as many as env steps collected).
     :param n_steps: n-step returns (1: plain one-step TD targets); a return never runs past its episode's end.
+        The default 3 and ``reward_scale=0.01`` are what made the defaults learn masked CartPole (see the README).
     :param target_update_interval: env steps between target-network updates.
     :param exploration_fraction: fraction of the training (of ``total_episodes`` when given to ``learn``,
         else of ``total_timesteps``) over which epsilon decays.
@@ -104,7 +105,9 @@ class DRQN(OffPolicyAlgorithm):
     :param burn_in: steps before each window's trained part that refresh its stored LSTM state.
     :param episode_windows: windows open at episode starts from the zero state instead of anywhere.
     :param double_q: Double-DQN target (the online network picks the next action, the target network values it).
-    :param reward_scale: rewards are multiplied by this inside the learner (Q-values are in scaled units).
+    :param reward_scale: rewards are multiplied by this inside the learner (Q-values are in scaled units). Keep the
+        scaled returns of order 1-10: the Huber loss then stays quadratic, where unscaled returns of ~100 put it
+        in its linear part (constant gradients) and the defaults learned nothing on masked CartPole.
     :param max_grad_norm: gradient clipping norm.
     :param action_count_loss: weight of an auxiliary, self-supervised loss (0: off): a linear read-out of the LSTM
         output predicts how often each action was taken so far in the episode. The agent knows its own actions,
@@ -140,7 +143,7 @@ class DRQN(OffPolicyAlgorithm):
         train_freq: int | tuple[int, str] = 16,
         gradient_steps: int = 1,
         replay_buffer_kwargs: dict[str, Any] | None = None,
-        n_steps: int = 1,
+        n_steps: int = 3,
         target_update_interval: int = 2000,
         exploration_fraction: float = 0.8,
         exploration_initial_eps: float = 0.99,
@@ -150,7 +153,7 @@ class DRQN(OffPolicyAlgorithm):
         burn_in: int = 20,
         episode_windows: bool = False,
         double_q: bool = True,
-        reward_scale: float = 1.0,
+        reward_scale: float = 0.01,
         max_grad_norm: float = 10.0,
         action_count_loss: float = 0.0,
         auxiliary_loss: float = 0.0,
