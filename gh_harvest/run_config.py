@@ -111,6 +111,7 @@ def resolve(
 
 def validate(config: dict[str, Any]) -> None:
     """Raise ``UserError`` naming the valid choices for any unknown key or bad value."""
+    config = with_defaults(config)  # an absent optional setting is its default, as for an older run directory
     valid = sorted([*RUN_KEYS, *OPTIONAL_RUN_KEYS, "env", *ALGORITHMS])
     unknown = sorted(set(config) - set(valid))
     if unknown:
@@ -129,7 +130,6 @@ def validate(config: dict[str, Any]) -> None:
     for key in ("validate_every", "validate_from"):
         if config[key] < 0:
             raise UserError(f"{key} must be 0 or more episodes, got {config[key]}")
-    config = with_defaults(config)
     limit = config["validation_max_collisions"]
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit < 0):
         raise UserError(f"validation_max_collisions must be a number >= 0 or null, got {limit!r}")

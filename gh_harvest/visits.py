@@ -46,7 +46,7 @@ class VecVisitTargets(VecEnvWrapper):
         # A memory grid centred on the base, (2 * height + 1) x (2 * width + 1): each reachable cell and its neighbours.
         self._row_length = 2 * width + 1
         self._base_row, self._base_column = height, width
-        self._centre = height * self._row_length + width
+        self._centre = self._base_row * self._row_length + self._base_column
         self.home_direction = home_direction
         self.n_targets = VISIT_TARGETS + (HOME_TARGETS if home_direction else 0)
         moves = np.zeros((int(venv.action_space.n), 2), dtype=np.int64)  # the pick (if any) stays on its cell

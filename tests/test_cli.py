@@ -114,7 +114,7 @@ def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, al
 
     # Written before the optional settings existed: the run resumes with them off, and its config now says so.
     saved = yaml.safe_load((run / "config.yaml").read_text())
-    older = {key: value for key, value in saved.items() if key not in ("home_targets", "validation_max_collisions")}
+    older = {key: value for key, value in saved.items() if key not in run_config.OPTIONAL_RUN_KEYS}
     (run / "config.yaml").write_text(yaml.safe_dump(older))
     code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
     assert code == 0, err
