@@ -27,10 +27,12 @@ from stable_baselines3 import DQN
 
 from gh_harvest import DRQN, HarvestVecEnv
 
+# The three rows the goal lines judge; ``--drqn-variant`` rows are added beside them, for scale only.
+DRQN_ROW, DQN_ROW, PPO_ROW = "DRQN (LstmQPolicy)", "DQN (MlpPolicy)", "RecurrentPPO (MlpLstmPolicy)"
 ALGORITHMS = {
-    "DRQN (LstmQPolicy)": lambda env, seed: DRQN("LstmQPolicy", env, seed=seed),
-    "DQN (MlpPolicy)": lambda env, seed: DQN("MlpPolicy", env, seed=seed),
-    "RecurrentPPO (MlpLstmPolicy)": lambda env, seed: RecurrentPPO("MlpLstmPolicy", env, seed=seed),
+    DRQN_ROW: lambda env, seed: DRQN("LstmQPolicy", env, seed=seed),
+    DQN_ROW: lambda env, seed: DQN("MlpPolicy", env, seed=seed),
+    PPO_ROW: lambda env, seed: RecurrentPPO("MlpLstmPolicy", env, seed=seed),
 }
 # RecurrentPPO is ~100x slower: it is timed over whole rollouts (its default n_steps=128 per env), so that each
 # timed stretch holds complete collect-and-update cycles, and fewer of them.
@@ -84,12 +86,14 @@ def main() -> None:
     ppo_rollout = 128 * args.n_envs
     for _ in range(args.repeats):
         for name in ALGORITHMS:
-            steps, warmup = (ROLLOUTS_OF_PPO * ppo_rollout, ppo_rollout) if "PPO" in name else (args.steps, args.warmup)
+            steps, warmup = (
+                (ROLLOUTS_OF_PPO * ppo_rollout, ppo_rollout) if name == PPO_ROW else (args.steps, args.warmup)
+            )
             rates[name].append(steps_per_second(name, args.n_envs, steps, warmup, args.seed))
     load_after = os.getloadavg()[0]
 
     median = {name: statistics.median(values) for name, values in rates.items()}
-    drqn, dqn, ppo = (median[name] for name in list(ALGORITHMS)[:3])
+    drqn, dqn, ppo = median[DRQN_ROW], median[DQN_ROW], median[PPO_ROW]
     print(
         f"HarvestVecEnv({args.n_envs}), {args.steps} timed env steps (RecurrentPPO: {ROLLOUTS_OF_PPO} rollouts, "
         f"{ROLLOUTS_OF_PPO * ppo_rollout}) x {args.repeats} rounds, torch threads 1"
