@@ -19,11 +19,14 @@ import os
 import statistics
 import sys
 import time
+from collections.abc import Callable
 
 import torch as th
 import yaml
 from sb3_contrib import RecurrentPPO
 from stable_baselines3 import DQN
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.vec_env import VecEnv
 
 from gh_harvest import DRQN, HarvestVecEnv
 
@@ -64,6 +67,11 @@ def variant_label(variant: dict[str, object]) -> str:
     return "DRQN " + ", ".join(f"{key}={value}" for key, value in variant.items())
 
 
+def variant_maker(variant: dict[str, object]) -> Callable[[VecEnv, int], BaseAlgorithm]:
+    """A DRQN constructor ``(env, seed) -> model`` with the variant's keyword arguments."""
+    return lambda env, seed: DRQN("LstmQPolicy", env, seed=seed, **variant)  # type: ignore[arg-type]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n-envs", type=int, default=8)
@@ -78,7 +86,7 @@ def main() -> None:
     variant = parse_variant(args.drqn_variant)
     if variant:
         label = variant_label(variant)
-        ALGORITHMS[label] = lambda env, seed: DRQN("LstmQPolicy", env, seed=seed, **variant)
+        ALGORITHMS[label] = variant_maker(variant)
     th.set_num_threads(1)  # all three alike; more threads made DQN ~25x slower on this 2-core machine
 
     rates: dict[str, list[float]] = {name: [] for name in ALGORITHMS}

@@ -22,15 +22,12 @@ from collections.abc import Callable
 import gymnasium as gym
 import numpy as np
 import torch as th
-from bench_algorithms import parse_variant, variant_label
-from sb3_contrib import RecurrentPPO
+from bench_algorithms import ALGORITHMS, DRQN_ROW, PPO_ROW, parse_variant, variant_label, variant_maker
 from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
-
-from gh_harvest import DRQN
 
 EVAL_SEED_OFFSET = 10_000  # evaluation envs are seeded far from the training ones
 # rl-baselines3-zoo's hyperparams/dqn.yml for CartPole-v1: the tuned peer, beside SB3's defaults.
@@ -87,7 +84,7 @@ def main() -> None:
     th.set_num_threads(1)
 
     rows: dict[str, tuple[Maker, int]] = {
-        "DRQN (LstmQPolicy)": (lambda env, seed: DRQN("LstmQPolicy", env, seed=seed), 1),
+        DRQN_ROW: (ALGORITHMS[DRQN_ROW], 1),
         "DQN (MlpPolicy), 4 stacked": (lambda env, seed: DQN("MlpPolicy", env, seed=seed), 4),
         "DQN, zoo's CartPole settings, 4 stacked": (
             lambda env, seed: DQN("MlpPolicy", env, seed=seed, **ZOO_DQN_CARTPOLE),  # type: ignore[arg-type]
@@ -96,9 +93,9 @@ def main() -> None:
     }
     variant = parse_variant(args.drqn_variant)
     if variant:
-        rows[variant_label(variant)] = (lambda env, seed: DRQN("LstmQPolicy", env, seed=seed, **variant), 1)
+        rows[variant_label(variant)] = (variant_maker(variant), 1)
     if args.recurrent_ppo:
-        rows["RecurrentPPO (MlpLstmPolicy)"] = (lambda env, seed: RecurrentPPO("MlpLstmPolicy", env, seed=seed), 1)
+        rows[PPO_ROW] = (ALGORITHMS[PPO_ROW], 1)
 
     print(f"masked CartPole-v1 (position and angle only), {args.n_envs} envs, {args.steps:,} training steps, "
           f"greedy return over {args.eval_episodes} episodes, seeds {args.seeds}")  # fmt: skip
