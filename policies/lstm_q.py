@@ -105,7 +105,7 @@ class LstmQNetwork(nn.Module):
         """
         x = obs.reshape(obs.shape[0], -1).float()
         if self.scale_uint8:
-            x = x.mul_(1.0 / 255.0)
+            x = x * (1.0 / 255.0)  # not in place: x may share the caller's float array
         x = self.encode(x)
         if self.lstm.num_layers == 1:
             lstm = self.lstm

@@ -13,7 +13,7 @@ from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.save_util import save_to_pkl
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
 from gh_harvest.drqn.buffers import SequenceSamples
@@ -281,6 +281,48 @@ def test_restarting_collection_never_joins_two_episodes(tmp_path):
     other.load_replay_buffer(tmp_path / "buffer.pkl")
     assert other.replay_buffer.size() == 100 and other.replay_buffer.episode_end[newest].all()
     other.learn(100, reset_num_timesteps=False)
+    # A model that loads a buffer while its own episodes run restarts them too, so they continue none of the buffer's.
+    model.load_replay_buffer(tmp_path / "buffer.pkl")
+    model.learn(20, reset_num_timesteps=False)
+    assert (model.replay_buffer.episode_step[newest + 1] == 0).all()
     save_to_pkl(tmp_path / "wrong.pkl", {"not": "a buffer"})
     with pytest.raises(TypeError, match="SequenceReplayBuffer"):
         other.load_replay_buffer(tmp_path / "wrong.pkl")
+
+
+def test_replay_comes_out_normalized_as_the_network_acts_with_vec_normalize():
+    venv = VecNormalize(DummyVecEnv([lambda: gym.make("CartPole-v1") for _ in range(2)]), gamma=0.99)
+    model = small_drqn(venv)
+    model.learn(400)
+    buffer = model.replay_buffer
+    np.random.seed(3)
+    raw = buffer.sample(8)
+    np.random.seed(3)
+    normalized = buffer.sample(8, env=venv)
+    np.testing.assert_allclose(normalized.observations.numpy(), venv.normalize_obs(raw.observations.numpy()), rtol=1e-6)
+    np.testing.assert_allclose(normalized.rewards.numpy(), venv.normalize_reward(raw.rewards.numpy()), rtol=1e-6)
+    seen = []
+    sample = buffer.sample
+    buffer.sample = lambda batch_size, env=None: seen.append(env) or sample(batch_size, env)  # type: ignore[method-assign]
+    model.train(1, 8)
+    assert seen == [venv], "the learner samples through the VecNormalize that the acting network sees through"
+
+
+def test_acting_leaves_the_callers_observations_alone():
+    model = small_drqn(HarvestVecEnv(2, seed=0))
+    obs = HarvestVecEnv(2, seed=1).reset().astype(np.float32)  # uint8 pixels given as floats share their memory
+    before = obs.copy()
+    model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(obs, before)
+
+
+def test_load_sets_the_saved_torch_threads(tmp_path):
+    small_drqn(HarvestVecEnv(1, seed=0), n_torch_threads=2).save(tmp_path / "two.zip")
+    th.set_num_threads(1)
+    try:
+        DRQN.load(tmp_path / "two.zip")
+        assert th.get_num_threads() == 2
+        DRQN.load(tmp_path / "two.zip", n_torch_threads=None)  # None leaves the setting alone
+        assert th.get_num_threads() == 2
+    finally:
+        th.set_num_threads(1)

@@ -8,6 +8,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer
+from stable_baselines3.common.vec_env import VecNormalize
 
 
 class SequenceSamples(NamedTuple):
@@ -39,7 +40,8 @@ class SequenceReplayBuffer(BaseBuffer):
 
     * ``episode_windows=False`` (R2D2): a training start is drawn uniformly over all stored steps; the window
       opens up to ``burn_in`` steps earlier (never before the episode's start) from the stored state there, and
-      only the ``seq_len`` steps from the training start on are trained; the burn-in only refreshes the state.
+      only the ``seq_len`` steps from the training start on are trained; the burn-in only refreshes the state (the
+      loss of the trained steps still back-propagates through it: the window is one LSTM call).
     * ``episode_windows=True``: windows open at an episode's first step, from the zero state, and cover
       ``seq_len`` steps (set it to the episode limit to cover whole episodes).
 
@@ -209,8 +211,12 @@ class SequenceReplayBuffer(BaseBuffer):
     def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> SequenceSamples:  # type: ignore[override]
         raise NotImplementedError("SequenceReplayBuffer samples windows, not single steps: use sample()")
 
-    def sample(self, batch_size: int, env: Any = None) -> SequenceSamples:  # type: ignore[override]
-        """``batch_size`` windows, drawn uniformly (see the class docstring for where they open)."""
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> SequenceSamples:  # type: ignore[override]
+        """``batch_size`` windows, drawn uniformly (see the class docstring for where they open).
+
+        :param env: the ``VecNormalize`` that collected the steps, if any: the stored original observations and
+            rewards come out normalized by its current statistics, as SB3's ``ReplayBuffer`` does.
+        """
         if self.size() == 0:
             raise RuntimeError("cannot sample from an empty replay buffer")
         assert self.hidden is not None and self.cell is not None
@@ -231,7 +237,7 @@ class SequenceReplayBuffer(BaseBuffer):
         # indices writes that layout directly.
         steps, step_envs = physical.T, env_idx[None, :]
         first_obs = self.observations[physical[:, 0], env_idx][None]
-        observations = np.concatenate([first_obs, self.next_observations[steps, step_envs]])
+        observations = self._normalize_obs(np.concatenate([first_obs, self.next_observations[steps, step_envs]]), env)
         state = (self.hidden[physical[:, 0], env_idx], self.cell[physical[:, 0], env_idx])  # (batch, layers, hidden)
 
         def tensor(x: np.ndarray) -> th.Tensor:
@@ -243,7 +249,7 @@ class SequenceReplayBuffer(BaseBuffer):
         return SequenceSamples(
             observations=tensor(observations),
             actions=tensor(self.actions[steps, step_envs]),
-            rewards=tensor(self.rewards[steps, step_envs]),
+            rewards=tensor(self._normalize_reward(self.rewards[steps, step_envs], env).astype(np.float32, copy=False)),
             terminated=tensor(self.terminated[steps, step_envs].astype(np.float32)),
             episode_end=time_first(episode_end),
             valid=time_first(valid),

@@ -120,8 +120,8 @@ class DRQN(OffPolicyAlgorithm):
         searching robot needs.
     :param auxiliary_targets: entries of ``info["auxiliary_target"]``; the replay buffer stores them and the
         policy gets an ``auxiliary_head`` of that size.
-    :param n_torch_threads: torch intra-op threads set on construction (None leaves torch's setting alone);
-        one thread is much faster for these small networks on a shared CPU.
+    :param n_torch_threads: torch intra-op threads set when the model is built or loaded (None leaves torch's
+        setting alone); one thread is much faster for these small networks on a shared CPU.
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"LstmQPolicy": LstmQPolicy}
@@ -167,8 +167,6 @@ class DRQN(OffPolicyAlgorithm):
         n_torch_threads: int | None = 1,
         _init_setup_model: bool = True,
     ) -> None:
-        if n_torch_threads is not None:
-            th.set_num_threads(n_torch_threads)
         if exploration_decay not in EXPLORATION_DECAYS:
             raise ValueError(f"exploration_decay must be one of {EXPLORATION_DECAYS}, got {exploration_decay!r}")
         if not 0.0 <= exploration_fraction <= 1.0:
@@ -238,6 +236,9 @@ class DRQN(OffPolicyAlgorithm):
         return resolve_policy(policy_name, self.policy_aliases)
 
     def _setup_model(self) -> None:
+        # Here rather than in __init__: ``load`` runs __init__ with the defaults, then this with the saved settings.
+        if self.n_torch_threads is not None:
+            th.set_num_threads(self.n_torch_threads)
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         if self.replay_buffer is None:
@@ -494,7 +495,7 @@ class DRQN(OffPolicyAlgorithm):
         self._update_learning_rate(self.policy.optimizer)
         losses, accuracies, q_means, count_losses, auxiliary_losses = [], [], [], [], []
         for _ in range(gradient_steps):
-            data = self.replay_buffer.sample(batch_size)
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             # One LSTM call per network over the whole window: rows 0..W-1 are the steps, rows 1..W their next obs.
             features, _ = self.q_net.features(data.observations, data.state)
             q_values = self.q_net.q_head(features)
@@ -596,6 +597,7 @@ class DRQN(OffPolicyAlgorithm):
         buffer.device = self.device
         if truncate_last_traj:
             buffer.truncate_last_steps()
+            self._last_obs = None  # so the next ``learn`` resets the env and starts new episodes, as the buffer does
         self.replay_buffer = buffer
 
     def dump_logs(self) -> None:
