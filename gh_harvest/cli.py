@@ -33,18 +33,34 @@ _invocation: list[str] = []  # the arguments ``main`` was called with, recorded 
 @app.command()
 def train(
     algo: Annotated[str | None, typer.Option(help="drqn, recurrent-ppo or dqn (default: the config's, drqn).")] = None,
-    preset: Annotated[str, typer.Option(help="Base settings; 'paper' is Table I.")] = "paper",
+    preset: Annotated[
+        str | None, typer.Option(help="Base settings: paper (Table I, the default), odometry or visits.")
+    ] = None,
     config: Annotated[Path | None, typer.Option(help="YAML file overriding any env or algorithm setting.")] = None,
-    episodes: Annotated[int | None, typer.Option(help="Training episodes (the paper: 20,000).")] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed of the envs and the learner.")] = None,
-    n_envs: Annotated[int | None, typer.Option(help="Greenhouses stepped together (HarvestVecEnv).")] = None,
-    device: Annotated[str | None, typer.Option(help="torch device (cpu, cuda).")] = None,
+    episodes: Annotated[
+        int | None, typer.Option(help="Training episodes (default: the preset's; paper: 20,000, about 20 min).")
+    ] = None,
+    seed: Annotated[int | None, typer.Option(help="Seed of the envs and the learner, >= 0 (default 0).")] = None,
+    n_envs: Annotated[
+        int | None, typer.Option(help="Greenhouses stepped together (HarvestVecEnv; default 16).")
+    ] = None,
+    device: Annotated[str | None, typer.Option(help="torch device: cpu (default), cuda, cuda:N.")] = None,
     env_id: Annotated[str | None, typer.Option(help="A registered variant, e.g. GreenhouseHarvest-Static-v0.")] = None,
     run_dir: Annotated[Path | None, typer.Option(help="Output directory (default runs/ALGO-seedSEED).")] = None,
-    resume: Annotated[Path | None, typer.Option(help="Continue the stopped run in this directory.")] = None,
-    force: Annotated[bool, typer.Option(help="Replace an existing run directory.")] = False,
-    eval_episodes: Annotated[int | None, typer.Option(help="Held-out layouts evaluated at the end.")] = None,
-    checkpoint_every: Annotated[int | None, typer.Option(help="Episodes between checkpoints.")] = None,
+    resume: Annotated[
+        Path | None,
+        typer.Option(
+            help="Continue the stopped run in this directory, with its own config; --episodes (to extend it), "
+            "--device, --eval-episodes and --checkpoint-every may go with it."
+        ),
+    ] = None,
+    force: Annotated[
+        bool, typer.Option(help="Delete the run already in --run-dir (all of it) and train a new one there.")
+    ] = False,
+    eval_episodes: Annotated[
+        int | None, typer.Option(help="Held-out layouts evaluated at the end (default 1,000).")
+    ] = None,
+    checkpoint_every: Annotated[int | None, typer.Option(help="Episodes between checkpoints (default 2,000).")] = None,
     progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
 ) -> None:
     """Train an agent for N episodes; the run directory gets the model, config, curves and an evaluation."""
@@ -58,9 +74,12 @@ def train(
         changed = [
             f"--{key.replace('_', '-')}" for key in ("algo", "seed", "n_envs", "env_id") if flags[key] is not None
         ]
-        if changed or config is not None or run_dir is not None:
-            given = ", ".join(changed + (["--config"] if config else []) + (["--run-dir"] if run_dir else []))
-            raise UserError(f"--resume continues the run with its own config.yaml; drop {given}")
+        changed += [
+            flag for flag, value in (("--preset", preset), ("--config", config), ("--run-dir", run_dir)) if value
+        ]
+        changed += ["--force"] if force else []
+        if changed:
+            raise UserError(f"--resume continues the run with its own config.yaml; drop {', '.join(changed)}")
         saved = resume / "config.yaml"
         if not saved.is_file():
             raise UserError(f"{resume} is not a run directory (no config.yaml); pass the directory of a stopped run")
@@ -69,17 +88,20 @@ def train(
         run_config.validate(resolved)
         target = resume
     else:
-        resolved = run_config.resolve(preset, config, flags)
+        resolved = run_config.resolve(preset or "paper", config, flags)
         target = run_dir or Path("runs") / f"{resolved['algo']}-seed{resolved['seed']}"
         check_run_dir(target, force)
     command = shlex.join(["gh-harvest", *(_invocation or sys.argv[1:])])
 
     with _progress() as bar:
-        task = bar.add_task(f"{resolved['algo']} training", total=resolved["episodes"], stats="", visible=progress)
+        tasks: dict[str, Any] = {}  # added on their first report, so that an error before training is one line
         evaluations: dict[str, Any] = {}
 
         def on_progress(status: dict[str, Any]) -> None:
-            bar.update(task, completed=status["episodes"], stats=_training_stats(status))
+            if "training" not in tasks:
+                tasks["training"] = bar.add_task(f"{resolved['algo']} training", total=resolved["episodes"],
+                                                 stats="", visible=progress)  # fmt: skip
+            bar.update(tasks["training"], completed=status["episodes"], stats=_training_stats(status))
 
         def on_evaluation(name: str, n: int) -> None:
             if name not in evaluations:

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import copy
 import inspect
+import types
+import typing
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -130,6 +132,9 @@ def validate(config: dict[str, Any]) -> None:
     for key in ("validate_every", "validate_from"):
         if config[key] < 0:
             raise UserError(f"{key} must be 0 or more episodes, got {config[key]}")
+    if config["seed"] < 0:
+        raise UserError(f"seed must be 0 or more (numpy and gymnasium take no negative seeds), got {config['seed']}")
+    check_device(config["device"])
     limit = config["validation_max_collisions"]
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit < 0):
         raise UserError(f"validation_max_collisions must be a number >= 0 or null, got {limit!r}")
@@ -165,6 +170,53 @@ def validate(config: dict[str, Any]) -> None:
             raise UserError(
                 f"unknown {algo} setting(s) {', '.join(unknown)}; valid {algo} settings: {', '.join(valid_args)}"
             )
+        check_argument_types(algo, section)
+
+
+def check_device(device: str) -> None:
+    """A torch device this machine has: ``cpu``, ``auto``, ``cuda`` or ``cuda:N`` with a GPU, ..."""
+    import torch  # only when asked: the rest of validation needs no torch
+
+    if device == "auto":
+        return
+    try:
+        kind = torch.device(device).type
+    except (RuntimeError, TypeError):
+        raise UserError(f"device must be a torch device such as cpu, cuda or cuda:0, got {device!r}") from None
+    if kind == "cuda" and not torch.cuda.is_available():
+        raise UserError(
+            f"device {device!r} needs a CUDA build of torch and a GPU, and torch here has no CUDA; "
+            "use --device cpu, or install a CUDA build (see the README)"
+        )
+
+
+_KIND_NAMES = {bool: "true or false", int: "an integer", float: "a number", str: "a string", type(None): "null"}
+
+
+def check_argument_types(algo: str, section: dict[str, Any]) -> None:
+    """Each plain argument (an int, float, bool or str, or None where allowed) of the right kind, as YAML gives it.
+
+    Arguments of other kinds (schedules, tuples, dicts) are left to the constructor.
+    """
+    hints = constructor_hints(algo)
+    for key, value in section.items():
+        hint = hints.get(key)
+        kinds = typing.get_args(hint) if typing.get_origin(hint) in (typing.Union, types.UnionType) else (hint,)
+        if not kinds or not all(kind in _KIND_NAMES for kind in kinds) or any(_is_kind(value, k) for k in kinds):
+            continue
+        expected = " or ".join(_KIND_NAMES[kind] for kind in kinds)
+        hint_text = ""
+        if isinstance(value, str) and float in kinds:
+            hint_text = " (YAML reads a number such as 1e-3 as text: write 1.0e-3)"
+        raise UserError(f"{algo}.{key} must be {expected}, got {value!r}{hint_text}")
+
+
+def _is_kind(value: Any, kind: type) -> bool:
+    if kind is bool or isinstance(value, bool):
+        return kind is bool and isinstance(value, bool)
+    if kind is float:
+        return isinstance(value, (int, float))
+    return value is None if kind is type(None) else isinstance(value, kind)
 
 
 def learning_rate(value: Any) -> float | Callable[[float], float]:
@@ -200,6 +252,16 @@ def constructor_arguments(algo: str) -> list[str]:
 
     parameters = inspect.signature(algorithm_class(algo).__init__).parameters
     return sorted(name for name in parameters if name not in _RUN_SUPPLIED)
+
+
+def constructor_hints(algo: str) -> dict[str, Any]:
+    """The type hints of an algorithm's constructor arguments (empty where they cannot be read)."""
+    from gh_harvest.training import algorithm_class
+
+    try:
+        return typing.get_type_hints(algorithm_class(algo).__init__)
+    except (NameError, TypeError):
+        return {}
 
 
 def to_yaml(config: dict[str, Any]) -> str:

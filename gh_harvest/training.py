@@ -166,6 +166,8 @@ class EpisodeMonitor(BaseCallback):
             self.accuracy = float(accuracy)
         epsilon = float(getattr(self.model, "exploration_rate", float("nan")))
         for i in np.flatnonzero(dones).tolist():
+            if self.episodes >= self.total_episodes:
+                break  # others ending on the budget's last step: not part of the run, which stops here
             info = infos[i]
             self.episodes += 1
             success = bool(info.get("is_success", False))
@@ -245,22 +247,43 @@ def save_checkpoint(model: BaseAlgorithm, run_dir: Path, episodes: int) -> Path:
 
 
 def check_run_dir(run_dir: Path, force: bool) -> None:
-    """Refuse a run directory that holds a run already, unless ``force``."""
+    """Refuse a run directory that holds anything already, unless it holds a run and ``force`` replaces it.
+
+    ``force`` never deletes a directory that is not a run (no ``config.yaml``) nor the working directory or
+    one above it: it replaces a run, not whatever a mistyped path points at.
+    """
     if run_dir.exists() and not run_dir.is_dir():
         raise UserError(f"{run_dir} exists and is not a directory; choose another --run-dir")
-    if run_dir.exists() and any(run_dir.iterdir()) and not force:
+    if not run_dir.exists() or not any(run_dir.iterdir()):
+        return
+    is_run = (run_dir / "config.yaml").is_file()
+    if not is_run:
         raise UserError(
-            f"the run directory {run_dir} already holds a run; continue it with --resume {run_dir}, "
-            "choose another --run-dir, or pass --force to replace it"
+            f"{run_dir} holds files but no run (no config.yaml); choose a new or empty --run-dir "
+            "(--force replaces only a run directory)"
         )
+    if Path.cwd().resolve().is_relative_to(run_dir.resolve()):
+        raise UserError(f"the run directory {run_dir} is the working directory or holds it; choose another --run-dir")
+    if force:
+        return
+    if (run_dir / CHECKPOINTS / PROGRESS_FILE).is_file():
+        hint = f"continue it with --resume {run_dir}, choose another --run-dir, or pass --force to replace it"
+    else:
+        hint = "it stopped before its first checkpoint, so it cannot be resumed: pass --force to replace it"
+    raise UserError(f"the run directory {run_dir} already holds a run; {hint}")
 
 
 def prepare_run_dir(run_dir: Path, force: bool) -> None:
-    """Create a fresh run directory; an existing non-empty one is replaced only with ``force``."""
+    """Create a fresh run directory; an existing run is replaced only with ``force`` (see ``check_run_dir``)."""
     check_run_dir(run_dir, force)
-    if run_dir.exists():
-        shutil.rmtree(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        if run_dir.exists():
+            shutil.rmtree(run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise UserError(
+            f"cannot create the run directory {run_dir}: {error.strerror}; choose another --run-dir"
+        ) from None
 
 
 def train(
@@ -286,12 +309,14 @@ def train(
         with open(run_dir / "command.txt", "a") as file:
             file.write(command + "\n")
     else:
+        check_run_dir(run_dir, force)
+        # Built before an old run is replaced: a config that cannot be built leaves that run as it was.
+        venv = make_vec_env(config["n_envs"], seed=config["seed"], env_kwargs=config["env"], **wrapping)
+        model = build_algorithm(config, venv, config["seed"], tensorboard_log=str(run_dir / "tb"))
         prepare_run_dir(run_dir, force)
         (run_dir / "config.yaml").write_text(to_yaml(config))
         (run_dir / "command.txt").write_text(command + "\n")
         (run_dir / "episodes.csv").write_text(",".join(EPISODE_COLUMNS) + "\n")
-        venv = make_vec_env(config["n_envs"], seed=config["seed"], env_kwargs=config["env"], **wrapping)
-        model = build_algorithm(config, venv, config["seed"], tensorboard_log=str(run_dir / "tb"))
         episodes_done = 0
     if algo == "dqn":
         model.total_episodes = total
@@ -304,8 +329,9 @@ def train(
         start = config["validate_from"] - episodes_done  # the callback checks no sooner than validate_every
         keep_best = KeepBestOnValidation.from_run_config(config, start)
         callbacks.append(keep_best)
-    # A generous step cap: every episode ends within max_steps; the monitor stops at the episode budget.
-    step_cap = (total - episodes_done) * config["env"].get("max_steps", 200) + config["n_envs"]
+    # A step cap that never binds first: every episode ends within max_steps, and when the budget's last one
+    # ends each other env may be up to max_steps into an episode of its own. The monitor stops at the budget.
+    step_cap = (total - episodes_done + config["n_envs"]) * config["env"].get("max_steps", 200)
     learn_kwargs: dict[str, Any] = {"total_episodes": total} if algo == "drqn" else {}
     started, interrupted = time.perf_counter(), False
     try:
@@ -373,6 +399,11 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
         raise UserError(f"{run_dir} has no checkpoint to resume ({progress_path} is missing); start a new run instead")
     progress = json.loads(progress_path.read_text())
     episodes_done = int(progress["episodes"])
+    if episodes_done >= config["episodes"]:
+        raise UserError(
+            f"{run_dir} has trained {episodes_done} episodes already, its --episodes {config['episodes']}; "
+            "pass a larger --episodes to extend it"
+        )
     # Fresh layouts for the continuation (its env state was not saved), still far below the evaluation seeds.
     venv = make_vec_env(config["n_envs"], seed=config["seed"] + episodes_done, env_kwargs=config["env"], **wrapping)
     model = load_model(run_dir / CHECKPOINTS / progress["model"], device=config["device"], env=venv)

@@ -134,7 +134,53 @@ def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, al
     # A finished run can be extended; its config.yaml then says the new length.
     code, _, err = run_cli(capsys, "train", "--resume", run, "--episodes", "14", "--no-progress")
     assert code == 0, err
-    assert len(episode_rows(run)) >= 14 and yaml.safe_load((run / "config.yaml").read_text())["episodes"] == 14
+    assert len(episode_rows(run)) == 14 and yaml.safe_load((run / "config.yaml").read_text())["episodes"] == 14
+
+    # Resuming a finished run changes nothing; flags that would change its settings are refused.
+    before = {path: path.read_bytes() for path in run.rglob("*") if path.is_file()}
+    for flags in (
+        [],
+        ["--episodes", "10"],
+        ["--episodes", "20", "--preset", "visits"],
+        ["--episodes", "20", "--force"],
+    ):
+        code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress", *flags)
+        assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "larger --episodes" in run_cli(capsys, "train", "--resume", run, "--no-progress")[2]
+    assert {path: path.read_bytes() for path in run.rglob("*") if path.is_file()} == before
+
+
+@pytest.mark.parametrize("algo", ["drqn", "dqn"])
+def test_a_run_trains_exactly_its_episodes_with_many_envs(capsys, tmp_path, algo):
+    # 16 envs, 5 episodes: the budget ends while most envs are still inside long first episodes.
+    run = tmp_path / algo
+    code, _, err = run_cli(capsys, "train", "--algo", algo, "--episodes", "5", "--eval-episodes", "2",
+                           "--run-dir", run, "--no-progress")  # fmt: skip
+    assert code == 0, err
+    assert "trained 5 episodes" in err
+    assert [row["episode"] for row in episode_rows(run)] == ["1", "2", "3", "4", "5"]
+    assert json.loads((run / "checkpoints" / "progress.json").read_text())["episodes"] == 5
+
+
+def test_force_replaces_a_run_and_nothing_else(capsys, tmp_path, monkeypatch):
+    other = tmp_path / "photos"
+    other.mkdir()
+    (other / "keep.jpg").write_text("mine")
+    code, _, err = run_cli(capsys, "train", "--run-dir", other, "--force", *TINY)
+    assert code == 2 and "no run" in err and (other / "keep.jpg").read_text() == "mine"
+
+    run = tmp_path / "run"
+    assert run_cli(capsys, "train", "--run-dir", run, *TINY)[0] == 0
+    before = {path: path.read_bytes() for path in run.rglob("*") if path.is_file()}
+    # A config that cannot be built leaves the run it would have replaced as it was.
+    (tmp_path / "bad.yaml").write_text("drqn:\n  seq_len: -5\n")
+    code, _, err = run_cli(capsys, "train", "--config", tmp_path / "bad.yaml", "--run-dir", run, "--force", *TINY)
+    assert code == 2 and "cannot build drqn" in err and len(err.strip().splitlines()) == 1, err
+    # Nor does --force delete the working directory (or one above it).
+    monkeypatch.chdir(run)
+    code, _, err = run_cli(capsys, "train", "--run-dir", ".", "--force", *TINY)
+    assert code == 2 and "working directory" in err
+    assert {path: path.read_bytes() for path in run.rglob("*") if path.is_file()} == before
 
 
 def test_recurrent_ppo_trains_and_evaluate_detects_each_algorithm(capsys, tmp_path):
@@ -223,6 +269,8 @@ def files(tmp_path_factory):
     (root / "targets_for_dqn.yaml").write_text("algo: dqn\nvisit_targets: true\n")
     (root / "negative_collision_limit.yaml").write_text("validation_max_collisions: -1\n")
     (root / "home_without_visits.yaml").write_text("home_targets: true\n")
+    (root / "text_batch_size.yaml").write_text("drqn:\n  batch_size: abc\n")
+    (root / "text_tau.yaml").write_text("drqn:\n  tau: 1e-3\n")
     return root
 
 
@@ -251,6 +299,12 @@ BAD_INPUTS = {
     "unknown algorithm": (["train", "--algo", "ppo"], "drqn, recurrent-ppo, dqn"),
     "unknown env id": (["train", "--env-id", "Nope-v0"], "GreenhouseHarvest-v0"),
     "resume nothing": (["train", "--resume", "{root}"], "not a run directory"),
+    "negative seed": (["train", "--seed", "-1"], "seed must be 0 or more"),
+    "unknown device": (["train", "--device", "foo"], "torch device"),
+    "text for an integer": (["train", "--config", "{root}/text_batch_size.yaml"], "drqn.batch_size must be an integer"),
+    "number YAML reads as text": (["train", "--config", "{root}/text_tau.yaml"], "write 1.0e-3"),
+    "run directory under a file": (["train", "--run-dir", "{root}/junk.zip/run", "--episodes", "1"], "cannot create"),
+    "tune output under a file": (["tune", "--out", "{root}/junk.zip/study"], "cannot create --out"),
     "unknown option": (["evaluate", "--bogus"], "--bogus"),
     "bad option value": (["train", "--n-envs", "many"], "--n-envs"),
 }

@@ -79,15 +79,24 @@ def run_study(
         "eval_seed": EVAL_SEED_START,
         "seed": seed,
     }
-    out.mkdir(parents=True, exist_ok=True)
-    study_storage = open_storage(storage, out, heartbeat)
-    journal = journal_path(storage, out)
-    lock_file = (journal.parent / f".{journal.name}.workers.lock") if journal else out / ".workers.lock"
-    with local_lock(lock_file):
-        study, created = create_or_join(
-            study_storage, study_name, settings, base_params, make_sampler(sampler, seed), make_pruner(pruner)
-        )
-        retried = retry_dead_local_workers(study) if journal else []
+    new_out = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise UserError(f"cannot create --out {out}: {error.strerror}; choose another directory") from None
+    try:
+        study_storage = open_storage(storage, out, heartbeat)
+        journal = journal_path(storage, out)
+        lock_file = (journal.parent / f".{journal.name}.workers.lock") if journal else out / ".workers.lock"
+        with local_lock(lock_file):
+            study, created = create_or_join(
+                study_storage, study_name, settings, base_params, make_sampler(sampler, seed), make_pruner(pruner)
+            )
+            retried = retry_dead_local_workers(study) if journal else []
+    except UserError:
+        if new_out:
+            _remove_if_only_locks(out)  # a failed start leaves no empty --out behind
+        raise
     _record(out, study_name, storage, settings, command, started, created)
     done_before = len(study.get_trials(deepcopy=False, states=FINISHED))
     if max_trials is not None and done_before >= max_trials:
@@ -160,3 +169,12 @@ def _record(
         record.write_text(yaml.safe_dump(header | settings, sort_keys=False))
     with open(out / "commands.txt", "a") as handle:
         handle.write(f"{started} {'created' if created else 'joined'}: {command}\n")
+
+
+def _remove_if_only_locks(out: Path) -> None:
+    """Delete ``out`` if it holds nothing but the workers' lock files (what a failed start may have written)."""
+    files = list(out.iterdir())
+    if all(path.is_file() and path.name.endswith(".workers.lock") for path in files):
+        for path in files:
+            path.unlink()
+        out.rmdir()
