@@ -5,6 +5,7 @@ Every bad input ends in ``main`` as one line on stderr and exit status 2 (no tra
 
 from __future__ import annotations
 
+import os
 import shlex
 import sys
 from pathlib import Path
@@ -127,11 +128,18 @@ def evaluate(
     model: Annotated[Path | None, typer.Option(help="A run's model.zip (drqn, recurrent-ppo or dqn).")] = None,
     baseline: Annotated[str | None, typer.Option(help="Or a planner: random, frontier or oracle.")] = None,
     episodes: Annotated[int, typer.Option(help="Episodes (held-out layouts).")] = 1000,
-    seed: Annotated[int, typer.Option(help="Episode k plays the layout of reset(seed=SEED + k).")] = EVAL_SEED_START,
+    seed: Annotated[
+        int, typer.Option(help="Episode k plays the layout of reset(seed=SEED + k); SEED must be >= 0.")
+    ] = EVAL_SEED_START,
     layout: Annotated[Path | None, typer.Option(help="A text map (B F . #) played every episode.")] = None,
-    env_id: Annotated[str | None, typer.Option(help="Env id (default: the model's run config, else v0).")] = None,
+    env_id: Annotated[
+        str | None, typer.Option(help="Env id (default: the model's run config, else GreenhouseHarvest-v0).")
+    ] = None,
     json_path: Annotated[Path | None, typer.Option("--json", help="Write the figures as JSON here.")] = None,
-    gif: Annotated[Path | None, typer.Option(help="Write the first episode as an animated GIF here.")] = None,
+    gif: Annotated[
+        Path | None, typer.Option(help="Write the first episode as an animated GIF here (NAME.gif).")
+    ] = None,
+    force: Annotated[bool, typer.Option(help="Overwrite existing --json / --gif files.")] = False,
     compare: Annotated[bool, typer.Option(help="Add frontier and oracle rows on the same layouts.")] = True,
     device: Annotated[str, typer.Option(help="torch device for the model.")] = "cpu",
     progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
@@ -153,6 +161,16 @@ def evaluate(
         raise UserError(f"unknown baseline {baseline!r}; choose one of {', '.join(BASELINES)}")
     if episodes < 1:
         raise UserError(f"--episodes must be a positive number of episodes, got {episodes}")
+    if seed < 0:
+        raise UserError(f"--seed must be >= 0 (episode k plays the layout of reset(seed=SEED + k)), got {seed}")
+
+    inputs = {"--model": model, "--layout": layout}
+    for option, path, example in (("--json", json_path, "evaluation.json"), ("--gif", gif, "episode.gif")):
+        if path is not None:
+            _check_output_file(option, path, example, force, inputs)
+    if json_path is not None and gif is not None and json_path.resolve() == gif.resolve():
+        raise UserError(f"--json and --gif are both {gif}; give them different paths")
+    command = shlex.join(["gh-harvest", *(_invocation or sys.argv[1:])])
     saved = model.parent / "config.yaml" if model is not None else None
     if env_id is None and saved is not None and saved.is_file():
         saved_config = run_config.read_yaml(saved)
@@ -168,7 +186,7 @@ def evaluate(
         from gh_harvest.training import detect_algorithm
 
         name, agent = detect_algorithm(model), load_model(model, device=device)
-        observation_wrapping(agent, harvest_config)  # a model of another observation space fails here, in one line
+        observation_wrapping(agent, harvest_config)  # a model of another observation or action space fails here
     else:
         name, agent = baseline, make_planner(baseline, harvest_config, seed=seed)
     agents = {name: agent}
@@ -184,16 +202,41 @@ def evaluate(
     where = f"map {layout}" if layout else f"{env_id}, layouts reset(seed={seed} + k)"
     _print_table(rows, f"{episodes} episodes on {where}")
     if json_path is not None:
-        write_evaluation(rows, json_path, None, env_id)
+        try:
+            write_evaluation(rows, json_path, None, env_id, seed=seed, layout_file=layout,
+                             layout_map=harvest_config.layout, model=model, baseline=baseline,
+                             command=command)  # fmt: skip
+        except OSError as error:
+            raise UserError(f"cannot write --json {json_path}: {error.strerror or error}") from None
         console.print(f"figures written to {json_path}")
     if gif is not None:
         from gh_harvest.animation import play_frames, write_gif
 
         first = Layout.from_string(env_kwargs["layout"]) if layout else evaluation_layouts(1, seed, **env_kwargs)[0]
         frames, info = play_frames(agent, first, env_kwargs, **observation_wrapping(agent, harvest_config))
-        write_gif(frames, gif)
+        try:
+            write_gif(frames, gif)
+        except OSError as error:
+            raise UserError(f"cannot write --gif {gif}: {error.strerror or error}") from None
         outcome = "success" if info["is_success"] else "no success"
         console.print(f"episode GIF ({len(frames) - 1} steps, {outcome}) written to {gif}")
+
+
+def _check_output_file(option: str, path: Path, example: str, force: bool, inputs: dict[str, Path | None]) -> None:
+    """Refuse, before anything runs, an output path that cannot be written or would replace a file unasked."""
+    if path.is_dir():
+        raise UserError(f"{option} {path} is a directory; pass a file path, e.g. {path / example}")
+    if option == "--gif" and path.suffix.lower() != ".gif":
+        raise UserError(f"--gif {path} does not end in .gif; name the GIF file, e.g. {path.with_suffix('.gif')}")
+    if not path.parent.is_dir():
+        raise UserError(f"{option} {path}: there is no directory {path.parent}; create it or choose another path")
+    for source, given in inputs.items():
+        if given is not None and path.exists() and given.exists() and path.samefile(given):
+            raise UserError(f"{option} {path} is the {source} file; choose another path")
+    if path.exists() and not force:
+        raise UserError(f"{option} {path} exists already; pass --force to overwrite it, or choose another path")
+    if not os.access(path.parent, os.W_OK):
+        raise UserError(f"{option} {path}: the directory {path.parent} is not writable; choose another path")
 
 
 def _register_tune() -> None:

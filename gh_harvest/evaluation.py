@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 
 from gh_harvest.config import HarvestConfig
-from gh_harvest.env import HarvestEnv, observation_space
+from gh_harvest.env import VARIANTS, HarvestEnv, observation_space
 from gh_harvest.errors import UserError
 from gh_harvest.layout import Layout
 from gh_harvest.make import make_vec_env
@@ -110,8 +110,10 @@ def observation_wrapping(agent: Any, config: HarvestConfig) -> dict[str, Any]:
     """The ``make_vec_env`` wrapping ``agent`` was trained with, from its observation space; error if none fits.
 
     ``{"frame_stack": k, "previous_action_reward": bool}``: k stacked observations (1 for none), and whether the
-    observation carries the previous action and reward (``gh_harvest.wrappers``).
+    observation carries the previous action and reward (``gh_harvest.wrappers``). An agent whose action space is
+    not this greenhouse's (a model of another variant) is an error too (``check_action_space``).
     """
+    check_action_space(agent, config)
     space = getattr(agent, "observation_space", None)
     env_space = observation_space(config)
     env_shape = env_space.shape
@@ -125,6 +127,30 @@ def observation_wrapping(agent: Any, config: HarvestConfig) -> dict[str, Any]:
     raise UserError(
         f"the model was trained on observations of shape {shape}, but this greenhouse gives {env_shape} "
         f"(view_radius {config.view_radius}); evaluate it with the env settings it was trained with"
+    )
+
+
+def check_action_space(agent: Any, config: HarvestConfig) -> None:
+    """Error (one line) if ``agent`` has an action space and it is not this greenhouse's (planners have none)."""
+    space = getattr(agent, "action_space", None)
+    names = action_names(config)
+    env_space = spaces.Discrete(len(names))
+    if space is None or space == env_space:
+        return
+    n = getattr(space, "n", None)
+    registered = {"GreenhouseHarvest-v0": {}, **VARIANTS}
+    variants = [
+        env_id for env_id, kwargs in registered.items() if len(action_names(HarvestConfig.from_kwargs(**kwargs))) == n
+    ]
+    if len(variants) == 1:
+        hint = f"--env-id {variants[0]}"
+    elif variants:
+        hint = f"the --env-id of its variant, one of {', '.join(variants)}"
+    else:
+        hint = "the --env-id and env settings it was trained with"
+    raise UserError(
+        f"the model acts in {space}, but this greenhouse's action space is {env_space} ({', '.join(names)}): "
+        f"it was trained on another variant; evaluate it with {hint}"
     )
 
 

@@ -1,0 +1,186 @@
+"""``gh-harvest evaluate``: models of another variant, output paths checked before anything runs, and records
+that say which layouts were played and what produced them."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import typer
+from test_cli import run_cli
+
+import gh_harvest.evaluation
+from gh_harvest import DRQN, VARIANTS, HarvestConfig
+from gh_harvest.cli import app
+from gh_harvest.errors import UserError
+from gh_harvest.evaluation import EVAL_SEED_START, evaluate
+from gh_harvest.make import make_vec_env
+from gh_harvest.planners import make_planner
+from gh_harvest.training import write_evaluation
+
+MULTI_FRUIT = "GreenhouseHarvest-MultiFruit-v0"
+QUICK = ["--episodes", "5", "--no-progress", "--no-compare"]
+
+
+def assert_one_line_error(code: int, out: str, err: str, *expected: str) -> None:
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert err.startswith("gh-harvest: error: ") and "Traceback" not in err + out
+    for text in expected:
+        assert text in err, (text, err)
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory) -> dict[str, Path]:
+    """Tiny DRQN models (untrained: only their spaces matter) of GreenhouseHarvest-v0 (4 actions) and of the
+    MultiFruit variant (5: a pick action), each alone in a directory (no run config: the env defaults to v0)."""
+    root = tmp_path_factory.mktemp("models")
+    paths = {}
+    for name, env_kwargs in (("v0", {}), ("multi", VARIANTS[MULTI_FRUIT])):
+        venv = make_vec_env(2, seed=0, env_kwargs=env_kwargs)
+        model = DRQN("LstmQPolicy", venv, learning_starts=10**6, seq_len=8, burn_in=4, seed=0,
+                     policy_kwargs={"net_arch": [16], "lstm_hidden_size": 16})  # fmt: skip
+        (root / name).mkdir()
+        paths[name] = root / name / "model.zip"
+        model.save(paths[name])
+        venv.close()
+    return paths
+
+
+@pytest.fixture
+def no_evaluation(monkeypatch):
+    """Fail the test if any episode is played: the input must be refused before the evaluation runs."""
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the evaluation ran before the bad input was refused")
+
+    monkeypatch.setattr(gh_harvest.evaluation, "evaluate", refuse)
+
+
+# --- 1. a model of another variant's action space -----------------------------------------------
+
+
+def test_a_model_with_a_pick_action_is_refused_on_the_base_env(capsys, models):
+    code, out, err = run_cli(capsys, "evaluate", "--model", models["multi"], "--env-id", "GreenhouseHarvest-v0",
+                             *QUICK)  # fmt: skip
+    assert_one_line_error(code, out, err, "Discrete(5)", "Discrete(4)", f"--env-id {MULTI_FRUIT}")
+
+
+def test_a_base_env_model_is_refused_on_the_multi_fruit_variant(capsys, models):
+    code, out, err = run_cli(capsys, "evaluate", "--model", models["v0"], "--env-id", MULTI_FRUIT, *QUICK)
+    assert_one_line_error(code, out, err, "Discrete(4)", "Discrete(5)", "GreenhouseHarvest-v0")
+
+
+def test_a_model_of_the_default_env_is_refused_without_env_id_too(capsys, models):
+    code, out, err = run_cli(capsys, "evaluate", "--model", models["multi"], *QUICK)  # no run config: v0
+    assert_one_line_error(code, out, err, f"--env-id {MULTI_FRUIT}")
+
+
+def test_a_model_on_its_own_variant_is_evaluated(capsys, models, tmp_path):
+    record_path = tmp_path / "m.json"
+    code, _, err = run_cli(capsys, "evaluate", "--model", models["multi"], "--env-id", MULTI_FRUIT,
+                           "--json", record_path, *QUICK)  # fmt: skip
+    assert code == 0, err
+    record = json.loads(record_path.read_text())
+    assert record["env_id"] == MULTI_FRUIT and record["model"] == str(models["multi"])
+    assert "baseline" not in record and set(record["agents"]) == {"drqn"}
+
+
+def test_the_library_evaluate_refuses_another_action_space_as_well(models):
+    model = DRQN.load(models["multi"], device="cpu")
+    with pytest.raises(UserError, match="action space"):
+        evaluate(model, 2)
+
+
+# --- 2. output paths and the seed, checked up front ---------------------------------------------
+
+
+BAD_OUTPUTS = {
+    "json in a missing directory": (["--json", "{tmp}/nodir/x.json"], "there is no directory"),
+    "json is a directory": (["--json", "{tmp}"], "is a directory"),
+    "gif in a missing directory": (["--gif", "{tmp}/nodir/x.gif"], "there is no directory"),
+    "gif is a directory": (["--gif", "{tmp}"], "is a directory"),
+    "gif not named .gif": (["--gif", "{tmp}/x.png"], ".gif"),
+    "json and gif the same file": (["--json", "{tmp}/x.gif", "--gif", "{tmp}/x.gif"], "different paths"),
+    "json over the layout file": (["--layout", "{tmp}/map.txt", "--json", "{tmp}/map.txt", "--force"], "--layout"),
+    "negative seed": (["--seed", "-1"], ">= 0"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_OUTPUTS))
+def test_bad_outputs_and_seeds_are_refused_before_anything_runs(capsys, tmp_path, no_evaluation, case):
+    (tmp_path / "map.txt").write_text("B.F.F\n.....\n")
+    args, expected = BAD_OUTPUTS[case]
+    code, out, err = run_cli(capsys, "evaluate", "--baseline", "random", *QUICK,
+                             *[arg.format(tmp=tmp_path) for arg in args])  # fmt: skip
+    assert_one_line_error(code, out, err, expected)
+    assert (tmp_path / "map.txt").read_text() == "B.F.F\n.....\n"
+
+
+@pytest.mark.parametrize("option", ["--json", "--gif"])
+def test_an_existing_output_file_is_kept_unless_forced(capsys, tmp_path, monkeypatch, option):
+    target = tmp_path / ("out.json" if option == "--json" else "out.gif")
+    target.write_text("mine")
+    with monkeypatch.context() as patch:
+        patch.setattr(gh_harvest.evaluation, "evaluate", lambda *a, **k: pytest.fail("evaluated before refusing"))
+        code, out, err = run_cli(capsys, "evaluate", "--baseline", "frontier", *QUICK, option, target)
+    assert_one_line_error(code, out, err, "exists already", "--force")
+    assert target.read_text() == "mine"
+
+    code, _, err = run_cli(capsys, "evaluate", "--baseline", "frontier", *QUICK, option, target, "--force")
+    assert code == 0, err
+    assert target.read_bytes() != b"mine"
+    if option == "--json":
+        assert json.loads(target.read_text())["agents"]["frontier"]["episodes"] == 5
+
+
+# --- 3. the record names the layouts played and what produced it --------------------------------
+
+
+def test_the_record_names_the_seed_start_played_and_its_command(capsys, tmp_path):
+    record_path = tmp_path / "s.json"
+    code, _, err = run_cli(capsys, "evaluate", "--baseline", "frontier", "--seed", "5", "--json", record_path,
+                           *QUICK)  # fmt: skip
+    assert code == 0, err
+    record = json.loads(record_path.read_text())
+    assert record["layouts"] == "HarvestEnv.reset(seed=5 + k), k < 5"
+    assert record["seed_start"] == 5 and record["episodes"] == 5 and record["env_id"] == "GreenhouseHarvest-v0"
+    assert record["baseline"] == "frontier" and "model" not in record
+    assert record["command"].startswith("gh-harvest evaluate --baseline frontier --seed 5 --json ")
+    assert record["gh_harvest_version"] == gh_harvest.__version__
+    # The figures are those of the layouts the record names.
+    played = evaluate(make_planner("frontier", HarvestConfig()), 5, seed=5).summary()
+    assert record["agents"]["frontier"] == played
+
+
+def test_the_record_of_a_users_map_names_the_map(capsys, tmp_path):
+    (tmp_path / "map.txt").write_text("B.F.F\n.....\n")
+    record_path = tmp_path / "o.json"
+    code, _, err = run_cli(capsys, "evaluate", "--baseline", "oracle", "--layout", tmp_path / "map.txt",
+                           "--json", record_path, *QUICK)  # fmt: skip
+    assert code == 0, err
+    record = json.loads(record_path.read_text())
+    assert str(tmp_path / "map.txt") in record["layouts"] and "reset(seed=" not in record["layouts"]
+    assert record["layout"] == {"file": str(tmp_path / "map.txt"), "map": "B.F.F\n....."}
+    assert record["agents"]["oracle"]["mean_return"] == 1420.0
+
+
+def test_a_training_runs_record_keeps_the_evaluation_seeds(tmp_path):
+    rows = {"oracle": evaluate(make_planner("oracle"), 2)}
+    write_evaluation(rows, tmp_path / "evaluation.json", tmp_path / "evaluation.md", "GreenhouseHarvest-v0")
+    record = json.loads((tmp_path / "evaluation.json").read_text())
+    assert record["layouts"] == f"HarvestEnv.reset(seed={EVAL_SEED_START} + k), k < 2"
+    assert record["seed_start"] == EVAL_SEED_START and set(record["agents"]) == {"oracle"}
+    assert "| oracle |" in (tmp_path / "evaluation.md").read_text()
+
+
+# --- 4. help ------------------------------------------------------------------------------------
+
+
+def test_the_help_names_the_default_env_the_seed_range_and_force():
+    command = typer.main.get_command(app).commands["evaluate"]
+    helps = {param.name: param.help for param in command.params}
+    assert "GreenhouseHarvest-v0" in helps["env_id"] and "else v0" not in helps["env_id"]
+    assert ">= 0" in helps["seed"]
+    assert helps["force"] == "Overwrite existing --json / --gif files."
