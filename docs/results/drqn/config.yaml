@@ -1,3 +1,5 @@
+validation_max_collisions: null
+home_targets: false
 env_id: GreenhouseHarvest-v0
 env:
   height: 10
@@ -8,10 +10,20 @@ env:
   max_obstacles: 20
   capacity: 2
   max_steps: 200
+  view_radius: 1
   reward_goal: 1000.0
   reward_fruit: 250.0
   reward_collision: -300.0
   reward_move: -10.0
+  layout: null
+  layout_kind: random
+  persistent: false
+  regrow_steps: 0
+  staggered: false
+  fruits_per_plant: 1
+  pick_action: false
+  ripeness_levels: 1
+  ripen_prob: 0.1
 episodes: 3000
 seed: 0
 n_envs: 16
@@ -20,6 +32,11 @@ device: cpu
 eval_episodes: 1000
 checkpoint_every: 2000
 frame_stack: 4
+previous_action_reward: false
+visit_targets: false
+validate_every: 0
+validate_from: 0
+validation_episodes: 200
 drqn:
   policy: LstmQPolicy
   gamma: 0.99
@@ -31,7 +48,7 @@ drqn:
   learning_rate: 0.001
   buffer_size: 200000
   learning_starts: 2000
-  batch_size: 32
+  batch_size: 64
   seq_len: 40
   burn_in: 20
   episode_windows: false
@@ -60,6 +77,12 @@ dqn:
   learning_starts: 1000
   exploration_initial_eps: 0.99
   exploration_final_eps: 0.0
-  exploration_fraction: 0.8
-  train_freq: 4
-  target_update_interval: 2000
+  exploration_fraction: 0.5
+  learning_rate: 0.0005
+  batch_size: 64
+  train_freq: 1
+  target_update_interval: 1000
+  policy_kwargs:
+    net_arch:
+    - 128
+    - 128
