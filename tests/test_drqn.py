@@ -17,6 +17,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
 from gh_harvest.drqn.buffers import SequenceSamples
+from gh_harvest.drqn.drqn import greedy_accuracy, next_state_values
 from gh_harvest.visits import VecVisitTargets
 from gh_harvest.wrappers import VecPreviousActionReward
 
@@ -326,3 +327,35 @@ def test_load_sets_the_saved_torch_threads(tmp_path):
         assert th.get_num_threads() == 2
     finally:
         th.set_num_threads(1)
+
+
+def test_double_q_lets_the_online_network_pick_and_the_target_network_value():
+    online = th.tensor([[1.0, 5.0, 2.0], [9.0, 0.0, 1.0]])
+    target = th.tensor([[7.0, 3.0, 4.0], [2.0, 8.0, 6.0]])
+    assert next_state_values(online, target, double_q=True).tolist() == [3.0, 2.0]  # target at online's argmax
+    assert next_state_values(online, target, double_q=False).tolist() == [7.0, 8.0]  # target's own max
+
+
+def test_accuracy_is_the_agreement_of_predicted_and_target_argmax_on_trained_steps():
+    q = th.tensor([[[1.0, 2.0], [3.0, 0.0], [0.0, 1.0], [5.0, 4.0]]])  # (time 1, batch 4, actions 2): argmax 1 0 1 0
+    actions = th.tensor([[0, 0, 1, 0]])
+    targets = th.tensor([[1.5, 2.0, 0.5, 9.0]])
+    # Target vectors: [1.5, 2] -> 1 (hit), [2, 0] -> 0 (hit), [0, 0.5] -> 1 (hit), [9, 4] -> 0 (hit) ...
+    assert greedy_accuracy(q, actions, targets, th.ones(1, 4)) == 1.0
+    # ... and a TD target that lifts the taken action over the greedy one is a miss: [3, 2] against argmax 1.
+    targets[0, 0] = 3.0
+    assert greedy_accuracy(q, actions, targets, th.ones(1, 4)) == 0.75
+    assert greedy_accuracy(q, actions, targets, th.tensor([[0.0, 1.0, 1.0, 0.0]])) == 1.0  # masked steps do not count
+
+
+def test_exploring_predict_advances_the_state_as_the_greedy_one_does():
+    model = small_drqn(HarvestVecEnv(4, seed=0))
+    model.exploration_rate = 1.0  # every action random
+    obs = HarvestVecEnv(4, seed=9).reset()
+    greedy, greedy_state = model.predict(obs, deterministic=True)
+    np.random.seed(0)
+    explored, explored_state = model.predict(obs, deterministic=False)
+    np.testing.assert_array_equal(explored_state[0], greedy_state[0])
+    np.testing.assert_array_equal(explored_state[1], greedy_state[1])
+    draws = [explored] + [model.predict(obs, deterministic=False)[0] for _ in range(9)]
+    assert any(not np.array_equal(draw, greedy) for draw in draws), "epsilon 1 explores"

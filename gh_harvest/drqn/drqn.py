@@ -76,6 +76,27 @@ def resolve_policy(name: str, aliases: dict[str, type[BasePolicy]]) -> type[Base
     )
 
 
+def next_state_values(online_q: th.Tensor, target_q: th.Tensor, double_q: bool) -> th.Tensor:
+    """The bootstrap value of each next state, (..., n_actions) -> (...).
+
+    Double DQN: the online network picks the action and the target network values it; else the target's max.
+    """
+    if double_q:
+        return target_q.gather(-1, online_q.argmax(dim=-1, keepdim=True)).squeeze(-1)
+    return target_q.max(dim=-1).values
+
+
+def greedy_accuracy(q_values: th.Tensor, actions: th.Tensor, targets: th.Tensor, mask: th.Tensor) -> float:
+    """Keras' accuracy of a Q-regression (the paper's Fig. 4), over the steps ``mask`` selects.
+
+    The target vector is the prediction with the taken action's entry replaced by its TD target; a step is a
+    hit when both vectors' argmax agree.
+    """
+    target_vector = q_values.scatter(-1, actions.unsqueeze(-1), targets.unsqueeze(-1))
+    hits = (q_values.argmax(dim=-1) == target_vector.argmax(dim=-1)).float()
+    return ((hits * mask).sum() / mask.sum().clamp(min=1.0)).item()
+
+
 class DRQN(OffPolicyAlgorithm):
     """Deep Recurrent Q-Network with stored-state sequence replay, Double-DQN targets and n-step returns.
 
@@ -501,12 +522,7 @@ class DRQN(OffPolicyAlgorithm):
             q_values = self.q_net.q_head(features)
             with th.no_grad():
                 target_q, _ = self.q_net_target(data.observations, data.state)
-                if self.double_q:
-                    next_actions = q_values[1:].argmax(dim=2, keepdim=True)
-                    next_values = target_q[1:].gather(2, next_actions).squeeze(2)
-                else:
-                    next_values = target_q[1:].max(dim=2).values
-                targets = self.n_step_targets(data, next_values)
+                targets = self.n_step_targets(data, next_state_values(q_values[1:], target_q[1:], self.double_q))
             step_q = q_values[:-1]
             taken_q = step_q.gather(2, data.actions.unsqueeze(2)).squeeze(2)
             mask = data.loss_mask
@@ -535,11 +551,7 @@ class DRQN(OffPolicyAlgorithm):
             self.policy.optimizer.step()
 
             with th.no_grad():
-                # Keras' accuracy of a Q-regression: the target vector is the prediction with the taken
-                # action's entry replaced by its TD target; a hit when both vectors' argmax agree.
-                target_vector = step_q.detach().scatter(2, data.actions.unsqueeze(2), targets.unsqueeze(2))
-                hits = (step_q.argmax(dim=2) == target_vector.argmax(dim=2)).float()
-                accuracies.append(((hits * mask).sum() / n_trained).item())
+                accuracies.append(greedy_accuracy(step_q, data.actions, targets, mask))
                 q_means.append(((taken_q.detach() * mask).sum() / n_trained).item())
             losses.append(td_loss.item())
 
