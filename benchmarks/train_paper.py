@@ -208,7 +208,10 @@ def main() -> int:
         callbacks.append(keep_best)
     load_before = os.getloadavg()
     start, cpu_start = time.perf_counter(), time.process_time()
-    model.learn(episodes * max_steps, callback=callbacks, total_episodes=episodes, log_interval=None)
+    # A step cap that never binds first (as gh-harvest train's): when the budget's last episode ends, each other
+    # env may be up to max_steps into an episode of its own. DRQN stops at the episode budget.
+    step_cap = (episodes + n_envs) * max_steps
+    model.learn(step_cap, callback=callbacks, total_episodes=episodes, log_interval=None)
     train_seconds = time.perf_counter() - start - progress.eval_seconds
     # CPU time says what the training costs whatever else the machine runs (eval time included; it is small).
     train_cpu_seconds = time.process_time() - cpu_start
@@ -248,6 +251,7 @@ def main() -> int:
         "git_commit": commit,
         "seed": seed,
         "episodes": episodes,
+        "episodes_trained": model._episode_num,  # the budget, plus any other env's episode ending on its last step
         "n_envs": n_envs,
         "timesteps": model.num_timesteps,
         "policy": policy,

@@ -58,3 +58,14 @@ def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path):
     assert row["kept_episode"] == max(pool, key=lambda v: v["mean_return"])["training_episodes"]
     again = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=60)
     assert again.returncode == 2 and "exists" in again.stderr, "an existing record is never overwritten"
+
+
+def test_the_run_trains_its_whole_episode_budget_when_episodes_run_long(tmp_path):
+    # 16 envs, 2 episodes: every env is inside a long first episode when the budget's last one ends.
+    out = tmp_path / "short"
+    small = ["--set", "learning_starts=100", "--set", "batch_size=4", "--set", "policy_kwargs.lstm_hidden_size=8"]
+    args = ["--out", str(out), "--episodes", "2", "--n-envs", "16", "--eval-episodes", "2", "--print-every", "1000"]
+    done = subprocess.run([sys.executable, str(SCRIPT), *args, *small], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    record = json.loads(Path(f"{out}.json").read_text())
+    assert record["episodes"] == 2 and record["episodes_trained"] >= 2
