@@ -2,7 +2,8 @@
 
 Plays greedy episodes on validation layouts (``reset(seed=VALIDATION_SEED_START + k)``), records the LSTM
 state (h and c) before every action with the robot's (row, column) offset from the base, fits a least-squares
-linear map on half of the steps and reports R^2 on the other half. The way home needs this displacement:
+linear map on the steps of half of the episodes and reports R^2 on the steps of the other half (split by episode:
+the steps of one episode are too alike to fit on some and test on others). The way home needs this displacement:
 a state that explains little of it cannot steer the robot back.
 
     python benchmarks/probe_odometry.py models/drqn-paper.zip
@@ -23,25 +24,31 @@ from gh_harvest.training import load_model
 
 
 def probe(model_path: str, episodes: int) -> dict[str, float]:
-    """R^2 of the row and column offsets from the base, predicted linearly from the LSTM state."""
+    """R^2 and median error (cells) of the row and column offsets from the base, linear in the LSTM state."""
     model = load_model(model_path)
     wrapped = observation_wrapping(model, HarvestConfig())["previous_action_reward"]
-    states, offsets = [], []
-    for layout in evaluation_layouts(episodes, seed=VALIDATION_SEED_START):
+    states, offsets, episode_of_step = [], [], []
+    for k, layout in enumerate(evaluation_layouts(episodes, seed=VALIDATION_SEED_START)):
         episode = GreedyEpisode(model, layout, previous_action_reward=wrapped)
         for _, state in episode:
             world = episode.harvest.world
             row, col = world.to_row_col(world.position[0])
             states.append(np.concatenate([state[0].ravel(), state[1].ravel()]))
             offsets.append((row - layout.base[0], col - layout.base[1]))
+            episode_of_step.append(k)
     x = np.c_[np.array(states), np.ones(len(states))]
     y = np.array(offsets, dtype=np.float64)
-    order = np.random.default_rng(0).permutation(len(x))
-    fit, test = order[: len(x) // 2], order[len(x) // 2 :]
+    fitted_episodes = np.random.default_rng(0).permutation(episodes)[: episodes // 2]
+    in_fit = np.isin(np.array(episode_of_step), fitted_episodes)
+    fit, test = np.flatnonzero(in_fit), np.flatnonzero(~in_fit)
     weights, *_ = np.linalg.lstsq(x[fit], y[fit], rcond=None)
     error = x[test] @ weights - y[test]
     r2 = 1.0 - (error**2).mean(axis=0) / y[test].var(axis=0)
-    return {"steps": len(x), "r2_row": float(r2[0]), "r2_col": float(r2[1])}
+    # R^2 weighs squared errors, so a few test episodes whose state lies far outside the fitted ones can dominate
+    # it; the median error (in cells) is the robust companion.
+    median = np.median(np.abs(error), axis=0)
+    return {"steps": len(x), "r2_row": float(r2[0]), "r2_col": float(r2[1]),
+            "median_error_row": float(median[0]), "median_error_col": float(median[1])}  # fmt: skip
 
 
 def main() -> None:
