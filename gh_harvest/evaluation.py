@@ -46,7 +46,9 @@ class EvaluationResult:
 
     ``fruits_per_100_steps`` counts fruits delivered to the base (a successful episode delivers its
     load; a failed one delivers nothing) per 100 steps over all episodes. ``steps_per_success`` is
-    the mean length of the successful episodes (None if there was none).
+    the mean length of the successful episodes (None if there was none). ``fruits_collected`` is the
+    number of fruits picked up in each episode, delivered or not (what ``reward_fruit`` pays for; empty
+    for a result made without it).
     """
 
     episodes: int
@@ -61,6 +63,7 @@ class EvaluationResult:
     successes: tuple[bool, ...]
     steps: tuple[int, ...]
     collisions: tuple[int, ...]
+    fruits_collected: tuple[int, ...] = ()
 
     @classmethod
     def from_episodes(
@@ -70,8 +73,9 @@ class EvaluationResult:
         steps: np.ndarray,
         collisions: np.ndarray,
         delivered: np.ndarray,
+        collected: np.ndarray | None = None,
     ) -> EvaluationResult:
-        """Summarise per-episode arrays."""
+        """Summarise per-episode arrays (``collected``: fruits picked up per episode, if counted)."""
         return cls(
             episodes=len(returns),
             success_rate=float(successes.mean()),
@@ -85,6 +89,7 @@ class EvaluationResult:
             successes=tuple(bool(v) for v in successes),
             steps=tuple(int(v) for v in steps),
             collisions=tuple(int(v) for v in collisions),
+            fruits_collected=() if collected is None else tuple(int(v) for v in collected),
         )
 
     def summary(self) -> dict[str, Any]:
@@ -183,6 +188,7 @@ def evaluate(
     steps = np.zeros(n_episodes, dtype=np.int64)
     collisions = np.zeros(n_episodes, dtype=np.int64)
     delivered = np.zeros(n_episodes, dtype=np.int64)
+    collected = np.zeros(n_episodes, dtype=np.int64)
     for first in range(0, n_episodes, batch_size):
         n = min(batch_size, n_episodes - first)
         venv = make_vec_env(n, seed=seed + first, env_kwargs=env_kwargs, **wrapping)
@@ -192,9 +198,9 @@ def evaluate(
             agent.bind(venv.unwrapped)
         episode = slice(first, first + n)
         _play_batch(agent, venv, deterministic, returns[episode], successes[episode], steps[episode],
-                    collisions[episode], delivered[episode], on_episodes)  # fmt: skip
+                    collisions[episode], delivered[episode], on_episodes, collected[episode])  # fmt: skip
         venv.close()
-    return EvaluationResult.from_episodes(returns, successes, steps, collisions, delivered)
+    return EvaluationResult.from_episodes(returns, successes, steps, collisions, delivered, collected)
 
 
 def _play_batch(
@@ -207,6 +213,7 @@ def _play_batch(
     collisions: np.ndarray,
     delivered: np.ndarray,
     on_episodes: Callable[[int], None] | None,
+    collected: np.ndarray | None = None,
 ) -> None:
     """Step every env of ``venv`` until each has finished its first episode, filling the per-episode arrays."""
     n = venv.num_envs
@@ -229,6 +236,8 @@ def _play_batch(
             steps[i] = info["steps"]
             collisions[i] = info["collisions"]
             delivered[i] = info["fruits_collected"] if info["is_success"] else 0
+            if collected is not None:
+                collected[i] = info["fruits_collected"]
         running[finished] = False
         episode_start = done
         if on_episodes is not None and len(finished):

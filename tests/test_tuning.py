@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import shlex
+import shutil
 import sys
+import threading
 from pathlib import Path
 
 import optuna
@@ -113,7 +116,7 @@ def test_tiny_study_starts_from_the_base_config_and_scores_every_trial(tiny_stud
     assert trials[0].params == pytest.approx(_base_values(base))
     assert trials[0].user_attrs["base_config"] is True
     for trial in trials:
-        # The objective is the held-out Table I return, not the trial's own shaped return.
+        # The objective is the Table I return on validation layouts, not the trial's own shaped return.
         assert trial.value == trial.user_attrs["metrics"]["mean_return"]
         assert trial.user_attrs["config"]["env"]["reward_fruit"] == 250.0
         assert sorted(trial.intermediate_values) == [6, 12]  # two evaluations of seed 0
@@ -305,3 +308,190 @@ def test_layer_lists_are_searched_as_categorical_choices(tmp_path):
         assert policy_kwargs.get("q_net_arch") == (None if trial.params["q_head"] is None else [8])
     best = yaml.safe_load((out / "best.yaml").read_text())["drqn"]["policy_kwargs"]
     assert best["net_arch"] in ([16], [16, 16]), "best.yaml trains the list, not its text"
+
+
+# --- Scoring on validation layouts (not the held-out ones), with the base rewards recounted ----------------------
+
+
+def test_a_study_is_scored_on_validation_layouts_and_refuses_one_scored_on_held_out_ones(tiny_study, tmp_path):
+    from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START
+
+    record = yaml.safe_load((tiny_study / "tune.yaml").read_text())
+    assert record["eval_seed"] == VALIDATION_SEED_START != EVAL_SEED_START
+    assert f"reset(seed={VALIDATION_SEED_START} + k)" in (tiny_study / "report.md").read_text()
+    assert "validation layouts" in (tiny_study / "best.yaml").read_text()
+    # A study an older version scored on the held-out layouts: the same settings but eval_seed 1_000_000.
+    out = tmp_path / "old"
+    out.mkdir()
+    shutil.copy(tiny_study / "study.journal", out / "study.journal")
+    old = load_study(_journal(out))
+    old.set_user_attr("settings", old.user_attrs["settings"] | {"eval_seed": EVAL_SEED_START})
+    with pytest.raises(UserError) as error:
+        tune(config=write_tiny_config(tmp_path), out=out, n_trials=1, **TINY_OPTIONS)
+    assert "other settings: eval_seed (study: 1000000, here: 2000000);" in str(error.value)
+    assert len(load_study(_journal(out)).trials) == 3
+
+
+def test_a_trial_plays_with_its_own_rewards_and_is_scored_with_the_base_ones(tmp_path, monkeypatch):
+    import tuning.objective as objective_module
+    from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
+    from tuning.base import build_model
+    from tuning.objective import Objective
+
+    base = load_base_config(write_tiny_config(tmp_path))
+    space = tmp_path / "space.yaml"
+    space.write_text(
+        "params:\n"
+        "  r_m/r_f: {target: env.reward_move, relative_to: env.reward_fruit, type: float, low: -0.08, high: -0.04}\n"
+        "  r_g/r_f: {target: env.reward_goal, relative_to: env.reward_fruit, type: float, low: 2.0, high: 4.0}\n"
+    )
+    calls = []
+
+    def recording_evaluate(model, n_episodes, seed, env_kwargs):
+        played = evaluate(model, n_episodes, seed=seed, env_kwargs=env_kwargs)
+        # This model does not read rewards, so playing the base rewards themselves is the reference.
+        calls.append((seed, env_kwargs, played, evaluate(model, n_episodes, seed=seed, env_kwargs=base["env"])))
+        return played
+
+    monkeypatch.setattr(objective_module, "evaluate", recording_evaluate)
+    objective = Objective(base, SearchSpace.from_file(space), build_model, episodes=4, n_evals=1, eval_episodes=6)
+    study = optuna.create_study(direction="maximize")
+    study.enqueue_trial({"r_m/r_f": -0.08, "r_g/r_f": 2.0})
+    study.optimize(objective, n_trials=1)
+    (trial,) = study.trials
+    assert trial.state == TrialState.COMPLETE
+    ((seed, env, played, direct),) = calls
+    assert seed == VALIDATION_SEED_START
+    assert env == base["env"] | {"reward_move": -20.0, "reward_goal": 500.0}  # the trial's rewards, base greenhouse
+    assert trial.value == pytest.approx(direct.mean_return) and trial.value != pytest.approx(played.mean_return)
+    metrics = trial.user_attrs["metrics"]
+    for key in ("success_rate", "collisions_per_episode", "fruits_per_100_steps", "steps_per_success"):
+        assert metrics[key] == getattr(direct, key)
+    assert base["env"]["reward_move"] == -10.0  # the base config is not modified
+
+
+@pytest.mark.parametrize("agent", ["frontier planner", "untrained drqn"])
+def test_recounting_an_episode_s_return_with_other_rewards_equals_playing_them(tmp_path, agent):
+    from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
+    from gh_harvest.planners import FrontierPlanner
+    from tuning.base import build_model
+    from tuning.objective import REWARD_FIELDS, rescored_returns
+
+    if agent == "frontier planner":
+        base_env, player, episodes = load_base_config(None)["env"], FrontierPlanner(), 30
+    else:
+        config = load_base_config(write_tiny_config(tmp_path))
+        assert not config["previous_action_reward"]
+        base_env, player, episodes = config["env"], build_model(config, 0), 8
+    base_rewards = {key: base_env[key] for key in REWARD_FIELDS}
+    trial_rewards = {"reward_move": -3.5, "reward_collision": -700.0, "reward_fruit": 90.0, "reward_goal": 123.25}
+    direct = evaluate(player, episodes, seed=VALIDATION_SEED_START, env_kwargs=base_env)
+    played = evaluate(player, episodes, seed=VALIDATION_SEED_START, env_kwargs=base_env | trial_rewards)
+    assert len(direct.fruits_collected) == episodes
+    # With the base rewards the recount is the return itself; under other rewards it is what they would have paid.
+    assert rescored_returns(direct, base_rewards).tolist() == pytest.approx(direct.returns, abs=1e-6)
+    assert rescored_returns(played, trial_rewards).tolist() == pytest.approx(played.returns, abs=1e-3)
+    assert rescored_returns(played, base_rewards).tolist() == pytest.approx(direct.returns, abs=1e-6)
+    assert played.mean_return != pytest.approx(direct.mean_return)
+    # Everything but the returns is the same: the rewards change no event of an episode.
+    for key in ("success_rate", "collisions_per_episode", "fruits_per_100_steps", "steps_per_success", "successes",
+                "steps", "collisions", "fruits_collected"):  # fmt: skip
+        assert getattr(played, key) == getattr(direct, key), key
+    if agent == "frontier planner":  # every term of the reward occurs
+        assert any(direct.successes) and sum(direct.fruits_collected) > 0
+
+
+# --- Sampler seeding with --n-jobs ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["random", "tpe"])
+def test_trial_n_samples_with_seed_plus_n_in_parallel_threads_too(name):
+    from tuning.study import make_sampler
+
+    def params(n_jobs: int) -> dict[int, dict[str, float]]:
+        study = optuna.create_study(sampler=make_sampler(name, 5), direction="maximize")
+        together = threading.Barrier(n_jobs)
+
+        def objective(trial):
+            x = trial.suggest_float("x", 0, 1)
+            with contextlib.suppress(threading.BrokenBarrierError):
+                together.wait(timeout=5)  # with 2 jobs, two trials are sampling at the same time
+            return x + trial.suggest_float("y", 0, 1)
+
+        study.optimize(objective, n_trials=4, n_jobs=n_jobs)  # 4 < TPE's 5 startup trials: seeded draws only
+        return {t.number: t.params for t in study.trials}
+
+    one_thread = params(1)
+    assert params(2) == one_thread
+    assert params(2) == one_thread
+    assert len({json.dumps(p, sort_keys=True) for p in one_thread.values()}) == 4
+
+
+# --- A sampled config the algorithm refuses ----------------------------------------------------------------------
+
+
+def test_a_config_the_algorithm_refuses_fails_its_trial_and_the_study_goes_on(tmp_path):
+    space = tmp_path / "space.yaml"
+    space.write_text("params:\n  d: {target: drqn.exploration_decay, type: categorical, choices: [linear, bogus]}\n")
+    out = tmp_path / "out"
+    options = {"episodes": 4, "eval_episodes": 2, "n_evals": 1}
+    # Seed 0's random draws: trial 0 replays the base config (linear), trial 1 draws bogus, trial 2 linear.
+    tune(config=write_tiny_config(tmp_path), space=space, out=out, n_trials=3, sampler="random", **options)
+    trials = load_study(_journal(out)).get_trials()
+    assert [t.params["d"] for t in trials] == ["linear", "bogus", "linear"]
+    assert [t.state for t in trials] == [TrialState.COMPLETE, TrialState.FAIL, TrialState.COMPLETE]
+    reason = trials[1].user_attrs["fail_reason"]
+    assert reason.startswith("UserError: cannot build drqn") and "exploration_decay must be one of" in reason
+    report = (out / "report.md").read_text()
+    assert "1 fail" in report and "exploration_decay must be one of" in report
+    assert (out / "best.yaml").exists()
+
+
+def test_a_categorical_choice_of_the_wrong_type_is_refused_before_the_study_starts(tmp_path):
+    space = tmp_path / "space.yaml"
+    space.write_text("params: {sl: {target: drqn.seq_len, type: categorical, choices: [20, long]}}")
+    out = tmp_path / "out"
+    with pytest.raises(UserError) as error:
+        tune(config=write_tiny_config(tmp_path), space=space, out=out, n_trials=1, **TINY_OPTIONS)
+    assert "sl: choice 'long': drqn.seq_len must be an integer, got 'long'" in str(error.value)
+    assert not out.exists()
+
+
+def test_results_are_written_whatever_stops_the_worker(tmp_path, monkeypatch):
+    import tuning.run
+
+    class BrokenAfterOne:
+        """Trial 0 completes; trial 1 raises an error no trial is expected to raise."""
+
+        def __init__(self, base_config, *args):
+            self.config = base_config
+
+        def __call__(self, trial):
+            if trial.number:
+                raise KeyError("a bug")
+            trial.set_user_attr("config", self.config)
+            return 1.0
+
+    monkeypatch.setattr(tuning.run, "Objective", BrokenAfterOne)
+    out = tmp_path / "out"
+    with pytest.raises(KeyError, match="a bug"):
+        tune(config=write_tiny_config(tmp_path), out=out, n_trials=3, **TINY_OPTIONS)
+    assert [t.state for t in load_study(_journal(out)).trials] == [TrialState.COMPLETE, TrialState.FAIL]
+    assert "1 complete, 1 fail" in (out / "report.md").read_text()
+    assert "Best trial 0" in (out / "best.yaml").read_text()
+
+
+# --- best.yaml trains what the trial trained ---------------------------------------------------------------------
+
+
+def test_best_yaml_trains_the_seed_the_trial_trained(tmp_path):
+    out = tmp_path / "out"
+    options = {"episodes": 4, "eval_episodes": 2, "n_evals": 1}
+    tune(config=write_tiny_config(tmp_path), out=out, n_trials=1, seed=7, seeds=2, **options)
+    (trial,) = load_study(_journal(out)).trials
+    assert trial.state == TrialState.COMPLETE
+    assert trial.user_attrs["config"]["seed"] == 7 and trial.user_attrs["seeds"] == [7, 8]
+    assert [result["seed"] for result in trial.user_attrs["per_seed"]] == [7, 8]
+    text = (out / "best.yaml").read_text()
+    assert yaml.safe_load(text)["seed"] == 7 and resolve("paper", out / "best.yaml")["seed"] == 7
+    assert "trained 4 episodes per seed (seed(s) 7, 8); this config trains seed 7 for" in text

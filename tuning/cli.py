@@ -42,9 +42,12 @@ def tune(
     space: Annotated[Path | None, typer.Option(help="Search space YAML (default: tuning/space.yaml).")] = None,
     config: Annotated[Path | None, typer.Option(help="Base training config (default: the paper preset).")] = None,
     n_evals: Annotated[int, typer.Option(help="Evaluations per seed during a trial (reported to the pruner).")] = 4,
-    eval_episodes: Annotated[int, typer.Option(help="Held-out layouts per evaluation.")] = 100,
+    eval_episodes: Annotated[int, typer.Option(help="Validation layouts per evaluation.")] = 100,
     seed: Annotated[
-        int | None, typer.Option(help="First training seed (default: the base config's); trial n's sampler: seed + n.")
+        int | None,
+        typer.Option(
+            help="First training seed (default: the base config's); trial n's sampler: seed + n, with any --n-jobs."
+        ),
     ] = None,
     heartbeat: Annotated[
         int, typer.Option(help="Database storage: seconds between heartbeats (dead after twice that).")
@@ -54,7 +57,8 @@ def tune(
 
     Trial 0 replays the base config (the paper's Table I); each trial trains DRQN on --seeds seeds.
 
-    Objective: the mean return, with the base config's fixed rewards, of the greedy agent on held-out layouts.
+    Objective: the mean return, with the base config's fixed rewards, of the greedy agent on validation layouts
+    (reset(seed=2_000_000 + k): not the held-out layouts that gh-harvest evaluate reports).
 
     Run the same command again to resume, or elsewhere with a database --storage to add workers.
     """

@@ -1,10 +1,18 @@
-"""The objective of a trial: train its config on K seeds, score the greedy agent on held-out layouts.
+"""The objective of a trial: train its config on K seeds, score the greedy agent on validation layouts.
 
 Why this score: a trial's own shaped return cannot be compared across trials (a trial that scales
-its rewards up would win), so every trial is scored on the same held-out layouts
-(``gh_harvest.evaluation``) with the fixed rewards of the base config (Table I): the mean return
-there counts delivered fruit, the completed harvest, collisions and steps in the paper's own units,
-where success rate alone ties between agents that succeed equally often at very different cost.
+its rewards up would win), so every trial is scored on the same validation layouts (episode k plays
+``HarvestEnv.reset(seed=VALIDATION_SEED_START + k)``, disjoint from the training seeds and from the
+held-out layouts that ``gh-harvest evaluate`` reports, so the study never selects on those) with the
+fixed rewards of the base config (Table I): the mean return there counts delivered fruit, the
+completed harvest, collisions and steps in the paper's own units, where success rate alone ties
+between agents that succeed equally often at very different cost.
+
+The agent plays those episodes with the rewards it trained with (an agent with
+``previous_action_reward`` reads each reward as an input), and each episode's return is then
+recounted with the base config's rewards from what happened in it: the greenhouse pays
+``reward_move`` per step, ``reward_collision`` per collision, ``reward_fruit`` per fruit picked up and
+``reward_goal`` for the completed harvest (``gh_harvest.world``), so the two agree exactly.
 
 Intermediate values: seed k's evaluation after e of the trial's E episodes is reported at step
 ``k * E + e``. Every trial trains the same seeds on the same schedule, so a pruner compares like
@@ -23,12 +31,14 @@ import optuna
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
-from gh_harvest.evaluation import EVAL_SEED_START, evaluate
-from tuning.report import CONFIG_ATTR, METRICS_ATTR, PRUNED_REASON_ATTR
+from gh_harvest.evaluation import VALIDATION_SEED_START, EvaluationResult, evaluate
+from tuning.report import CONFIG_ATTR, METRICS_ATTR, PRUNED_REASON_ATTR, SEEDS_ATTR
 from tuning.space import SearchSpace
 from tuning.storage import FAIL_REASON_ATTR, WORKER_ATTR, enqueue_retry, worker_id
 
 PER_SEED_ATTR = "per_seed"
+# The rewards of ``HarvestConfig``: a trial's agent plays with its own, its score counts the base config's.
+REWARD_FIELDS = ("reward_move", "reward_collision", "reward_fruit", "reward_goal")
 SCORED_METRICS = ("mean_return", "success_rate", "collisions_per_episode", "fruits_per_100_steps", "steps_per_success")
 
 
@@ -45,8 +55,9 @@ class Objective:
     :param episodes: training episodes per seed.
     :param seeds: training seeds per trial (``seed .. seed + seeds - 1``, the same for every trial).
     :param n_evals: evaluations per seed (the last one scores the seed).
-    :param eval_episodes: held-out layouts per evaluation.
+    :param eval_episodes: validation layouts per evaluation.
     :param seed: the first training seed.
+    :param eval_seed: episode k of an evaluation plays ``HarvestEnv.reset(seed=eval_seed + k)``.
     """
 
     def __init__(
@@ -59,6 +70,7 @@ class Objective:
         n_evals: int = 4,
         eval_episodes: int = 100,
         seed: int = 0,
+        eval_seed: int = VALIDATION_SEED_START,
     ):
         self.base_config = dict(base_config)
         self.space = space
@@ -68,8 +80,19 @@ class Objective:
         self.eval_at = sorted({max(1, round(episodes * (i + 1) / n_evals)) for i in range(n_evals)})
         self.eval_episodes = eval_episodes
         self.seed = seed
-        # Scored with the base config's rewards, whatever rewards the trial trains with.
+        self.eval_seed = eval_seed
+        # The base config's greenhouse; its rewards score every trial, whatever rewards the trial trains with.
         self.eval_env = dict(self.base_config["env"])
+        self.score_rewards = {key: self.eval_env[key] for key in REWARD_FIELDS}
+
+    def play_env(self, config: Mapping[str, Any]) -> dict[str, Any]:
+        """The env a trial's agent is evaluated in: the base config's greenhouse with the trial's own rewards."""
+        return self.eval_env | {key: config["env"][key] for key in REWARD_FIELDS}
+
+    def score(self, result: EvaluationResult) -> dict[str, Any]:
+        """``SCORED_METRICS`` of an evaluation, its mean return recounted with the base config's rewards."""
+        scored = {key: getattr(result, key) for key in SCORED_METRICS}
+        return scored | {"mean_return": float(np.mean(rescored_returns(result, self.score_rewards)))}
 
     def __call__(self, trial: optuna.Trial) -> float:
         trial.set_user_attr(WORKER_ATTR, worker_id())
@@ -90,14 +113,16 @@ class Objective:
         values = self.space.suggest(trial)
         config = self.space.apply(self.base_config, values)
         config["episodes"] = self.episodes
+        config["seed"] = self.seed  # the first seed trained: what best.yaml trains again
+        seeds = [self.seed + k for k in range(self.seeds)]
         trial.set_user_attr(CONFIG_ATTR, config)
+        trial.set_user_attr(SEEDS_ATTR, seeds)
+        play_env = self.play_env(config)
         started = time.perf_counter()
         per_seed = []
-        for k in range(self.seeds):
-            seed = self.seed + k
-            config["seed"] = seed
-            model = self.build_model(config, seed)
-            callback = TrialEvalCallback(trial, self, step_offset=k * self.episodes, seed=seed)
+        for k, seed in enumerate(seeds):
+            model = self.build_model(config | {"seed": seed}, seed)
+            callback = TrialEvalCallback(trial, self, step_offset=k * self.episodes, seed=seed, env_kwargs=play_env)
             # Every episode ends within max_steps, so this step budget always lets all envs finish the episodes.
             step_cap = (self.episodes + config["n_envs"]) * config["env"]["max_steps"]
             try:
@@ -124,14 +149,27 @@ class Objective:
 
 
 class TrialEvalCallback(BaseCallback):
-    """Evaluates the model at the objective's episode counts, reports to the trial, stops when pruned or diverged."""
+    """Evaluates the model at the objective's episode counts, reports to the trial, stops when pruned or diverged.
 
-    def __init__(self, trial: optuna.Trial, objective: Objective, step_offset: int, seed: int, check_every: int = 500):
+    ``env_kwargs``: the env the model plays its evaluations in (``Objective.play_env``; the base config's
+    greenhouse by default); its returns are scored with the base config's rewards (``Objective.score``).
+    """
+
+    def __init__(
+        self,
+        trial: optuna.Trial,
+        objective: Objective,
+        step_offset: int,
+        seed: int,
+        check_every: int = 500,
+        env_kwargs: Mapping[str, Any] | None = None,
+    ):
         super().__init__()
         self.trial = trial
         self.objective = objective
         self.step_offset = step_offset
         self.seed = seed
+        self.env_kwargs = dict(objective.eval_env if env_kwargs is None else env_kwargs)
         self.check_every = check_every
         self.pending = list(objective.eval_at)
         self.last: dict[str, Any] | None = None
@@ -152,17 +190,34 @@ class TrialEvalCallback(BaseCallback):
             episodes = self.pending.pop(0)
             check_finite(self.model, episodes, self.seed)
             result = evaluate(
-                self.model, self.objective.eval_episodes, seed=EVAL_SEED_START, env_kwargs=self.objective.eval_env
+                self.model, self.objective.eval_episodes, seed=self.objective.eval_seed, env_kwargs=self.env_kwargs
             )
-            self.last = {"seed": self.seed, "episodes": episodes} | {
-                key: getattr(result, key) for key in SCORED_METRICS
-            }
-            self.trial.report(result.mean_return, self.step_offset + episodes)
+            scored = self.objective.score(result)
+            self.last = {"seed": self.seed, "episodes": episodes} | scored
+            self.trial.report(scored["mean_return"], self.step_offset + episodes)
             if self.trial.should_prune():
                 self.prune_reason = (
-                    f"pruned at seed {self.seed}, episode {episodes}: mean return {result.mean_return:.1f}"
+                    f"pruned at seed {self.seed}, episode {episodes}: mean return {scored['mean_return']:.1f}"
                 )
         return self.prune_reason is None
+
+
+def rescored_returns(result: EvaluationResult, rewards: Mapping[str, float]) -> np.ndarray:
+    """Each episode's return under ``rewards`` (the ``REWARD_FIELDS``), recounted from what happened in it.
+
+    The greenhouse's step reward is ``reward_move + reward_collision * collided + reward_fruit * collected
+    + reward_goal * terminated`` (``gh_harvest.world``), and an episode terminates exactly when it succeeds,
+    so an episode's return is ``reward_move * steps + reward_collision * collisions + reward_fruit *
+    fruits collected + reward_goal * success``.
+    """
+    if len(result.fruits_collected) != result.episodes:
+        raise ValueError("the evaluation did not count the fruits collected per episode; play it with evaluate()")
+    return (
+        rewards["reward_move"] * np.asarray(result.steps, dtype=np.float64)
+        + rewards["reward_collision"] * np.asarray(result.collisions, dtype=np.float64)
+        + rewards["reward_fruit"] * np.asarray(result.fruits_collected, dtype=np.float64)
+        + rewards["reward_goal"] * np.asarray(result.successes, dtype=np.float64)
+    )
 
 
 def check_finite(model: Any, episodes: int, seed: int) -> None:

@@ -19,6 +19,7 @@ from tuning.study import SETTINGS_ATTR
 CONFIG_ATTR = "config"
 METRICS_ATTR = "metrics"
 PRUNED_REASON_ATTR = "pruned_reason"
+SEEDS_ATTR = "seeds"
 HISTORY_PNG = "optimization_history.png"
 IMPORTANCE_PNG = "param_importances.png"
 METRIC_ROWS = {
@@ -62,11 +63,13 @@ def best_yaml(study: optuna.Study, best: FrozenTrial) -> str:
     settings = study.user_attrs.get(SETTINGS_ATTR, {})
     config = dict(best.user_attrs[CONFIG_ATTR])
     config["episodes"] = settings.get("base_config", {}).get("episodes", config.get("episodes"))
+    seeds = best.user_attrs.get(SEEDS_ATTR)
+    trained = f" (seed(s) {', '.join(map(str, seeds))})" if seeds else ""
     header = (
         f"# Best trial {best.number} of study {study.study_name!r} (gh-harvest tune): objective "
-        f"{best.value:.1f} = mean return with the base config's rewards on held-out layouts.\n"
-        f"# The trial trained {settings.get('episodes')} episodes per seed; this config trains the base "
-        f"config's {config['episodes']}.\n"
+        f"{best.value:.1f} = mean return with the base config's rewards on validation layouts.\n"
+        f"# The trial trained {settings.get('episodes')} episodes per seed{trained}; this config trains "
+        f"seed {config.get('seed')} for the base config's {config['episodes']}.\n"
         "# Train it with: gh-harvest train --config best.yaml\n"
     )
     return header + yaml.safe_dump(config, sort_keys=False)
@@ -82,9 +85,11 @@ def report_markdown(study: optuna.Study, plots: dict[str, str | None]) -> str:
         "",
         f"Objective: the mean return, with the base config's fixed rewards (the paper preset's: Table I), "
         f"of the greedy agent on "
-        f"{settings.get('eval_episodes')} held-out layouts (episode k plays the layout of "
-        f"`HarvestEnv.reset(seed={settings.get('eval_seed')} + k)`), averaged over {settings.get('seeds')} "
-        f"training seed(s); each trial trains {settings.get('episodes')} episodes per seed.",
+        f"{settings.get('eval_episodes')} validation layouts (episode k plays the layout of "
+        f"`HarvestEnv.reset(seed={settings.get('eval_seed')} + k)`; the held-out layouts of "
+        f"`gh-harvest evaluate` play no part), averaged over {settings.get('seeds')} "
+        f"training seed(s); each trial trains {settings.get('episodes')} episodes per seed. "
+        "The agent plays with its trial's rewards; each episode's return is recounted with the base config's.",
         "",
         "Trials: " + ", ".join(f"{n} {name}" for name, n in counts.items() if n) + ".",
         "",

@@ -15,7 +15,7 @@ from rich.console import Console
 
 from gh_harvest.drqn import DRQN, resolve_policy
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import EVAL_SEED_START
+from gh_harvest.evaluation import VALIDATION_SEED_START
 from tuning.base import build_model, load_base_config
 from tuning.cli import TUNE_RECORD
 from tuning.objective import Objective
@@ -33,6 +33,9 @@ from tuning.study import create_or_join, make_pruner, make_sampler
 
 console = Console(stderr=True)
 FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
+# A trial raising one of these fails (its reason in its fail_reason attribute) and the study goes on; UserError
+# is a sampled config the algorithm refuses (build_algorithm's TypeError/ValueError), e.g. a bad categorical choice.
+TRIAL_ERRORS = (RuntimeError, ValueError, FloatingPointError, UserError)
 
 
 def run_study(
@@ -76,7 +79,8 @@ def run_study(
         "seeds": seeds,
         "n_evals": n_evals,
         "eval_episodes": eval_episodes,
-        "eval_seed": EVAL_SEED_START,
+        # Validation layouts, never the held-out ones: a study scored on those (1_000_000) is refused on join.
+        "eval_seed": VALIDATION_SEED_START,
         "seed": seed,
     }
     new_out = not out.exists()
@@ -108,25 +112,29 @@ def run_study(
         f"({done_before} finished trial(s){f', retrying {retried}' if retried else ''}); "
         f"this worker runs {n_trials} trial(s) of {episodes} episodes x {seeds} seed(s)"
     )
-    objective = Objective(base_config, space, build_model, episodes, seeds, n_evals, eval_episodes, seed)
+    objective = Objective(
+        base_config, space, build_model, episodes, seeds, n_evals, eval_episodes, seed, settings["eval_seed"]
+    )
     try:
-        study.optimize(
-            objective,
-            n_trials=n_trials,
-            timeout=timeout,
-            n_jobs=n_jobs,
-            catch=(RuntimeError, ValueError, FloatingPointError),
-            callbacks=[_print_trial] + ([MaxTrialsCallback(max_trials, states=FINISHED)] if max_trials else []),
-            gc_after_trial=True,
-        )
+        try:
+            study.optimize(
+                objective,
+                n_trials=n_trials,
+                timeout=timeout,
+                n_jobs=n_jobs,
+                catch=TRIAL_ERRORS,
+                callbacks=[_print_trial] + ([MaxTrialsCallback(max_trials, states=FINISHED)] if max_trials else []),
+                gc_after_trial=True,
+            )
+        finally:
+            # Whatever stops this worker, the trials finished so far are reported.
+            write_results(study, out)
     except KeyboardInterrupt:
-        write_results(study, out)
         console.print(
             f"interrupted: finished trials are kept in the study and the interrupted one is queued again; "
             f"run the same command to resume. Results so far: {out / 'report.md'}"
         )
         raise typer.Exit(130) from None
-    write_results(study, out)
     best = best_trial(study)
     summary = f"best: trial {best.number}, objective {best.value:.1f}" if best else "no complete trial yet"
     console.print(f"{summary}; wrote {out / 'report.md'}" + (f" and {out / 'best.yaml'}" if best else ""))

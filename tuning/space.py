@@ -134,15 +134,28 @@ class SearchSpace:
         return values
 
     def check_config(self, config: Mapping[str, Any]) -> None:
-        """Reject targets that cannot apply to ``config`` (another algorithm's section, a zero base)."""
+        """Reject targets that cannot apply to ``config`` (another algorithm's section, a zero base).
+
+        Categorical choices of a plain constructor argument (``<algo>.x`` typed int, float, bool or str)
+        are checked against its type here; a value the type allows but the algorithm refuses (an unknown
+        ``exploration_decay``) fails only the trials that draw it.
+        """
+        from gh_harvest.run_config import check_argument_types
+
         sections = {"env", config.get("algo")}
         for p in self.params:
-            section = p.target.split(".", 1)[0]
+            section, _, key = p.target.partition(".")
             if section not in sections:
                 raise UserError(
                     f"{self.source}: {p.name} targets {p.target} but the base config trains algo "
                     f"{config.get('algo')!r}; target env.* or {config.get('algo')}.*"
                 )
+            if p.kind == "categorical" and section != "env" and "." not in key:
+                for choice in p.choices:
+                    try:
+                        check_argument_types(section, {key: choice})
+                    except UserError as error:
+                        raise UserError(f"{self.source}: {p.name}: choice {choice!r}: {error}") from None
             if p.relative_to is not None:
                 try:
                     base = get_path(config, p.relative_to)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -43,18 +44,24 @@ class TrialSeededSampler(optuna.samplers.BaseSampler):
     """A fresh sampler per trial, built by ``factory(seed + trial.number)``.
 
     One seed per study would make two workers that start together sample identical parameters;
-    the trial number, unique in the storage, keeps workers apart and a single worker reproducible.
+    the trial number, unique in the storage, keeps workers apart and a single worker reproducible,
+    with any ``--n-jobs``: the trials of one worker's threads share this sampler, so its table of
+    per-trial samplers is guarded by a lock, and ``reseed_rng`` (which Optuna calls before every
+    trial when ``n_jobs > 1``, to keep threads apart) does nothing, since the trial numbers already do.
     """
 
     def __init__(self, factory: Callable[[int], optuna.samplers.BaseSampler], seed: int):
         self._factory = factory
         self._seed = seed
         self._samplers: dict[int, optuna.samplers.BaseSampler] = {}
+        self._lock = threading.Lock()
 
     def _for(self, trial: FrozenTrial) -> optuna.samplers.BaseSampler:
-        if trial.number not in self._samplers:
-            self._samplers[trial.number] = self._factory(self._seed + trial.number)
-        return self._samplers[trial.number]
+        with self._lock:
+            sampler = self._samplers.get(trial.number)
+            if sampler is None:
+                sampler = self._samplers[trial.number] = self._factory(self._seed + trial.number)
+            return sampler
 
     def infer_relative_search_space(self, study: optuna.Study, trial: FrozenTrial) -> dict[str, Any]:
         return self._for(trial).infer_relative_search_space(study, trial)
@@ -70,11 +77,11 @@ class TrialSeededSampler(optuna.samplers.BaseSampler):
 
     def after_trial(self, study: optuna.Study, trial: FrozenTrial, state: Any, values: Any) -> None:
         self._for(trial).after_trial(study, trial, state, values)
-        self._samplers.pop(trial.number, None)
+        with self._lock:
+            self._samplers.pop(trial.number, None)
 
     def reseed_rng(self) -> None:
-        self._samplers.clear()
-        self._seed += 1
+        """Nothing: trial n's sampler is seeded ``seed + n`` however many threads run trials."""
 
 
 def create_or_join(
