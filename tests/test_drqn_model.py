@@ -50,11 +50,12 @@ def test_odometry_probe_runs_on_the_shipped_model():
     sys.path.insert(0, str(MODELS.parent / "benchmarks"))
     from probe_odometry import probe
 
-    result = probe(str(MODELS / "drqn-paper.zip"), episodes=40)
+    result = probe(str(MODELS / "drqn-odometry.zip"), episodes=40)
     assert result["steps"] >= 40
-    # The shipped model's state holds some of the displacement (R^2 about 0.35 on 300 episodes); a probe
-    # whose states and offsets were misaligned would explain nothing on the held-out half.
-    assert 0.1 < result["r2_row"] < 1.0 and 0.1 < result["r2_col"] < 1.0
+    # The odometry model's state holds the displacement (R^2 about 0.8 on 300 episodes, 0.95 on these 40); a
+    # probe whose states and offsets were misaligned would explain nothing on the other half of the episodes.
+    assert 0.5 < result["r2_row"] < 1.0 and 0.5 < result["r2_col"] < 1.0
+    assert result["median_error_row"] < 1.0 and result["median_error_col"] < 1.0  # cells
 
 
 def test_failure_modes_count_the_same_failures_as_evaluate():
