@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gh_harvest.layout import NAMED_LAYOUTS, Layout, LayoutError, rows_free_cells
+from gh_harvest.layout import NAMED_LAYOUTS, Layout, LayoutError, as_layout, rows_free_cells
 
 LAYOUT_KINDS = ("random", "rows")
 
@@ -133,6 +133,16 @@ class HarvestConfig:
                     f"file, and as a map text: {error}"
                 ) from None
             raise ConfigError(f"layout: {error}") from None
+        self.check_layout(layout)
+        return text
+
+    def check_layout(self, layout: Layout) -> None:
+        """Raise ``ConfigError`` unless ``layout`` is playable under this config.
+
+        The checks of the ``layout`` field, applied to reset-option layouts too: no plant bears more
+        than ``fruits_per_plant``, unripe fruit needs ripening, and enough fruit is reachable to end
+        an episode.
+        """
         if layout.fruit.max(initial=0) > self.fruits_per_plant:
             raise ConfigError(
                 f"the layout has a plant with {layout.fruit.max()} fruits, more than fruits_per_plant="
@@ -149,7 +159,12 @@ class HarvestConfig:
                 f"(capacity={self.capacity}, regrow_steps={self.regrow_steps}), so no episode can end; "
                 "add fruit, lower capacity or let plants regrow"
             )
-        return text
+
+    def option_layout(self, option: Layout | str) -> Layout:
+        """The ``Layout`` of a reset option (a layout or its map text), checked by ``check_layout``."""
+        layout = as_layout(option)
+        self.check_layout(layout)
+        return layout
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> HarvestConfig:

@@ -9,9 +9,9 @@ import numpy as np
 from gymnasium import spaces
 
 from gh_harvest.config import HarvestConfig
-from gh_harvest.layout import Layout, as_layout
+from gh_harvest.layout import Layout
 from gh_harvest.render import render_ansi, render_rgb
-from gh_harvest.world import World, action_names
+from gh_harvest.world import World, action_names, check_actions
 
 # The paper's future work (Section IV) as registered variants of ``GreenhouseHarvest-v0``: each is the
 # same environment under these keyword arguments, so ``gym.spec(env_id).kwargs`` builds any of them,
@@ -55,7 +55,8 @@ class HarvestEnv(gym.Env):
     """A robot collects fruit on a greenhouse grid it sees only around itself, and brings it home.
 
     Every keyword argument is a field of ``HarvestConfig`` (defaults: the paper's Table I).
-    ``reset(options={"layout": text_or_layout})`` plays exactly that map, of any size.
+    ``reset(options={"layout": text_or_layout})`` plays exactly that map, of any size, once it passes
+    the checks of the ``layout`` setting (``HarvestConfig.check_layout``).
     ``info`` holds ``fruits_collected``, ``fruits_total``, ``load``, ``collisions``, ``steps``
     and ``is_success`` (True on the final step of a completed harvest).
 
@@ -71,7 +72,8 @@ class HarvestEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         self.render_mode = render_mode
         self.observation_space = observation_space(self.config)
-        self.action_space = spaces.Discrete(len(action_names(self.config)))
+        self._action_names = action_names(self.config)
+        self.action_space = spaces.Discrete(len(self._action_names))
         self._fixed_layout = Layout.from_string(self.config.layout) if self.config.layout else None
         self.world = World(self.config, 1)
 
@@ -81,9 +83,10 @@ class HarvestEnv(gym.Env):
         return self.world.layout(0)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
         option = (options or {}).get("layout")
-        layout = self._fixed_layout if option is None else as_layout(option)
+        # An option layout passes the config's checks of the ``layout`` field (before anything changes).
+        layout = self._fixed_layout if option is None else self.config.option_layout(option)
+        super().reset(seed=seed)
         fresh = seed is not None or option is not None
         shape = (self.config.height, self.config.width) if layout is None else layout.shape
         if not self.world.continues(0, fresh) and shape != (self.world.height, self.world.width):
@@ -92,7 +95,9 @@ class HarvestEnv(gym.Env):
         return self.world.observe()[0], self.world.info(0, success=False)
 
     def step(self, action):
-        reward, terminated, truncated, _, _ = self.world.step(np.array([action], dtype=np.int64))
+        actions = np.array([action], dtype=np.int64)
+        check_actions(actions, self._action_names)
+        reward, terminated, truncated, _, _ = self.world.step(actions)
         info = self.world.info(0, success=bool(terminated[0]))
         return self.world.observe()[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 

@@ -13,9 +13,9 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from gh_harvest.config import HarvestConfig
 from gh_harvest.env import observation_space
-from gh_harvest.layout import Layout, as_layout
+from gh_harvest.layout import Layout
 from gh_harvest.render import render_rgb
-from gh_harvest.world import World, action_names
+from gh_harvest.world import World, action_names, check_actions
 
 
 class HarvestVecEnv(VecEnv):
@@ -26,6 +26,11 @@ class HarvestVecEnv(VecEnv):
     ``make_vec_env`` seeds). To keep ``step`` free of per-env Python work, the full ``info``
     dict (``is_success``, ``fruits_collected``, ...) is filled only on an episode's last step;
     the per-step counters are the arrays ``world.load``, ``world.collisions`` and so on.
+    ``reset_infos[i]`` is the info of env ``i``'s current episode's first step, autoresets included.
+
+    ``set_options([{"layout": ...}, ...])`` plays those maps at the next ``reset()`` only (checked as
+    the ``layout`` setting is); they must all be of the env's shape (``height`` x ``width``, or the
+    ``layout`` setting's). Actions outside the action space raise a ``ValueError``.
     """
 
     def __init__(
@@ -44,26 +49,46 @@ class HarvestVecEnv(VecEnv):
         self.world = World(self.config, n_envs, *shape)
         self._rngs = [seeding.np_random(None if seed is None else seed + i)[0] for i in range(n_envs)]
         self._actions = np.zeros(n_envs, dtype=np.int64)
-        n_actions = len(action_names(self.config))
-        super().__init__(n_envs, observation_space(self.config), spaces.Discrete(n_actions))
+        self._action_names = action_names(self.config)
+        super().__init__(n_envs, observation_space(self.config), spaces.Discrete(len(self._action_names)))
 
-    def _new_episode(self, i: int) -> None:
-        seed = self._seeds[i]
+    def _new_episode(self, i: int, seed: int | None = None, layout: Layout | None = None) -> None:
         if seed is not None:
             self._rngs[i] = seeding.np_random(seed)[0]
+        fresh = seed is not None or layout is not None
+        self.world.new_episode(i, self._rngs[i], self._fixed_layout if layout is None else layout, fresh=fresh)
+
+    def _option_layout(self, i: int) -> Layout | None:
+        """Env ``i``'s layout option for the next reset, checked as ``HarvestConfig`` checks its ``layout``."""
         option = self._options[i].get("layout")
-        layout = self._fixed_layout if option is None else as_layout(option)
-        self.world.new_episode(i, self._rngs[i], layout, fresh=seed is not None or option is not None)
+        if option is None:
+            return None
+        layout = self.config.option_layout(option)
+        if layout.shape != (self.world.height, self.world.width):
+            raise ValueError(
+                f"the layout option of env {i} is {layout.shape[0]}x{layout.shape[1]}, but HarvestVecEnv plays "
+                f"greenhouses of one shape, {self.world.height}x{self.world.width}; give every env a map of it"
+            )
+        return layout
 
     def reset(self) -> np.ndarray:
+        """Start a new episode in every env, with the seeds and options set since the last reset.
+
+        As in SB3's ``DummyVecEnv``, seeds and options apply to this reset only: the autoresets after
+        it, and a later reset without new ones, use neither.
+        """
+        layouts = [self._option_layout(i) for i in range(self.num_envs)]  # every option checked first
         for i in range(self.num_envs):
-            self._new_episode(i)
+            self._new_episode(i, self._seeds[i], layouts[i])
         self.reset_infos = [self.world.info(i, success=False) for i in range(self.num_envs)]
         self._reset_seeds()
+        self._reset_options()
         return self.world.observe()
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
+        actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
+        check_actions(actions, self._action_names)
+        self._actions = actions
 
     def step_wait(self) -> VecEnvStepReturn:
         reward, terminated, truncated, _, _ = self.world.step(self._actions)
@@ -74,8 +99,9 @@ class HarvestVecEnv(VecEnv):
             infos[i] = self.world.info(i, success=bool(terminated[i]))
             infos[i]["terminal_observation"] = obs[i].copy()
             infos[i]["TimeLimit.truncated"] = bool(truncated[i])
-            self._new_episode(i)
+            self._new_episode(i)  # an autoreset: no seed, no option (as DummyVecEnv's env.reset())
             obs[i] = self.world.observe_one(i)
+            self.reset_infos[i] = self.world.info(i, success=False)
         return obs, reward, done, infos
 
     def close(self) -> None:

@@ -33,12 +33,14 @@ class HarvestVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        if seed is not None:
+        # This reset's seed and options only, as in gymnasium (none left pending by a reset that raised).
+        if seed is None:
+            self.batch._reset_seeds()
+        else:
             self.batch.seed(seed)
-        if options:
-            self.batch.set_options(options)
+        self.batch.set_options(options)
         obs = self.batch.reset()
-        return obs, self._step_info(np.zeros(self.num_envs, dtype=bool))
+        return obs, self._step_info()
 
     def step(self, actions):
         obs, rewards, dones, episode_infos = self.batch.step(np.asarray(actions))
@@ -48,16 +50,21 @@ class HarvestVectorEnv(VectorEnv):
         for i in finished:
             truncated[i] = episode_infos[i].pop("TimeLimit.truncated")
             terminated[i] = not truncated[i]
-        infos = self._step_info(terminated)
+        infos = self._step_info()
         for i in finished:
             final_obs = episode_infos[i].pop("terminal_observation")
             infos = self._add_info(infos, {"final_obs": final_obs, "final_info": episode_infos[i]}, i)
         return obs, rewards, terminated, truncated, infos
 
-    def _step_info(self, success: np.ndarray) -> dict[str, np.ndarray]:
+    def _step_info(self) -> dict[str, np.ndarray]:
+        """The infos of every env's current episode; ``is_success`` is False throughout.
+
+        A finished episode has already been reset (its success is in ``final_info``), and an episode
+        that goes on has not succeeded yet: as gymnasium's ``SyncVectorEnv`` in ``SAME_STEP`` mode.
+        """
         world = self.batch.world
         infos = {key: getattr(world, key).copy() for key in INFO_KEYS}
-        infos["is_success"] = success
+        infos["is_success"] = np.zeros(self.num_envs, dtype=bool)
         everyone = np.ones(self.num_envs, dtype=bool)
         infos.update({f"_{key}": everyone for key in list(infos)})
         return infos

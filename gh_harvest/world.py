@@ -42,6 +42,22 @@ def action_names(config: HarvestConfig) -> tuple[str, ...]:
     return (*ACTION_NAMES, "pick") if config.pick_action else ACTION_NAMES
 
 
+def check_actions(actions: np.ndarray, names: tuple[str, ...]) -> None:
+    """Raise a ``ValueError`` naming the valid actions unless every action in int64 ``actions`` is one.
+
+    A single vectorised bound check, cheap enough for every batched step: seen as unsigned, a
+    negative action is huge, so one comparison catches both ends of the range.
+    """
+    if np.count_nonzero(actions.view(np.uint64) >= len(names)):
+        flat = actions.ravel()
+        where = np.flatnonzero((flat < 0) | (flat >= len(names)))
+        env = f" (env {where[0]})" if flat.size > 1 else ""
+        valid = ", ".join(f"{i} {name}" for i, name in enumerate(names))
+        raise ValueError(
+            f"action {flat[where[0]]}{env} is out of range: the actions are 0 to {len(names) - 1} ({valid})"
+        )
+
+
 def fruit_colours(levels: int, per_plant: int) -> np.ndarray:
     """(levels, per_plant + 1, 3) colours of a plant by ripeness stages missing and fruit count.
 

@@ -38,7 +38,7 @@ def test_each_pixel_is_the_cell_around_the_robot_in_the_palette():
 
 def test_outside_the_field_is_red_and_the_base_gray():
     env = gh_harvest.HarvestEnv()
-    env.reset(options={"layout": "B.F\n..."})
+    env.reset(options={"layout": "B.F.\n...F"})
     obs, *_ = env.step(RIGHT)
     expected = np.array([[RED, RED, RED], [GRAY, BLUE, GREEN], [WHITE, WHITE, WHITE]], dtype=np.uint8)
     assert_obs_equal(obs, expected)
@@ -104,7 +104,7 @@ def test_reset_with_a_seed_is_deterministic():
 
 def test_rgb_render_draws_the_field_the_window_and_the_robot():
     env = gym.make("GreenhouseHarvest-v0", render_mode="rgb_array")
-    env.reset(options={"layout": "#F..\n.B..\n...."})
+    env.reset(options={"layout": "#F.F\n.B..\n...."})
     image = env.render()
     cell = 24
     assert image.shape == (3 * cell, 4 * cell, 3) and image.dtype == np.uint8
@@ -120,9 +120,9 @@ def test_rgb_render_draws_the_field_the_window_and_the_robot():
 
 def test_ansi_render_marks_the_robot():
     env = gym.make("GreenhouseHarvest-v0", render_mode="ansi")
-    env.reset(options={"layout": "#F..\n.B.."})
+    env.reset(options={"layout": "#F.F\n.B.."})
     text = env.render()
-    assert text.splitlines()[:2] == ["#F..", ".R.."]
+    assert text.splitlines()[:2] == ["#F.F", ".R.."]
     assert "load 0/2" in text
 
 

@@ -8,10 +8,11 @@ from conftest import DOWN, LEFT, RIGHT, UP, robot_cell
 
 import gh_harvest
 
+# No obstacles near the base; two fruits (a map needs capacity's worth) out of the way of the moves below.
 OPEN = """
-....
+...F
 .B..
-....
+...F
 """
 
 
@@ -30,7 +31,7 @@ def test_action_directions(play, action, expected_cell):
 
 @pytest.mark.parametrize("action", [UP, LEFT])
 def test_moving_off_the_field_is_a_collision_and_the_robot_stays(play, action):
-    env, results = play("B.\n..", [action])
+    env, results = play("BF\nF.", [action])
     obs, reward, terminated, truncated, info = results[0]
     assert reward == -10.0 - 300.0
     assert robot_cell(env) == (0, 0)
@@ -39,7 +40,7 @@ def test_moving_off_the_field_is_a_collision_and_the_robot_stays(play, action):
 
 
 def test_moving_into_an_obstacle_is_a_collision_and_the_episode_goes_on(play):
-    env, results = play(".B#.\n....", [RIGHT, RIGHT, DOWN])
+    env, results = play(".B#F\n...F", [RIGHT, RIGHT, DOWN])
     assert [r[1] for r in results] == [-310.0, -310.0, -10.0]
     assert robot_cell(env) == (1, 1)
     assert results[-1][4]["collisions"] == 2
@@ -47,11 +48,11 @@ def test_moving_into_an_obstacle_is_a_collision_and_the_episode_goes_on(play):
 
 
 def test_entering_a_fruit_plant_collects_it_and_the_cell_becomes_a_plant(play):
-    env, results = play("BF.\n...", [RIGHT])
+    env, results = play("BF.\n..F", [RIGHT])
     obs, reward, terminated, truncated, info = results[0]
     assert reward == -10.0 + 250.0
-    assert info["load"] == 1 and info["fruits_collected"] == 1 and info["fruits_total"] == 1
-    assert env.unwrapped.layout.to_string() == "B..\n..."
+    assert info["load"] == 1 and info["fruits_collected"] == 1 and info["fruits_total"] == 2
+    assert env.unwrapped.layout.to_string() == "B..\n..F"
     # Leaving and coming back collects nothing more.
     _, back = env.step(LEFT)[:2]
     _, again = env.step(RIGHT)[:2]
@@ -76,7 +77,7 @@ def test_reaching_the_base_with_a_full_load_terminates_with_r_g(play):
 
 
 def test_the_base_below_capacity_gives_nothing_and_does_not_terminate(play):
-    env, results = play("BF.", [RIGHT, LEFT])
+    env, results = play("BF.F", [RIGHT, LEFT])
     assert results[-1][1] == -10.0
     assert not results[-1][2]
 
@@ -140,7 +141,7 @@ def test_info_counts_the_episode():
 
 def test_a_map_of_any_size_plays():
     env = gh_harvest.HarvestEnv()
-    obs, _ = env.reset(seed=0, options={"layout": "B" + "." * 29})
+    obs, _ = env.reset(seed=0, options={"layout": "B" + "." * 27 + "FF"})
     assert obs.shape == (3, 3, 3)
     assert env.unwrapped.layout.shape == (1, 30)
     env.step(RIGHT)
@@ -169,3 +170,43 @@ def test_the_robot_starts_on_the_base_of_a_random_layout():
         env.reset(seed=seed)
         assert robot_cell(env) == env.unwrapped.layout.base
         assert np.array_equal(env.world.grid(0)[env.unwrapped.layout.base], 2)
+
+
+@pytest.mark.parametrize("action", [-1, 4, np.int64(7)])
+def test_an_action_outside_the_action_space_is_a_clear_error(action):
+    env = gh_harvest.HarvestEnv()
+    env.reset(seed=0, options={"layout": OPEN})
+    with pytest.raises(
+        ValueError, match=rf"action {action} is out of range: the actions are 0 to 3 \(0 up, .* 3 right\)"
+    ):
+        env.step(action)
+    assert robot_cell(env) == (1, 1)
+    assert env.step(np.int64(RIGHT))[4]["steps"] == 1
+
+
+def test_the_pick_action_is_in_range_only_with_pick_action():
+    env = gh_harvest.HarvestEnv(pick_action=True)
+    env.reset(seed=0, options={"layout": OPEN})
+    env.step(4)
+    with pytest.raises(ValueError, match=r"action 5 is out of range: the actions are 0 to 4"):
+        env.step(5)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("B.#F\nF#..", "1 fruit\\(s\\) reachable from the base, fewer than 2"),
+        ("B3F", "a plant with 3 fruits, more than fruits_per_plant=1"),
+        ("BFf", "unripe fruit 'f' but ripeness_levels is 1"),
+    ],
+)
+def test_a_reset_layout_is_checked_as_the_layout_setting_is(text, message):
+    with pytest.raises(gh_harvest.ConfigError, match=message) as config_error:
+        gh_harvest.HarvestConfig(layout=text)
+    env = gh_harvest.HarvestEnv()
+    env.reset(seed=0, options={"layout": OPEN})
+    for option in (text, gh_harvest.Layout.from_string(text)):
+        with pytest.raises(gh_harvest.ConfigError) as option_error:
+            env.reset(seed=1, options={"layout": option})
+        assert str(option_error.value) == str(config_error.value)
+    assert env.layout.to_string() == OPEN.strip()  # the rejected reset changed nothing

@@ -286,7 +286,7 @@ def test_with_the_pick_action_entering_a_plant_takes_nothing_and_each_pick_takes
 
 def test_the_robot_pixel_shows_the_ripe_fruit_under_it_and_its_load():
     env = HarvestEnv(**MULTI)
-    env.reset(seed=0, options={"layout": "B3"})
+    env.reset(seed=0, options={"layout": "B3F"})
     obs, *_ = env.step(RIGHT)
     assert centre(obs) == (128, 0, 255)
     obs, *_ = env.step(PICK)
@@ -396,7 +396,7 @@ def test_the_frontier_planner_picks_as_much_as_fits_with_the_pick_action():
     from gh_harvest.planners import FrontierPlanner
 
     env = HarvestEnv(**MULTI)
-    obs, _ = env.reset(seed=0, options={"layout": "B3.\n..."})
+    obs, _ = env.reset(seed=0, options={"layout": "B3..\n...F"})  # the single fruit is out of sight
     planner, state, start, actions = FrontierPlanner(env.config), None, np.ones(1, dtype=bool), []
     for _ in range(20):
         action, state = planner.predict(obs[None], state, start)
@@ -405,7 +405,7 @@ def test_the_frontier_planner_picks_as_much_as_fits_with_the_pick_action():
         obs, _, terminated, _, info = env.step(int(action[0]))
         if terminated or info["fruits_collected"] == 3:
             break
-    assert actions[:4] == [RIGHT, PICK, PICK, PICK] and env.layout.to_string() == "B..\n..."
+    assert actions[:4] == [RIGHT, PICK, PICK, PICK] and env.layout.to_string() == "B...\n...F"
 
 
 # --- the command line ---------------------------------------------------------------------------

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pytest
-from stable_baselines3.common.vec_env import VecMonitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 import gh_harvest
-from gh_harvest import HarvestVecEnv
+from gh_harvest import ConfigError, HarvestConfig, HarvestVecEnv
+from gh_harvest.layout import NAMED_LAYOUTS
 
 
 @pytest.mark.parametrize(
@@ -105,3 +107,105 @@ def test_get_attr_and_render():
 def test_bad_n_envs_is_a_clear_error():
     with pytest.raises(ValueError, match="n_envs must be a positive integer"):
         HarvestVecEnv(0)
+
+
+# A 10x10 map for reset options (the batch plays greenhouses of its configured shape).
+MAP = "\n".join(["B.F#......", ".F........", *["." * 10] * 7, "........F."])
+
+
+def assert_lockstep_step(vec, dummy, actions):
+    vec_obs, vec_rewards, vec_dones, vec_infos = vec.step(actions)
+    obs, rewards, dones, infos = dummy.step(actions)
+    np.testing.assert_array_equal(vec_obs, obs)
+    np.testing.assert_array_equal(vec_rewards, rewards)
+    np.testing.assert_array_equal(vec_dones, dones)
+    for i in np.flatnonzero(dones):
+        np.testing.assert_array_equal(vec_infos[i].pop("terminal_observation"), infos[i].pop("terminal_observation"))
+        assert vec_infos[i] == infos[i]
+    assert vec.reset_infos == dummy.reset_infos
+    return int(dones.sum())
+
+
+def test_set_options_apply_to_the_next_reset_only_as_in_dummy_vec_env():
+    kwargs = {"max_steps": 20}
+    vec = HarvestVecEnv(3, seed=4, **kwargs)
+    dummy = DummyVecEnv([lambda: gh_harvest.HarvestEnv(**kwargs) for _ in range(3)])
+    dummy.seed(4)
+    rng = np.random.default_rng(0)
+    for options in ({"layout": MAP}, None):  # a reset with the option, then one without
+        vec.set_options(options)
+        dummy.set_options(options)
+        np.testing.assert_array_equal(vec.reset(), dummy.reset())
+        assert vec.reset_infos == dummy.reset_infos
+        assert (vec.world.layout(0).to_string() == MAP) == (options is not None)
+        # The autoresets after it draw random greenhouses again.
+        episodes = sum(assert_lockstep_step(vec, dummy, rng.integers(0, 4, 3)) for _ in range(100))
+        assert episodes >= 3 * 4
+
+
+def test_reset_infos_are_the_new_episodes_after_an_autoreset():
+    vec = HarvestVecEnv(2, seed=0, max_steps=3)
+    vec.reset()
+    for _ in range(3):
+        vec.step(np.array([0, 1]))
+    assert vec.reset_infos == [vec.world.info(i, success=False) for i in range(2)]
+    assert [info["steps"] for info in vec.reset_infos] == [0, 0]
+
+
+def test_a_layout_option_keeps_a_static_greenhouse_persistent():
+    # The option starts the greenhouse afresh once; its autoresets then carry the field over.
+    kwargs = {**gym.spec("GreenhouseHarvest-Static-v0").kwargs, "max_steps": 30}
+    vec = HarvestVecEnv(2, seed=0, **kwargs)
+    singles = [gh_harvest.HarvestEnv(**kwargs) for _ in range(2)]
+    vec.set_options({"layout": NAMED_LAYOUTS["greenhouse-10x10"]})
+    vec.reset()
+    for i, env in enumerate(singles):
+        env.reset(seed=i, options={"layout": NAMED_LAYOUTS["greenhouse-10x10"]})
+    rng = np.random.default_rng(0)
+    episodes = 0
+    for _ in range(150):
+        actions = rng.integers(0, 4, 2)
+        _, _, dones, infos = vec.step(actions)
+        for i, env in enumerate(singles):
+            *_, terminated, truncated, _ = env.step(int(actions[i]))
+            if terminated or truncated:
+                env.reset()
+                episodes += 1
+                left = infos[i]["fruits_total"] - infos[i]["fruits_collected"]
+                assert vec.world.fruit_grid(i).sum() == left  # the field as the episode left it
+            assert vec.world.layout(i) == env.layout
+    assert episodes >= 8
+
+
+def test_an_action_outside_the_action_space_is_a_clear_error():
+    vec = HarvestVecEnv(3, seed=0)
+    vec.reset()
+    positions = vec.world.position.copy()
+    for bad in (-1, 4):
+        with pytest.raises(ValueError, match=rf"action {bad} \(env 2\) is out of range: the actions are 0 to 3"):
+            vec.step(np.array([0, 1, bad]))
+    np.testing.assert_array_equal(vec.world.position, positions)
+    picking = HarvestVecEnv(2, seed=0, pick_action=True)
+    picking.reset()
+    picking.step(np.array([4, 4]))
+    with pytest.raises(ValueError, match=r"the actions are 0 to 4 \(0 up, 1 down, 2 left, 3 right, 4 pick\)"):
+        picking.step(np.array([5, 0]))
+
+
+def test_layout_options_are_checked_before_any_env_resets():
+    vec = HarvestVecEnv(2, seed=0)
+    vec.reset()
+    before = vec.world.layout(0)
+    unsolvable = MAP.replace("F", ".", 2)  # one fruit left, capacity 2
+    vec.set_options([{"layout": MAP}, {"layout": unsolvable}])
+    with pytest.raises(ConfigError) as option_error:
+        vec.reset()
+    with pytest.raises(ConfigError) as config_error:
+        HarvestConfig(layout=unsolvable)
+    assert str(option_error.value) == str(config_error.value)
+    assert vec.world.layout(0) == before
+    vec.set_options({"layout": "BF\nF."})
+    with pytest.raises(
+        ValueError, match="the layout option of env 0 is 2x2, but HarvestVecEnv plays greenhouses of one shape, 10x10"
+    ):
+        vec.reset()

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from gymnasium.vector import AutoresetMode
 
 import gh_harvest  # noqa: F401  (registers the environments)
+from gh_harvest.layout import NAMED_LAYOUTS
 from gh_harvest.vector import HarvestVectorEnv
 
 
@@ -17,21 +19,31 @@ def test_make_vec_uses_the_batched_core_by_default():
     assert obs.shape == (3, 3, 3, 3) and info["load"].tolist() == [0, 0, 0]
 
 
-def test_make_vec_matches_sync_vector_env_with_same_step_autoreset():
-    kwargs = {"max_steps": 12}
-    batched = gym.make_vec("GreenhouseHarvest-v0", num_envs=4, vectorization_mode="vector_entry_point", **kwargs)
-    sync = gym.make_vec(
+# A tiny crowded field: random actions finish harvests, so successful episodes are compared too.
+TINY = {"height": 3, "width": 3, "min_fruits": 3, "max_fruits": 5, "min_obstacles": 0, "max_obstacles": 1}
+# A 10x10 map for reset options (a batch plays greenhouses of its configured shape).
+MAP = "\n".join(["B.F#......", ".F........", *["." * 10] * 7, "........F."])
+
+
+def sync_vector_env(num_envs: int, **kwargs):
+    return gym.make_vec(
         "GreenhouseHarvest-v0",
-        num_envs=4,
+        num_envs=num_envs,
         vectorization_mode="sync",
         vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP},
         **kwargs,
     )
+
+
+@pytest.mark.parametrize("kwargs", [{"max_steps": 12}, TINY], ids=["truncations", "successes"])
+def test_make_vec_matches_sync_vector_env_with_same_step_autoreset(kwargs):
+    batched = gym.make_vec("GreenhouseHarvest-v0", num_envs=4, vectorization_mode="vector_entry_point", **kwargs)
+    sync = sync_vector_env(4, **kwargs)
     a, _ = batched.reset(seed=5)
     b, _ = sync.reset(seed=5)
     np.testing.assert_array_equal(a, b)
     rng = np.random.default_rng(0)
-    finished = 0
+    finished = successes = 0
     for _ in range(100):
         actions = rng.integers(0, 4, 4)
         a_obs, a_rew, a_term, a_trunc, a_info = batched.step(actions)
@@ -47,4 +59,40 @@ def test_make_vec_matches_sync_vector_env_with_same_step_autoreset():
             np.testing.assert_array_equal(a_info["final_obs"][i], b_info["final_obs"][i])
             for key in ("collisions", "fruits_collected", "is_success"):
                 assert a_info["final_info"][key][i] == b_info["final_info"][key][i]
-    assert finished >= 4 * 8
+            successes += b_info["final_info"]["is_success"][i]
+    if kwargs is TINY:
+        assert successes >= 8  # so that is_success is compared where it matters
+    else:
+        assert finished >= 4 * 8
+
+
+def test_reset_options_apply_to_that_reset_only_as_in_sync_vector_env():
+    batched = gym.make_vec("GreenhouseHarvest-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    sync = sync_vector_env(2)
+    a, _ = batched.reset(seed=3, options={"layout": MAP})
+    b, _ = sync.reset(seed=3, options={"layout": MAP})
+    np.testing.assert_array_equal(a, b)
+    assert batched.unwrapped.batch.world.layout(0).to_string() == MAP
+    # A reset without options draws the configured random greenhouses again.
+    a, _ = batched.reset()
+    b, _ = sync.reset()
+    np.testing.assert_array_equal(a, b)
+    assert batched.unwrapped.batch.world.layout(0).to_string() != MAP
+
+
+def test_a_reset_option_keeps_a_static_greenhouse_persistent():
+    batched = gym.make_vec("GreenhouseHarvest-Static-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    world = batched.unwrapped.batch.world
+    batched.reset(seed=0, options={"layout": NAMED_LAYOUTS["greenhouse-10x10"]})
+    for _ in range(30):
+        batched.step(np.array([1, 3]))
+    fields = [world.layout(i) for i in range(2)]
+    batched.reset()  # no seed, no option: the greenhouses go on as they are
+    assert [world.layout(i) for i in range(2)] == fields
+
+
+def test_an_action_outside_the_action_space_is_a_clear_error():
+    batched = gym.make_vec("GreenhouseHarvest-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    batched.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action -1 \(env 1\) is out of range: the actions are 0 to 3"):
+        batched.step(np.array([0, -1]))
