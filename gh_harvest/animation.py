@@ -18,9 +18,10 @@ def play_frames(
     env_kwargs: dict[str, Any] | None = None,
     frame_stack: int = 1,
     previous_action_reward: bool = False,
+    seed: int = 0,
 ) -> tuple[list[np.ndarray], dict]:
     """Play one greedy episode on ``layout`` (see ``GreedyEpisode``): its frames, first to last state, and last info."""
-    episode = GreedyEpisode(agent, layout, env_kwargs, frame_stack, previous_action_reward)
+    episode = GreedyEpisode(agent, layout, env_kwargs, frame_stack, previous_action_reward, seed)
     frames = [render_rgb(episode.harvest.world, 0) for _ in episode]
     frames.append(render_rgb(episode.harvest.world, 0))
     return frames, episode.info

@@ -213,7 +213,8 @@ def evaluate(
         from gh_harvest.animation import play_frames, write_gif
 
         first = Layout.from_string(env_kwargs["layout"]) if layout else evaluation_layouts(1, seed, **env_kwargs)[0]
-        frames, info = play_frames(agent, first, env_kwargs, **observation_wrapping(agent, harvest_config))
+        wrapping = observation_wrapping(agent, harvest_config)
+        frames, info = play_frames(agent, first, env_kwargs, **wrapping, seed=seed)
         try:
             write_gif(frames, gif)
         except OSError as error:

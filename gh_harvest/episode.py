@@ -24,6 +24,8 @@ class GreedyEpisode:
     :param agent: anything with SB3's recurrent ``predict`` (a model or a planner).
     :param layout: the greenhouse to play.
     :param env_kwargs: ``HarvestConfig`` fields of the env.
+    :param seed: seed of the env's reset: the randomness of the episode (fruit ripening, regrowth), so that the
+        same call plays the same episode.
     """
 
     def __init__(
@@ -33,8 +35,10 @@ class GreedyEpisode:
         env_kwargs: dict[str, Any] | None = None,
         frame_stack: int = 1,
         previous_action_reward: bool = False,
+        seed: int = 0,
     ):
         self.agent = agent
+        self.seed = seed
         self.layout = layout
         self.frame_stack = frame_stack
         self.harvest = HarvestEnv(**(env_kwargs or {}))
@@ -42,7 +46,7 @@ class GreedyEpisode:
         self.info: dict[str, Any] = {}
 
     def __iter__(self) -> Iterator[tuple[int, Any]]:
-        obs, self.info = self.env.reset(options={"layout": self.layout})
+        obs, self.info = self.env.reset(seed=self.seed, options={"layout": self.layout})
         if isinstance(self.agent, Planner):
             self.agent.bind(self.harvest)
         stacked = np.concatenate([np.zeros_like(obs)] * (self.frame_stack - 1) + [obs], axis=-1)

@@ -7,7 +7,7 @@ import pytest
 from sb3_contrib import RecurrentPPO
 from stable_baselines3 import DQN
 
-from gh_harvest import HarvestEnv, HarvestVecEnv
+from gh_harvest import HarvestConfig, HarvestEnv, HarvestVecEnv
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import (
     EVAL_SEED_START,
@@ -92,3 +92,19 @@ def test_a_fixed_layout_plays_every_episode_on_that_map():
 def test_episodes_must_be_positive(bad):
     with pytest.raises(UserError, match="positive"):
         evaluate(OraclePlanner(), bad)
+
+
+def test_a_replayed_episode_is_the_same_episode_on_a_random_variant():
+    from gh_harvest.animation import play_frames
+    from gh_harvest.env import VARIANTS
+    from gh_harvest.evaluation import evaluation_layouts
+    from gh_harvest.planners import make_planner
+
+    kwargs = VARIANTS["GreenhouseHarvest-Ripening-v0"]  # fruit ripens at random: the seed decides the episode
+    layout = evaluation_layouts(1, 0, **kwargs)[0]
+    planner = make_planner("frontier", HarvestConfig.from_kwargs(**kwargs))
+    first, _ = play_frames(planner, layout, kwargs, seed=3)
+    again, _ = play_frames(planner, layout, kwargs, seed=3)
+    other, _ = play_frames(planner, layout, kwargs, seed=4)
+    assert len(first) == len(again) and all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
+    assert len(first) != len(other) or any(not np.array_equal(a, b) for a, b in zip(first, other, strict=True))
