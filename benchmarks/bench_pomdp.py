@@ -6,7 +6,7 @@ falling. Each algorithm trains for ``--steps`` env steps on ``--n-envs`` envs, a
 then plays ``--eval-episodes`` greedy episodes on fresh seeds (return = steps balanced, at most 500; random play
 averages about 22). SB3 DQN gets the last 4 observations stacked, as gh-harvest's memoryless baseline does,
 once at its defaults and once with rl-baselines3-zoo's tuned CartPole-v1 hyperparameters; sb3-contrib
-RecurrentPPO is optional (``--recurrent-ppo``): at its defaults it trains about 50x slower.
+RecurrentPPO is optional (``--recurrent-ppo``): at its defaults it trains 55-60x slower than DRQN here.
 
     python benchmarks/bench_pomdp.py                                # 3 seeds, 300,000 steps: ~6 minutes
     python benchmarks/bench_pomdp.py --drqn-variant n_steps=1 --drqn-variant reward_scale=1.0   # a DRQN row more
@@ -36,6 +36,15 @@ ZOO_DQN_CARTPOLE = {
     "target_update_interval": 10, "train_freq": 256, "gradient_steps": 128, "exploration_fraction": 0.16,
     "exploration_final_eps": 0.04, "policy_kwargs": {"net_arch": [256, 256]},
 }  # fmt: skip
+
+
+def zoo_dqn_cartpole(n_envs: int) -> dict:
+    """The zoo's settings on ``n_envs`` envs: they are tuned on one, and SB3 counts ``train_freq`` in vector steps.
+
+    So 128 gradient steps every 256 transitions, as in the zoo, is ``train_freq=256 // n_envs`` here (SB3 already
+    divides ``target_update_interval`` by ``n_envs``).
+    """
+    return ZOO_DQN_CARTPOLE | {"train_freq": max(ZOO_DQN_CARTPOLE["train_freq"] // n_envs, 1)}
 
 
 class HideVelocities(gym.ObservationWrapper):
@@ -87,7 +96,7 @@ def main() -> None:
         DRQN_ROW: (ALGORITHMS[DRQN_ROW], 1),
         "DQN (MlpPolicy), 4 stacked": (lambda env, seed: DQN("MlpPolicy", env, seed=seed), 4),
         "DQN, zoo's CartPole settings, 4 stacked": (
-            lambda env, seed: DQN("MlpPolicy", env, seed=seed, **ZOO_DQN_CARTPOLE),  # type: ignore[arg-type]
+            lambda env, seed: DQN("MlpPolicy", env, seed=seed, **zoo_dqn_cartpole(env.num_envs)),  # type: ignore[arg-type]
             4,
         ),
     }
