@@ -495,3 +495,19 @@ def test_best_yaml_trains_the_seed_the_trial_trained(tmp_path):
     text = (out / "best.yaml").read_text()
     assert yaml.safe_load(text)["seed"] == 7 and resolve("paper", out / "best.yaml")["seed"] == 7
     assert "trained 4 episodes per seed (seed(s) 7, 8); this config trains seed 7 for" in text
+
+
+def test_a_worker_joining_while_the_creator_records_its_settings_waits_for_them(tmp_path):
+    from tuning.study import SETTINGS_ATTR, create_or_join
+
+    storage = JournalStorage(JournalFileBackend(str(tmp_path / "study.journal")))
+    settings = {"episodes": 10, "space": "x"}
+    # The creator's first write only: the study exists, its settings are not recorded yet.
+    created = optuna.create_study(storage=storage, study_name="s", direction="maximize")
+    with pytest.raises(UserError, match="not made by gh-harvest tune"):
+        create_or_join(storage, "s", settings, {}, None, None, settle_seconds=0.3)
+    recorder = threading.Timer(0.5, lambda: created.set_user_attr(SETTINGS_ATTR, settings))
+    recorder.start()
+    study, was_created = create_or_join(storage, "s", settings, {}, None, None, settle_seconds=5.0)
+    recorder.join()
+    assert not was_created and study.user_attrs[SETTINGS_ATTR] == settings

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -91,12 +92,14 @@ def create_or_join(
     base_params: dict[str, Any],
     sampler: Any,
     pruner: Any,
+    settle_seconds: float = 10.0,
 ) -> tuple[Any, bool]:
     """Open study ``study_name`` (maximised), creating it if new; returns ``(study, created)``.
 
     The worker that creates the study (the storage's unique study name settles races) records
     ``settings`` and enqueues trial 0 with ``base_params``. A joining worker must bring the same
-    settings: trials trained on other budgets or spaces would not be comparable.
+    settings: trials trained on other budgets or spaces would not be comparable. A study found without
+    settings is waited on for ``settle_seconds`` (its creator may be about to record them) before it is refused.
     """
     try:
         study = optuna.create_study(
@@ -109,8 +112,20 @@ def create_or_join(
         study.enqueue_trial(base_params, user_attrs={BASE_TRIAL_ATTR: True})
         return study, True
     study = optuna.load_study(storage=storage, study_name=study_name, sampler=sampler, pruner=pruner)
+    _wait_for_settings(study, settle_seconds)
     _check_settings(study, settings)
     return study, False
+
+
+def _wait_for_settings(study: Any, seconds: float) -> None:
+    """Give a worker that has just created the study (on another machine, say) time to record its settings.
+
+    Creating the study and recording the settings are two storage writes; a worker joining between them
+    would otherwise take the study for one gh-harvest tune did not make.
+    """
+    deadline = time.monotonic() + seconds
+    while SETTINGS_ATTR not in study.user_attrs and time.monotonic() < deadline:
+        time.sleep(0.2)
 
 
 def _plain(value: Any) -> Any:
