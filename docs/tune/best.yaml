@@ -1,6 +1,8 @@
-# Best trial 6 of study 'drqn' (gh-harvest tune): objective -1614.5 = mean return with the base config's rewards on held-out layouts.
-# The trial trained 1000 episodes per seed; this config trains the base config's 20000.
+# Best trial 6 of study 'drqn' (gh-harvest tune): objective -1755.0 = mean return with the base config's rewards on validation layouts.
+# The trial trained 1000 episodes per seed (seed(s) 0); this config trains seed 0 for the base config's 20000.
 # Train it with: gh-harvest train --config best.yaml
+validation_max_collisions: null
+home_targets: false
 env_id: GreenhouseHarvest-v0
 env:
   height: 10
@@ -12,10 +14,10 @@ env:
   capacity: 2
   max_steps: 200
   view_radius: 1
-  reward_goal: 752.4669856222687
+  reward_goal: 1402.3530222737286
   reward_fruit: 250.0
-  reward_collision: -948.7907569129874
-  reward_move: -20.844647255159913
+  reward_collision: -787.7159568368104
+  reward_move: -10.0609474272303
   layout: null
   layout_kind: random
   persistent: false
@@ -33,18 +35,23 @@ device: cpu
 eval_episodes: 1000
 checkpoint_every: 2000
 frame_stack: 4
+previous_action_reward: false
+visit_targets: false
+validate_every: 0
+validate_from: 0
+validation_episodes: 200
 drqn:
   policy: LstmQPolicy
   gamma: 0.99
-  exploration_initial_eps: 0.9368465416268524
-  exploration_final_eps: 0.007161403353670534
-  exploration_fraction: 0.9366452142017686
-  tau: 0.09266972386830791
+  exploration_initial_eps: 0.6301580844792856
+  exploration_final_eps: 0.042726725225244636
+  exploration_fraction: 0.4417259124769806
+  tau: 0.08909279492003827
   target_update_interval: 1000
-  learning_rate: 0.0011532903832238628
+  learning_rate: 0.0024697403668896612
   buffer_size: 200000
   learning_starts: 2000
-  batch_size: 32
+  batch_size: 64
   seq_len: 40
   burn_in: 20
   episode_windows: false
@@ -55,8 +62,8 @@ drqn:
   policy_kwargs:
     net_arch:
     - 64
-    lstm_hidden_size: 256
-    n_lstm_layers: 2
+    lstm_hidden_size: 128
+    n_lstm_layers: 1
   exploration_decay: linear
 recurrent-ppo:
   policy: MlpLstmPolicy
