@@ -42,6 +42,10 @@ class HarvestVecEnv(VecEnv):
     ):
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(
+                f"HarvestVecEnv renders rgb_array frames only (render_mode None or 'rgb_array'), got {render_mode!r}"
+            )
         self.config = HarvestConfig.from_kwargs(**env_kwargs)
         self.render_mode = render_mode
         self._fixed_layout = Layout.from_string(self.config.layout) if self.config.layout else None
@@ -117,6 +121,12 @@ class HarvestVecEnv(VecEnv):
         return [value for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute of the one batched object, so of every env: ``indices`` must name them all."""
+        if sorted(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise ValueError(
+                f"HarvestVecEnv holds one world for all {self.num_envs} envs, so set_attr({attr_name!r}) sets it for "
+                "every env; pass indices=None"
+            )
         setattr(self, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:

@@ -209,3 +209,14 @@ def test_layout_options_are_checked_before_any_env_resets():
         ValueError, match="the layout option of env 0 is 2x2, but HarvestVecEnv plays greenhouses of one shape, 10x10"
     ):
         vec.reset()
+
+
+def test_what_a_batched_env_cannot_do_is_a_clear_error():
+    with pytest.raises(ValueError, match="rgb_array"):
+        HarvestVecEnv(2, render_mode="human")
+    vec = HarvestVecEnv(3, seed=0)
+    vec.set_attr("label", "all")  # one world for all envs: every env gets it
+    assert vec.get_attr("label") == ["all"] * 3
+    with pytest.raises(ValueError, match="indices=None"):
+        vec.set_attr("label", "one", indices=[0])
+    assert vec.get_attr("label", indices=[1]) == ["all"]
