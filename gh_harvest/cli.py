@@ -66,7 +66,6 @@ def train(
 ) -> None:
     """Train an agent for N episodes; the run directory gets the model, config, curves and an evaluation."""
     from gh_harvest import run_config
-    from gh_harvest.training import check_run_dir
     from gh_harvest.training import train as run_training
 
     flags = {"algo": algo, "episodes": episodes, "seed": seed, "n_envs": n_envs, "device": device, "env_id": env_id}
@@ -90,8 +89,7 @@ def train(
         target = resume
     else:
         resolved = run_config.resolve(preset or "paper", config, flags)
-        target = run_dir or Path("runs") / f"{resolved['algo']}-seed{resolved['seed']}"
-        check_run_dir(target, force)
+        target = run_dir or Path("runs") / f"{resolved['algo']}-seed{resolved['seed']}"  # checked by training
     command = shlex.join(["gh-harvest", *(_invocation or sys.argv[1:])])
 
     with _progress() as bar:
@@ -161,6 +159,7 @@ def evaluate(
         raise UserError(f"unknown baseline {baseline!r}; choose one of {', '.join(BASELINES)}")
     if episodes < 1:
         raise UserError(f"--episodes must be a positive number of episodes, got {episodes}")
+    run_config.check_device(device)
     if seed < 0:
         raise UserError(f"--seed must be >= 0 (episode k plays the layout of reset(seed=SEED + k)), got {seed}")
 
@@ -236,8 +235,9 @@ def _check_output_file(option: str, path: Path, example: str, force: bool, input
             raise UserError(f"{option} {path} is the {source} file; choose another path")
     if path.exists() and not force:
         raise UserError(f"{option} {path} exists already; pass --force to overwrite it, or choose another path")
-    if not os.access(path.parent, os.W_OK):
-        raise UserError(f"{option} {path}: the directory {path.parent} is not writable; choose another path")
+    writable = path if path.exists() else path.parent  # overwriting needs the file writable, creating the directory
+    if not os.access(writable, os.W_OK):
+        raise UserError(f"{option} {path}: {writable} is not writable; choose another path")
 
 
 def _register_tune() -> None:

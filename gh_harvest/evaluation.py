@@ -20,7 +20,7 @@ from gh_harvest.config import HarvestConfig
 from gh_harvest.env import VARIANTS, HarvestEnv, observation_space
 from gh_harvest.errors import UserError
 from gh_harvest.layout import Layout
-from gh_harvest.make import make_vec_env
+from gh_harvest.make import DEFAULT_ENV_ID, make_vec_env
 from gh_harvest.planners import Planner
 from gh_harvest.world import action_names
 from gh_harvest.wrappers import is_augmented
@@ -96,6 +96,23 @@ class EvaluationResult:
         """The headline figures (``METRICS`` keys and ``episodes``), JSON-ready."""
         return {"episodes": self.episodes, **{key: getattr(self, key) for key in METRICS}}
 
+    def returns_under(self, rewards: dict[str, float]) -> np.ndarray:
+        """Each episode's return had it been paid ``rewards`` (``reward_move``, ``reward_collision``,
+        ``reward_fruit``, ``reward_goal``), recounted from what happened in it.
+
+        ``World.step`` pays ``reward_move + reward_collision * collided + reward_fruit * collected + reward_goal *
+        terminated`` per step, and an episode terminates exactly when it succeeds, so the return is linear in the
+        episode's steps, collisions, fruits collected and success (tests check it against played returns).
+        """
+        if len(self.fruits_collected) != self.episodes:
+            raise ValueError("this result has no per-episode fruit counts; play it with evaluate()")
+        return (
+            rewards["reward_move"] * np.asarray(self.steps, dtype=np.float64)
+            + rewards["reward_collision"] * np.asarray(self.collisions, dtype=np.float64)
+            + rewards["reward_fruit"] * np.asarray(self.fruits_collected, dtype=np.float64)
+            + rewards["reward_goal"] * np.asarray(self.successes, dtype=np.float64)
+        )
+
     def to_dict(self) -> dict[str, Any]:
         """Everything, per-episode figures included, JSON-ready."""
         return asdict(self) | {key: list(value) for key, value in asdict(self).items() if isinstance(value, tuple)}
@@ -143,7 +160,7 @@ def check_action_space(agent: Any, config: HarvestConfig) -> None:
     if space is None or space == env_space:
         return
     n = getattr(space, "n", None)
-    registered = {"GreenhouseHarvest-v0": {}, **VARIANTS}
+    registered = {DEFAULT_ENV_ID: {}, **VARIANTS}
     variants = [
         env_id for env_id, kwargs in registered.items() if len(action_names(HarvestConfig.from_kwargs(**kwargs))) == n
     ]
@@ -155,7 +172,7 @@ def check_action_space(agent: Any, config: HarvestConfig) -> None:
         hint = "the --env-id and env settings it was trained with"
     raise UserError(
         f"the model acts in {space}, but this greenhouse's action space is {env_space} ({', '.join(names)}): "
-        f"it was trained on another variant; evaluate it with {hint}"
+        f"it was trained on another variant or other env settings; evaluate it with {hint}"
     )
 
 
@@ -198,7 +215,7 @@ def evaluate(
             agent.bind(venv.unwrapped)
         episode = slice(first, first + n)
         _play_batch(agent, venv, deterministic, returns[episode], successes[episode], steps[episode],
-                    collisions[episode], delivered[episode], on_episodes, collected[episode])  # fmt: skip
+                    collisions[episode], delivered[episode], collected[episode], on_episodes)  # fmt: skip
         venv.close()
     return EvaluationResult.from_episodes(returns, successes, steps, collisions, delivered, collected)
 
@@ -212,8 +229,8 @@ def _play_batch(
     steps: np.ndarray,
     collisions: np.ndarray,
     delivered: np.ndarray,
+    collected: np.ndarray,
     on_episodes: Callable[[int], None] | None,
-    collected: np.ndarray | None = None,
 ) -> None:
     """Step every env of ``venv`` until each has finished its first episode, filling the per-episode arrays."""
     n = venv.num_envs
@@ -236,8 +253,7 @@ def _play_batch(
             steps[i] = info["steps"]
             collisions[i] = info["collisions"]
             delivered[i] = info["fruits_collected"] if info["is_success"] else 0
-            if collected is not None:
-                collected[i] = info["fruits_collected"]
+            collected[i] = info["fruits_collected"]
         running[finished] = False
         episode_start = done
         if on_episodes is not None and len(finished):

@@ -174,20 +174,31 @@ def validate(config: dict[str, Any]) -> None:
 
 
 def check_device(device: str) -> None:
-    """A torch device this machine has: ``cpu``, ``auto``, ``cuda`` or ``cuda:N`` with a GPU, ..."""
+    """Refuse a device torch cannot use here: ``cpu`` and ``auto`` always pass, ``cuda[:N]`` and ``mps`` need one.
+
+    SB3 would fall back to the CPU for a missing GPU while the run's config.yaml says ``cuda``; a run asks for
+    the device it gets (``--device cpu`` reruns a GPU run's config here).
+    """
     import torch  # only when asked: the rest of validation needs no torch
 
     if device == "auto":
         return
     try:
-        kind = torch.device(device).type
+        parsed = torch.device(device)
     except (RuntimeError, TypeError):
         raise UserError(f"device must be a torch device such as cpu, cuda or cuda:0, got {device!r}") from None
-    if kind == "cuda" and not torch.cuda.is_available():
-        raise UserError(
-            f"device {device!r} needs a CUDA build of torch and a GPU, and torch here has no CUDA; "
-            "use --device cpu, or install a CUDA build (see the README)"
-        )
+    if parsed.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0 or (parsed.index or 0) >= count:
+            have = f"{count} CUDA device(s)" if count else "no CUDA device (a CPU build of torch, or no GPU)"
+            raise UserError(
+                f"device {device!r} is not available: torch here sees {have}; use --device cpu, or on a GPU "
+                "machine install a CUDA build of torch (see the README)"
+            )
+    elif parsed.type == "mps" and not torch.backends.mps.is_available():
+        raise UserError(f"device {device!r} is not available here (no Apple GPU); use --device cpu")
+    elif parsed.type not in ("cpu", "cuda", "mps"):
+        raise UserError(f"device must be cpu, cuda, cuda:N or mps, got {device!r}")
 
 
 _KIND_NAMES = {bool: "true or false", int: "an integer", float: "a number", str: "a string", type(None): "null"}
@@ -208,6 +219,8 @@ def check_argument_types(algo: str, section: dict[str, Any]) -> None:
         hint_text = ""
         if isinstance(value, str) and float in kinds:
             hint_text = " (YAML reads a number such as 1e-3 as text: write 1.0e-3)"
+        elif isinstance(value, str) and int in kinds:
+            hint_text = " (YAML reads a number such as 1e5 as text: write 100000)"
         raise UserError(f"{algo}.{key} must be {expected}, got {value!r}{hint_text}")
 
 

@@ -273,12 +273,11 @@ def check_run_dir(run_dir: Path, force: bool) -> None:
     raise UserError(f"the run directory {run_dir} already holds a run; {hint}")
 
 
-def prepare_run_dir(run_dir: Path, force: bool) -> None:
-    """Create a fresh run directory; an existing run is replaced only with ``force`` (see ``check_run_dir``)."""
-    check_run_dir(run_dir, force)
+def prepare_run_dir(run_dir: Path) -> None:
+    """Create the run directory, replacing the run in it: call ``check_run_dir`` first (it refuses anything else)."""
     try:
-        if run_dir.exists():
-            shutil.rmtree(run_dir)
+        if run_dir.is_dir() and any(run_dir.iterdir()):
+            shutil.rmtree(run_dir)  # a run, replaced with --force: check_run_dir refuses any other contents
         run_dir.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise UserError(
@@ -313,7 +312,7 @@ def train(
         # Built before an old run is replaced: a config that cannot be built leaves that run as it was.
         venv = make_vec_env(config["n_envs"], seed=config["seed"], env_kwargs=config["env"], **wrapping)
         model = build_algorithm(config, venv, config["seed"], tensorboard_log=str(run_dir / "tb"))
-        prepare_run_dir(run_dir, force)
+        prepare_run_dir(run_dir)
         (run_dir / "config.yaml").write_text(to_yaml(config))
         (run_dir / "command.txt").write_text(command + "\n")
         (run_dir / "episodes.csv").write_text(",".join(EPISODE_COLUMNS) + "\n")
@@ -335,8 +334,7 @@ def train(
     learn_kwargs: dict[str, Any] = {"total_episodes": total} if algo == "drqn" else {}
     started, interrupted = time.perf_counter(), False
     try:
-        if episodes_done < total:
-            model.learn(step_cap, callback=callbacks, reset_num_timesteps=not resume, tb_log_name=algo, **learn_kwargs)
+        model.learn(step_cap, callback=callbacks, reset_num_timesteps=not resume, tb_log_name=algo, **learn_kwargs)
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -344,8 +342,7 @@ def train(
     if not interrupted:
         monitor.report()
     seconds = time.perf_counter() - started
-    if episodes_done < total or interrupted:
-        save_checkpoint(model, run_dir, monitor.episodes)
+    save_checkpoint(model, run_dir, monitor.episodes)
     model._episode_num = monitor.episodes
     evaluation = None
     if not interrupted:
@@ -401,8 +398,8 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
     episodes_done = int(progress["episodes"])
     if episodes_done >= config["episodes"]:
         raise UserError(
-            f"{run_dir} has trained {episodes_done} episodes already, its --episodes {config['episodes']}; "
-            "pass a larger --episodes to extend it"
+            f"{run_dir} has trained all {episodes_done} of its episodes; pass --episodes N with N > "
+            f"{config['episodes']} to extend it"
         )
     # Fresh layouts for the continuation (its env state was not saved), still far below the evaluation seeds.
     venv = make_vec_env(config["n_envs"], seed=config["seed"] + episodes_done, env_kwargs=config["env"], **wrapping)
@@ -480,8 +477,8 @@ def write_evaluation(
     if layout_map is None:
         layouts = f"HarvestEnv.reset(seed={seed} + k), k < {episodes}"
     else:
-        where = f"the map {layout_file}" if layout_file is not None else "one map"
-        layouts = f"{where} every episode, k < {episodes}"
+        where = f"the map {layout_file}" if layout_file is not None else "the env's layout setting"
+        layouts = f"{where} every episode, reset with seed={seed} + k (its randomness), k < {episodes}"
     record: dict[str, Any] = {"env_id": env_id, "layouts": layouts, "seed_start": seed, "episodes": episodes}
     if layout_map is not None:
         record["layout"] = {"file": None if layout_file is None else str(layout_file), "map": layout_map}

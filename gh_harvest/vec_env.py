@@ -81,12 +81,14 @@ class HarvestVecEnv(VecEnv):
         As in SB3's ``DummyVecEnv``, seeds and options apply to this reset only: the autoresets after
         it, and a later reset without new ones, use neither.
         """
-        layouts = [self._option_layout(i) for i in range(self.num_envs)]  # every option checked first
-        for i in range(self.num_envs):
-            self._new_episode(i, self._seeds[i], layouts[i])
+        try:
+            layouts = [self._option_layout(i) for i in range(self.num_envs)]  # every option checked first
+            for i in range(self.num_envs):
+                self._new_episode(i, self._seeds[i], layouts[i])
+        finally:  # a reset that raised leaves no seed or option pending either
+            self._reset_seeds()
+            self._reset_options()
         self.reset_infos = [self.world.info(i, success=False) for i in range(self.num_envs)]
-        self._reset_seeds()
-        self._reset_options()
         return self.world.observe()
 
     def step_async(self, actions: np.ndarray) -> None:

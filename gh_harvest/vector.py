@@ -33,10 +33,8 @@ class HarvestVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        # This reset's seed and options only, as in gymnasium (none left pending by a reset that raised).
-        if seed is None:
-            self.batch._reset_seeds()
-        else:
+        # This reset's seed and options only, as in gymnasium (HarvestVecEnv.reset leaves none pending).
+        if seed is not None:
             self.batch.seed(seed)
         self.batch.set_options(options)
         obs = self.batch.reset()

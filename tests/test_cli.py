@@ -146,7 +146,7 @@ def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, al
     ):
         code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress", *flags)
         assert code == 2 and len(err.strip().splitlines()) == 1, err
-    assert "larger --episodes" in run_cli(capsys, "train", "--resume", run, "--no-progress")[2]
+    assert "to extend it" in run_cli(capsys, "train", "--resume", run, "--no-progress")[2]
     assert {path: path.read_bytes() for path in run.rglob("*") if path.is_file()} == before
 
 
@@ -160,6 +160,15 @@ def test_a_run_trains_exactly_its_episodes_with_many_envs(capsys, tmp_path, algo
     assert "trained 5 episodes" in err
     assert [row["episode"] for row in episode_rows(run)] == ["1", "2", "3", "4", "5"]
     assert json.loads((run / "checkpoints" / "progress.json").read_text())["episodes"] == 5
+
+
+def test_an_empty_directory_is_trained_into_even_the_working_one(capsys, tmp_path, monkeypatch):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    monkeypatch.chdir(empty)
+    code, _, err = run_cli(capsys, "train", "--algo", "dqn", "--run-dir", ".", *TINY)
+    assert code == 0, err
+    assert Path.cwd() == empty and (empty / "model.zip").is_file()  # trained into, not deleted and made again
 
 
 def test_force_replaces_a_run_and_nothing_else(capsys, tmp_path, monkeypatch):
@@ -301,6 +310,9 @@ BAD_INPUTS = {
     "resume nothing": (["train", "--resume", "{root}"], "not a run directory"),
     "negative seed": (["train", "--seed", "-1"], "seed must be 0 or more"),
     "unknown device": (["train", "--device", "foo"], "torch device"),
+    "a GPU this machine lacks": (["train", "--device", "cuda:99"], "not available"),
+    "a device kind gh-harvest does not run on": (["train", "--device", "meta"], "cpu, cuda, cuda:N or mps"),
+    "evaluate on an unknown device": (["evaluate", "--baseline", "frontier", "--device", "foo"], "torch device"),
     "text for an integer": (["train", "--config", "{root}/text_batch_size.yaml"], "drqn.batch_size must be an integer"),
     "number YAML reads as text": (["train", "--config", "{root}/text_tau.yaml"], "write 1.0e-3"),
     "run directory under a file": (["train", "--run-dir", "{root}/junk.zip/run", "--episodes", "1"], "cannot create"),

@@ -183,4 +183,15 @@ def test_the_help_names_the_default_env_the_seed_range_and_force():
     helps = {param.name: param.help for param in command.params}
     assert "GreenhouseHarvest-v0" in helps["env_id"] and "else v0" not in helps["env_id"]
     assert ">= 0" in helps["seed"]
-    assert helps["force"] == "Overwrite existing --json / --gif files."
+    assert "--json" in helps["force"] and "--gif" in helps["force"]
+
+
+def test_the_record_of_a_variant_with_a_layout_setting_names_the_map_and_the_seeds(capsys, tmp_path):
+    # The Static variant starts every episode from its named map; the seed still draws its regrowth.
+    out = tmp_path / "static.json"
+    code, _, err = run_cli(capsys, "evaluate", "--baseline", "frontier", "--env-id", "GreenhouseHarvest-Static-v0",
+                           "--episodes", "2", "--no-compare", "--json", out, "--no-progress")  # fmt: skip
+    assert code == 0, err
+    record = json.loads(out.read_text())
+    assert "layout setting" in record["layouts"] and f"seed={EVAL_SEED_START} + k" in record["layouts"]
+    assert record["layout"]["file"] is None and record["seed_start"] == EVAL_SEED_START

@@ -375,7 +375,7 @@ def test_recounting_an_episode_s_return_with_other_rewards_equals_playing_them(t
     from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
     from gh_harvest.planners import FrontierPlanner
     from tuning.base import build_model
-    from tuning.objective import REWARD_FIELDS, rescored_returns
+    from tuning.objective import REWARD_FIELDS
 
     if agent == "frontier planner":
         base_env, player, episodes = load_base_config(None)["env"], FrontierPlanner(), 30
@@ -389,9 +389,9 @@ def test_recounting_an_episode_s_return_with_other_rewards_equals_playing_them(t
     played = evaluate(player, episodes, seed=VALIDATION_SEED_START, env_kwargs=base_env | trial_rewards)
     assert len(direct.fruits_collected) == episodes
     # With the base rewards the recount is the return itself; under other rewards it is what they would have paid.
-    assert rescored_returns(direct, base_rewards).tolist() == pytest.approx(direct.returns, abs=1e-6)
-    assert rescored_returns(played, trial_rewards).tolist() == pytest.approx(played.returns, abs=1e-3)
-    assert rescored_returns(played, base_rewards).tolist() == pytest.approx(direct.returns, abs=1e-6)
+    assert direct.returns_under(base_rewards).tolist() == pytest.approx(direct.returns, abs=1e-6)
+    assert played.returns_under(trial_rewards).tolist() == pytest.approx(played.returns, abs=1e-3)
+    assert played.returns_under(base_rewards).tolist() == pytest.approx(direct.returns, abs=1e-6)
     assert played.mean_return != pytest.approx(direct.mean_return)
     # Everything but the returns is the same: the rewards change no event of an episode.
     for key in ("success_rate", "collisions_per_episode", "fruits_per_100_steps", "steps_per_success", "successes",
@@ -422,8 +422,8 @@ def test_trial_n_samples_with_seed_plus_n_in_parallel_threads_too(name):
         return {t.number: t.params for t in study.trials}
 
     one_thread = params(1)
-    assert params(2) == one_thread
-    assert params(2) == one_thread
+    for _ in range(2):  # twice: which thread samples which trial differs between runs
+        assert params(2) == one_thread
     assert len({json.dumps(p, sort_keys=True) for p in one_thread.values()}) == 4
 
 

@@ -146,10 +146,13 @@ def test_set_options_apply_to_the_next_reset_only_as_in_dummy_vec_env():
 def test_reset_infos_are_the_new_episodes_after_an_autoreset():
     vec = HarvestVecEnv(2, seed=0, max_steps=3)
     vec.reset()
+    first = [dict(info) for info in vec.reset_infos]
     for _ in range(3):
         vec.step(np.array([0, 1]))
     assert vec.reset_infos == [vec.world.info(i, success=False) for i in range(2)]
     assert [info["steps"] for info in vec.reset_infos] == [0, 0]
+    # New layouts: the first episodes' infos would not do (each env's fruit count differs between them).
+    assert all(new["fruits_total"] != old["fruits_total"] for new, old in zip(vec.reset_infos, first, strict=True))
 
 
 def test_a_layout_option_keeps_a_static_greenhouse_persistent():

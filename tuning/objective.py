@@ -92,7 +92,7 @@ class Objective:
     def score(self, result: EvaluationResult) -> dict[str, Any]:
         """``SCORED_METRICS`` of an evaluation, its mean return recounted with the base config's rewards."""
         scored = {key: getattr(result, key) for key in SCORED_METRICS}
-        return scored | {"mean_return": float(np.mean(rescored_returns(result, self.score_rewards)))}
+        return scored | {"mean_return": float(np.mean(result.returns_under(self.score_rewards)))}
 
     def __call__(self, trial: optuna.Trial) -> float:
         trial.set_user_attr(WORKER_ATTR, worker_id())
@@ -200,24 +200,6 @@ class TrialEvalCallback(BaseCallback):
                     f"pruned at seed {self.seed}, episode {episodes}: mean return {scored['mean_return']:.1f}"
                 )
         return self.prune_reason is None
-
-
-def rescored_returns(result: EvaluationResult, rewards: Mapping[str, float]) -> np.ndarray:
-    """Each episode's return under ``rewards`` (the ``REWARD_FIELDS``), recounted from what happened in it.
-
-    The greenhouse's step reward is ``reward_move + reward_collision * collided + reward_fruit * collected
-    + reward_goal * terminated`` (``gh_harvest.world``), and an episode terminates exactly when it succeeds,
-    so an episode's return is ``reward_move * steps + reward_collision * collisions + reward_fruit *
-    fruits collected + reward_goal * success``.
-    """
-    if len(result.fruits_collected) != result.episodes:
-        raise ValueError("the evaluation did not count the fruits collected per episode; play it with evaluate()")
-    return (
-        rewards["reward_move"] * np.asarray(result.steps, dtype=np.float64)
-        + rewards["reward_collision"] * np.asarray(result.collisions, dtype=np.float64)
-        + rewards["reward_fruit"] * np.asarray(result.fruits_collected, dtype=np.float64)
-        + rewards["reward_goal"] * np.asarray(result.successes, dtype=np.float64)
-    )
 
 
 def check_finite(model: Any, episodes: int, seed: int) -> None:
