@@ -14,7 +14,7 @@ from gh_harvest.render import render_rgb
 
 def play_frames(
     agent: Any,
-    layout: Layout,
+    layout: Layout | None,
     env_kwargs: dict[str, Any] | None = None,
     frame_stack: int = 1,
     previous_action_reward: bool = False,

@@ -147,7 +147,7 @@ def evaluate(
 
     from gh_harvest import run_config
     from gh_harvest.evaluation import evaluate as run_evaluation
-    from gh_harvest.evaluation import evaluation_layouts, observation_wrapping
+    from gh_harvest.evaluation import observation_wrapping, replay_layout
     from gh_harvest.make import DEFAULT_ENV_ID, registered_kwargs
     from gh_harvest.planners import make_planner
     from gh_harvest.training import load_model, write_evaluation
@@ -211,9 +211,8 @@ def evaluate(
     if gif is not None:
         from gh_harvest.animation import play_frames, write_gif
 
-        first = Layout.from_string(env_kwargs["layout"]) if layout else evaluation_layouts(1, seed, **env_kwargs)[0]
-        wrapping = observation_wrapping(agent, harvest_config)
-        frames, info = play_frames(agent, first, env_kwargs, **wrapping, seed=seed)
+        wrapping = observation_wrapping(agent, harvest_config)  # the first evaluated episode itself, replayed
+        frames, info = play_frames(agent, replay_layout(seed, **env_kwargs), env_kwargs, **wrapping, seed=seed)
         try:
             write_gif(frames, gif)
         except OSError as error:

@@ -22,7 +22,8 @@ class GreedyEpisode:
     training; ``previous_action_reward`` wraps the env as ``make_vec_env`` does.
 
     :param agent: anything with SB3's recurrent ``predict`` (a model or a planner).
-    :param layout: the greenhouse to play.
+    :param layout: the greenhouse to play, as a reset option; None plays the env's own (``reset(seed=seed)``).
+        ``gh_harvest.evaluation.replay_layout`` gives the one that replays an evaluated episode exactly.
     :param env_kwargs: ``HarvestConfig`` fields of the env.
     :param seed: seed of the env's reset: the randomness of the episode (fruit ripening, regrowth), so that the
         same call plays the same episode.
@@ -31,7 +32,7 @@ class GreedyEpisode:
     def __init__(
         self,
         agent: Any,
-        layout: Layout,
+        layout: Layout | None,
         env_kwargs: dict[str, Any] | None = None,
         frame_stack: int = 1,
         previous_action_reward: bool = False,
@@ -46,7 +47,8 @@ class GreedyEpisode:
         self.info: dict[str, Any] = {}
 
     def __iter__(self) -> Iterator[tuple[int, Any]]:
-        obs, self.info = self.env.reset(seed=self.seed, options={"layout": self.layout})
+        options = None if self.layout is None else {"layout": self.layout}
+        obs, self.info = self.env.reset(seed=self.seed, options=options)
         if isinstance(self.agent, Planner):
             self.agent.bind(self.harvest)
         stacked = np.concatenate([np.zeros_like(obs)] * (self.frame_stack - 1) + [obs], axis=-1)

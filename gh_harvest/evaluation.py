@@ -118,6 +118,17 @@ class EvaluationResult:
         return asdict(self) | {key: list(value) for key, value in asdict(self).items() if isinstance(value, tuple)}
 
 
+def replay_layout(seed: int, **env_kwargs: Any) -> Layout | None:
+    """The layout option ``evaluate`` plays its episode of ``seed`` with: None where the config has its own layout.
+
+    ``GreedyEpisode(agent, replay_layout(s, **kw), kw, seed=s)`` then replays that very episode, its random
+    ripening and regrowth included (``evaluate`` seeds each env and, without a layout setting, sets its layout).
+    """
+    if HarvestConfig.from_kwargs(**env_kwargs).layout is not None:
+        return None
+    return evaluation_layouts(1, seed, **env_kwargs)[0]
+
+
 def evaluation_layouts(n_episodes: int, seed: int = EVAL_SEED_START, **env_kwargs: Any) -> list[Layout]:
     """The layouts of episodes ``0 .. n_episodes - 1``: those of ``HarvestEnv.reset(seed=seed + k)``."""
     env = HarvestEnv(**env_kwargs)

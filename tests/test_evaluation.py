@@ -15,6 +15,7 @@ from gh_harvest.evaluation import (
     evaluate,
     evaluation_layouts,
     format_markdown,
+    replay_layout,
 )
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
@@ -108,3 +109,18 @@ def test_a_replayed_episode_is_the_same_episode_on_a_random_variant():
     other, _ = play_frames(planner, layout, kwargs, seed=4)
     assert len(first) == len(again) and all(np.array_equal(a, b) for a, b in zip(first, again, strict=True))
     assert len(first) != len(other) or any(not np.array_equal(a, b) for a, b in zip(first, other, strict=True))
+
+
+@pytest.mark.parametrize("variant", ["GreenhouseHarvest-Ripening-v0", "GreenhouseHarvest-Static-v0"])
+def test_a_replay_is_the_evaluated_episode(variant):
+    from gh_harvest.animation import play_frames
+    from gh_harvest.env import VARIANTS
+    from gh_harvest.planners import make_planner
+
+    kwargs = VARIANTS[variant]
+    config = HarvestConfig.from_kwargs(**kwargs)
+    for seed in (EVAL_SEED_START, EVAL_SEED_START + 7):
+        played = evaluate(make_planner("frontier", config), 1, seed=seed, env_kwargs=kwargs)
+        frames, info = play_frames(make_planner("frontier", config), replay_layout(seed, **kwargs), kwargs, seed=seed)
+        assert len(frames) - 1 == played.steps[0] and info["is_success"] == played.successes[0]
+        assert info["collisions"] == played.collisions[0]
