@@ -21,21 +21,23 @@ import torch as th
 
 from gh_harvest import HarvestConfig
 from gh_harvest.episode import GreedyEpisode
-from gh_harvest.evaluation import EVAL_SEED_START, evaluation_layouts, observation_wrapping
+from gh_harvest.evaluation import EVAL_SEED_START, observation_wrapping, replay_layout
+from gh_harvest.run_config import model_env
 from gh_harvest.training import load_model
 
 # At most this many distinct cells in the tail: a cycle (a search or a way home moves on to new cells).
 LOOP_CELLS = 10
 
 
-def failure_modes(model_path: str, episodes: int, tail: int = 50) -> dict[str, Any]:
+def failure_modes(model_path: str, episodes: int, tail: int = 50, env_id: str | None = None) -> dict[str, Any]:
     """Counts of failed episodes by final load, and how many of them end cycling over few cells."""
     model = load_model(model_path)
-    wrapping = observation_wrapping(model, HarvestConfig())
+    _, env_kwargs = model_env(model_path, env_id)
+    wrapping = observation_wrapping(model, HarvestConfig.from_kwargs(**env_kwargs))
     loads: Counter[int] = Counter()
     tail_cells, covered = [], []
-    for layout in evaluation_layouts(episodes, seed=EVAL_SEED_START):
-        episode = GreedyEpisode(model, layout, **wrapping)
+    for seed in range(EVAL_SEED_START, EVAL_SEED_START + episodes):
+        episode = GreedyEpisode(model, replay_layout(seed, **env_kwargs), env_kwargs, seed=seed, **wrapping)
         positions = [int(episode.harvest.world.position[0]) for _ in episode]
         if episode.info.get("is_success"):
             continue
@@ -58,9 +60,10 @@ def main() -> None:
     parser.add_argument("model", help="a model.zip (any of the three algorithms)")
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--tail", type=int, default=50, help="last steps of a failed episode to count cells in")
+    parser.add_argument("--env-id", help="the env to play (default: the model's run config, else GreenhouseHarvest-v0)")
     args = parser.parse_args()
     th.set_num_threads(1)
-    print(json.dumps(failure_modes(args.model, args.episodes, args.tail), indent=2))
+    print(json.dumps(failure_modes(args.model, args.episodes, args.tail, args.env_id), indent=2))
 
 
 if __name__ == "__main__":

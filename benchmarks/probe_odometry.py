@@ -20,16 +20,20 @@ import torch as th
 from gh_harvest import HarvestConfig
 from gh_harvest.episode import GreedyEpisode
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluation_layouts, observation_wrapping
+from gh_harvest.run_config import model_env
 from gh_harvest.training import load_model
 
 
-def probe(model_path: str, episodes: int) -> dict[str, float]:
+def probe(model_path: str, episodes: int, env_id: str | None = None) -> dict[str, float]:
     """R^2 and median error (cells) of the row and column offsets from the base, linear in the LSTM state."""
     model = load_model(model_path)
-    wrapped = observation_wrapping(model, HarvestConfig())["previous_action_reward"]
+    _, env_kwargs = model_env(model_path, env_id)
+    wrapped = observation_wrapping(model, HarvestConfig.from_kwargs(**env_kwargs))["previous_action_reward"]
     states, offsets, episode_of_step = [], [], []
-    for k, layout in enumerate(evaluation_layouts(episodes, seed=VALIDATION_SEED_START)):
-        episode = GreedyEpisode(model, layout, previous_action_reward=wrapped)
+    for k, layout in enumerate(evaluation_layouts(episodes, VALIDATION_SEED_START, **env_kwargs)):
+        episode = GreedyEpisode(
+            model, layout, env_kwargs, previous_action_reward=wrapped, seed=VALIDATION_SEED_START + k
+        )
         for _, state in episode:
             world = episode.harvest.world
             row, col = world.to_row_col(world.position[0])
@@ -55,9 +59,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("model", help="a DRQN model.zip")
     parser.add_argument("--episodes", type=int, default=300)
+    parser.add_argument("--env-id", help="the env to play (default: the model's run config, else GreenhouseHarvest-v0)")
     args = parser.parse_args()
     th.set_num_threads(1)
-    print(probe(args.model, args.episodes))
+    print(probe(args.model, args.episodes, args.env_id))
 
 
 if __name__ == "__main__":

@@ -148,7 +148,6 @@ def evaluate(
     from gh_harvest import run_config
     from gh_harvest.evaluation import evaluate as run_evaluation
     from gh_harvest.evaluation import observation_wrapping, replay_layout
-    from gh_harvest.make import DEFAULT_ENV_ID, registered_kwargs
     from gh_harvest.planners import make_planner
     from gh_harvest.training import load_model, write_evaluation
 
@@ -170,13 +169,7 @@ def evaluate(
     if json_path is not None and gif is not None and json_path.resolve() == gif.resolve():
         raise UserError(f"--json and --gif are both {gif}; give them different paths")
     command = shlex.join(["gh-harvest", *(_invocation or sys.argv[1:])])
-    saved = model.parent / "config.yaml" if model is not None else None
-    if env_id is None and saved is not None and saved.is_file():
-        saved_config = run_config.read_yaml(saved)
-        env_id, env_kwargs = saved_config.get("env_id", DEFAULT_ENV_ID), dict(saved_config.get("env") or {})
-    else:
-        env_id = env_id or DEFAULT_ENV_ID
-        env_kwargs = registered_kwargs(env_id)
+    env_id, env_kwargs = run_config.model_env(model, env_id)
     if layout is not None:
         env_kwargs["layout"] = Layout.from_file(layout).to_string()
     harvest_config = HarvestConfig.from_kwargs(**env_kwargs)

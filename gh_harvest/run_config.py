@@ -20,7 +20,7 @@ import yaml
 
 from gh_harvest.config import ConfigError, HarvestConfig
 from gh_harvest.errors import UserError
-from gh_harvest.make import registered_kwargs
+from gh_harvest.make import DEFAULT_ENV_ID, registered_kwargs
 
 PRESETS_DIR = Path(__file__).parent / "presets"
 ALGORITHMS = ("drqn", "recurrent-ppo", "dqn")
@@ -252,6 +252,17 @@ def learning_rate(value: Any) -> float | Callable[[float], float]:
         "learning_rate must be a number, lin_<start> (linear decay to 0) or lin_<start>_<end>, e.g. lin_0.001; "
         f"got {value!r}"
     )
+
+
+def model_env(model_path: str | Path | None, env_id: str | None = None) -> tuple[str, dict[str, Any]]:
+    """The env id and ``HarvestConfig`` settings to play a model in: ``env_id``'s registered ones when given,
+    else those of the run directory's ``config.yaml`` beside the model, else the default env's."""
+    saved = Path(model_path).parent / "config.yaml" if model_path is not None else None
+    if env_id is None and saved is not None and saved.is_file():
+        config = read_yaml(saved)
+        return config.get("env_id", DEFAULT_ENV_ID), dict(config.get("env") or {})
+    env_id = env_id or DEFAULT_ENV_ID
+    return env_id, registered_kwargs(env_id)
 
 
 def env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
