@@ -204,7 +204,7 @@ def main() -> int:
     if config["validate_every"]:
         # Validation is part of training: its time counts (unlike the held-out checks of --eval-every).
         keeper = KeepBestKeepingAll if args.save_snapshots else KeepBestOnValidation
-        keep_best = keeper.from_run_config(config, config["validate_from"])
+        keep_best = keeper.from_run_config(config)
         callbacks.append(keep_best)
     load_before = os.getloadavg()
     start, cpu_start = time.perf_counter(), time.process_time()

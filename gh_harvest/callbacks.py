@@ -38,9 +38,11 @@ class KeepBestOnValidation(BaseCallback):
     :param every: training episodes between validations.
     :param n_episodes: validation layouts per check.
     :param env_kwargs: the training env's ``HarvestConfig`` settings.
-    :param start: first episode count at which to validate (earlier weights are rarely the best).
+    :param start: validate from this episode count on, at ``start`` and every ``every`` episodes after it (at
+        ``every`` if ``start`` is smaller); earlier weights are rarely the best.
     :param metric: ``EvaluationResult`` field to maximise; ``mean_return`` weighs success, speed and collisions.
     :param max_collisions: if set, snapshots with at most this many collisions per validation episode are preferred.
+    :param episodes_done: episodes the run trained before this ``learn`` (a resumed run): counts are run-wide.
     """
 
     def __init__(
@@ -51,6 +53,7 @@ class KeepBestOnValidation(BaseCallback):
         start: int = 0,
         metric: str = "mean_return",
         max_collisions: float | None = None,
+        episodes_done: int = 0,
         verbose: int = 0,
     ):
         super().__init__(verbose)
@@ -61,8 +64,10 @@ class KeepBestOnValidation(BaseCallback):
         self.every, self.n_episodes, self.metric = every, n_episodes, metric
         self.max_collisions = max_collisions
         self.env_kwargs = dict(env_kwargs or {})
-        self.episodes = 0
-        self.next_check = max(start, every)
+        self.first_check = max(start, every)
+        self.episodes = episodes_done
+        self.next_check = self._due_after(episodes_done)
+        self._checked_at_timesteps: int | None = None
         self.best_rank: tuple[bool, float] = (False, -np.inf)
         self.best_episodes: int | None = None
         self.best_weights: dict[str, Any] | None = None
@@ -71,16 +76,23 @@ class KeepBestOnValidation(BaseCallback):
         self.seconds = 0.0
 
     @classmethod
-    def from_run_config(cls, config: dict[str, Any], start: int) -> Self:
-        """The callback a run config asks for: ``validate_every``, ``validation_episodes`` and
-        ``validation_max_collisions`` (None: no limit) on its ``env`` settings, checking from episode ``start``."""
+    def from_run_config(cls, config: dict[str, Any], episodes_done: int = 0) -> Self:
+        """The callback a run config asks for: ``validate_every``, ``validate_from``, ``validation_episodes`` and
+        ``validation_max_collisions`` (None: no limit) on its ``env`` settings, for a run ``episodes_done`` in."""
         return cls(
             config["validate_every"],
             config["validation_episodes"],
             config["env"],
-            start,
+            config["validate_from"],
             max_collisions=config["validation_max_collisions"],
+            episodes_done=episodes_done,
         )
+
+    def _due_after(self, episodes: int) -> int:
+        """The first check count above ``episodes``: ``first_check``, then every ``every`` episodes after it."""
+        if episodes < self.first_check:
+            return self.first_check
+        return self.first_check + ((episodes - self.first_check) // self.every + 1) * self.every
 
     @property
     def best_score(self) -> float:
@@ -90,7 +102,7 @@ class KeepBestOnValidation(BaseCallback):
     def _on_step(self) -> bool:
         self.episodes += int(np.sum(self.locals["dones"]))
         if self.episodes >= self.next_check:
-            self.next_check += self.every
+            self.next_check = self._due_after(self.episodes)  # once, however many checks one step passed
             self.validate()
         return True
 
@@ -102,6 +114,7 @@ class KeepBestOnValidation(BaseCallback):
         rank = validation_rank(summary, self.metric, self.max_collisions)
         score = rank[1]
         self.history.append({**summary, "training_episodes": self.episodes})
+        self._checked_at_timesteps = self.num_timesteps
         if rank > self.best_rank:
             self.best_rank, self.best_episodes = rank, self.episodes
             self.best_weights = copy.deepcopy(self.model.policy.state_dict())
@@ -111,7 +124,7 @@ class KeepBestOnValidation(BaseCallback):
         return score
 
     def _on_training_end(self) -> None:
-        if not self.history or self.history[-1]["training_episodes"] != self.episodes:
+        if self._checked_at_timesteps != self.num_timesteps:
             self.validate()  # the last weights, unless the final check just played them
         self.final_weights = copy.deepcopy(self.model.policy.state_dict())  # for reporting the last snapshot too
         if self.best_weights is not None:

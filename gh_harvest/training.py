@@ -9,6 +9,7 @@ paper's Figs. 4-7) and ``evaluation.json`` / ``evaluation.md`` (held-out layouts
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import shutil
@@ -324,9 +325,8 @@ def train(
     callbacks: list[BaseCallback] = [monitor]
     keep_best = None
     if config["validate_every"]:
-        # Counts from this learn call: a resumed run restarts its choice among the snapshots still to come.
-        start = config["validate_from"] - episodes_done  # the callback checks no sooner than validate_every
-        keep_best = KeepBestOnValidation.from_run_config(config, start)
+        # A resumed run chooses among the snapshots still to come (the earlier ones' weights were not kept).
+        keep_best = KeepBestOnValidation.from_run_config(config, episodes_done)
         callbacks.append(keep_best)
     # A step cap that never binds first: every episode ends within max_steps, and when the budget's last one
     # ends each other env may be up to max_steps into an episode of its own. The monitor stops at the budget.
@@ -342,13 +342,20 @@ def train(
     if not interrupted:
         monitor.report()
     seconds = time.perf_counter() - started
-    save_checkpoint(model, run_dir, monitor.episodes)
+    if keep_best is not None and keep_best.final_weights is not None:
+        # The checkpoint continues the run: its last weights, not the kept snapshot that model.zip holds.
+        kept_weights = copy.deepcopy(model.policy.state_dict())
+        model.policy.load_state_dict(keep_best.final_weights)
+        save_checkpoint(model, run_dir, monitor.episodes)
+        model.policy.load_state_dict(kept_weights)
+    else:
+        save_checkpoint(model, run_dir, monitor.episodes)
     model._episode_num = monitor.episodes
     evaluation = None
     if not interrupted:
         model.save(run_dir / "model.zip")
         if keep_best is not None:
-            kept = {"kept_episodes": (keep_best.best_episodes or 0) + episodes_done, "metric": keep_best.metric,
+            kept = {"kept_episodes": keep_best.best_episodes or 0, "metric": keep_best.metric,
                     "max_collisions": keep_best.max_collisions}  # fmt: skip
             record = {**kept, "seed_start": VALIDATION_SEED_START, "checks": keep_best.history}
             (run_dir / "validation.json").write_text(json.dumps(record, indent=2) + "\n")

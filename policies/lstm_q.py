@@ -221,6 +221,7 @@ class LstmQPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
+        data.pop("normalize_images", None)  # BasePolicy's; this policy scales uint8 observations itself
         data.update(
             lr_schedule=self._dummy_schedule,
             net_arch=self.net_arch,

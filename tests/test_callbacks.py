@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 import torch as th
 
@@ -87,3 +88,39 @@ def test_max_collisions_prefers_the_snapshots_within_it(monkeypatch, max_collisi
 def test_a_negative_collision_limit_is_refused():
     with pytest.raises(ValueError, match="max_collisions"):
         KeepBestOnValidation(every=1, max_collisions=-0.1)
+
+
+def scripted_keep(monkeypatch, every: int, scores, **kwargs) -> KeepBestOnValidation:
+    """A callback whose validations score ``scores`` in turn, on a stand-in model that never trains."""
+    results = iter(ScriptedValidation(score, 0.0) for score in scores)
+    monkeypatch.setattr("gh_harvest.callbacks.evaluate", lambda *args, **kw: next(results))
+    keep = KeepBestOnValidation(every=every, **kwargs)
+    keep.model = SimpleNamespace(policy=SimpleNamespace(state_dict=lambda: {}, load_state_dict=lambda weights: None))
+    return keep
+
+
+def test_a_step_that_passes_several_checks_validates_once(monkeypatch):
+    keep = scripted_keep(monkeypatch, 2, [1.0, 2.0, 3.0])
+    for step in range(1, 4):  # 8 envs finishing together: 8 episodes a step, four checks' worth
+        keep.locals, keep.num_timesteps = {"dones": np.ones(8, dtype=bool)}, step * 8
+        keep._on_step()
+    assert [check["training_episodes"] for check in keep.history] == [8, 16, 24]
+    assert keep.next_check == 26
+
+
+def test_a_resumed_run_counts_its_checks_from_the_runs_start(monkeypatch):
+    keep = scripted_keep(monkeypatch, 5, [1.0, 2.0], start=10, episodes_done=12)
+    assert keep.next_check == 15  # the next of 10, 15, 20, ... after the 12 episodes already trained
+    keep.locals, keep.num_timesteps = {"dones": np.ones(3, dtype=bool)}, 30
+    keep._on_step()
+    assert [check["training_episodes"] for check in keep.history] == [15] and keep.best_episodes == 15
+
+
+def test_weights_changed_since_the_last_check_are_validated_at_the_end(monkeypatch):
+    keep = scripted_keep(monkeypatch, 2, [1.0, 2.0])
+    keep.locals, keep.num_timesteps = {"dones": np.ones(2, dtype=bool)}, 10
+    keep._on_step()
+    keep.locals, keep.num_timesteps = {"dones": np.zeros(2, dtype=bool)}, 13  # stopped mid-episode, 3 steps on
+    keep._on_step()
+    keep._on_training_end()
+    assert len(keep.history) == 2 and keep.best_score == 2.0

@@ -376,3 +376,33 @@ def test_a_bad_learning_rate_value_is_a_user_error(value):
 
     with pytest.raises(UserError, match="lin_<start>_<end>"):
         learning_rate(value)
+
+
+def test_a_validated_runs_checkpoint_continues_from_its_last_weights(tmp_path, monkeypatch):
+    import dataclasses
+
+    import gh_harvest.callbacks
+    from gh_harvest import run_config
+
+    scores = iter(range(0, -100, -1))  # validation scores that only fall: the first snapshot is kept
+    real = gh_harvest.callbacks.evaluate
+
+    def falling(*args, **kwargs):
+        return dataclasses.replace(real(*args, **kwargs), mean_return=next(scores))
+
+    monkeypatch.setattr(gh_harvest.callbacks, "evaluate", falling)
+    learning = {"learning_starts": 50, "batch_size": 4, "train_freq": 1}  # the weights change between checks
+    flags = {"episodes": 8, "n_envs": 2, "eval_episodes": 2, "checkpoint_every": 100, "drqn": learning}
+    plain = run_training(run_config.resolve("paper", None, flags), tmp_path / "plain", "test")
+    validated = {**flags, "validate_every": 2, "validate_from": 2, "validation_episodes": 2}
+    run_training(run_config.resolve("paper", None, validated), tmp_path / "validated", "test")
+    assert json.loads((tmp_path / "validated" / "validation.json").read_text())["kept_episodes"] == 2
+
+    def weights(path: Path) -> dict:
+        return load_model(path).policy.state_dict()
+
+    last = weights(tmp_path / "plain" / "model.zip")  # validation draws nothing from training: the same last weights
+    checkpoint = weights(tmp_path / "validated" / "checkpoints" / f"model_{plain.episodes}.zip")
+    kept = weights(tmp_path / "validated" / "model.zip")
+    assert all(np.array_equal(last[name], checkpoint[name]) for name in last), "the checkpoint holds the last weights"
+    assert not all(np.array_equal(last[name], kept[name]) for name in last), "model.zip holds the kept snapshot"

@@ -102,3 +102,18 @@ def test_policies_reject_unsupported_spaces():
         LstmQPolicy(spaces.Box(0, 1, (2,)), spaces.Box(0, 1, (1,)), lambda _: 1e-3)
     with pytest.raises(ValueError, match="Box observation space"):
         LstmQPolicy(spaces.Discrete(3), spaces.Discrete(2), lambda _: 1e-3)
+
+
+def test_the_policy_alone_saves_and_loads(tmp_path):
+    from gh_harvest import DRQN, HarvestVecEnv
+
+    policy = DRQN(
+        "LstmQPolicy", HarvestVecEnv(2, seed=0), policy_kwargs={"net_arch": [8], "lstm_hidden_size": 8}
+    ).policy
+    policy.save(tmp_path / "policy.pth")
+    loaded = type(policy).load(tmp_path / "policy.pth")
+    obs = HarvestVecEnv(2, seed=3).reset()
+    np.testing.assert_array_equal(
+        policy.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
+    )
+    assert loaded.lstm_hidden_size == 8 and loaded.net_arch == [8]
