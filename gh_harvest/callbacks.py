@@ -22,6 +22,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
 
+# The ``EvaluationResult`` figures where higher is better and that every validation has (never None).
+VALIDATION_METRICS = ("mean_return", "success_rate", "fruits_per_100_steps")
+
 
 def validation_rank(summary: dict[str, Any], metric: str, max_collisions: float | None) -> tuple[bool, float]:
     """How a validated snapshot ranks (higher is better): within ``max_collisions`` (when set) first, then ``metric``.
@@ -61,6 +64,10 @@ class KeepBestOnValidation(BaseCallback):
             raise ValueError(f"every and n_episodes must be positive, got {every} and {n_episodes}")
         if max_collisions is not None and max_collisions < 0:
             raise ValueError(f"max_collisions must be >= 0 or None, got {max_collisions}")
+        if metric not in VALIDATION_METRICS:
+            raise ValueError(
+                f"metric must be one of {', '.join(VALIDATION_METRICS)} (higher is better), got {metric!r}"
+            )
         self.every, self.n_episodes, self.metric = every, n_episodes, metric
         self.max_collisions = max_collisions
         self.env_kwargs = dict(env_kwargs or {})

@@ -124,3 +124,10 @@ def test_weights_changed_since_the_last_check_are_validated_at_the_end(monkeypat
     keep._on_step()
     keep._on_training_end()
     assert len(keep.history) == 2 and keep.best_score == 2.0
+
+
+@pytest.mark.parametrize("metric", ["steps_per_success", "collisions_per_episode", "mean_retrun"])
+def test_a_metric_that_cannot_rank_snapshots_is_refused(metric):
+    # steps_per_success is None when nothing succeeds, and both are lower-is-better: maximising them is wrong.
+    with pytest.raises(ValueError, match="higher is better"):
+        KeepBestOnValidation(every=1, metric=metric)
