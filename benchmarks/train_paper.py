@@ -226,10 +226,8 @@ def main() -> int:
         th.save(keep_best.snapshots, snapshots_path)
     if keep_best is not None:
         # Reported, never chosen on: the held-out figures of the last weights beside the kept ones.
-        chosen = copy.deepcopy(model.policy.state_dict())  # state_dict() holds references, not copies
-        model.policy.load_state_dict(keep_best.final_weights)
-        last = evaluate(model, args.eval_episodes, seed=EVAL_SEED_START, env_kwargs=env_kwargs)
-        model.policy.load_state_dict(chosen)
+        with keep_best.last_weights():
+            last = evaluate(model, args.eval_episodes, seed=EVAL_SEED_START, env_kwargs=env_kwargs)
         selection = {
             "kept": f"best validation {keep_best.metric} at {keep_best.best_episodes} episodes",
             "max_collisions": keep_best.max_collisions,

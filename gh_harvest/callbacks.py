@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any, Self
 
 import numpy as np
@@ -129,6 +131,19 @@ class KeepBestOnValidation(BaseCallback):
         if self.verbose:
             print(f"validation at {self.episodes} episodes: {self.metric} {score:.1f} (best {self.best_score:.1f})")
         return score
+
+    @contextmanager
+    def last_weights(self) -> Iterator[None]:
+        """Within: the model holds the weights training ended with (to checkpoint or report them); after: the kept
+        ones again. A no-op before training ended (the model still holds its last weights then)."""
+        if self.final_weights is None or self.best_weights is None:
+            yield
+            return
+        self.model.policy.load_state_dict(self.final_weights)
+        try:
+            yield
+        finally:
+            self.model.policy.load_state_dict(self.best_weights)
 
     def _on_training_end(self) -> None:
         if self._checked_at_timesteps != self.num_timesteps:

@@ -9,7 +9,7 @@ paper's Figs. 4-7) and ``evaluation.json`` / ``evaluation.md`` (held-out layouts
 
 from __future__ import annotations
 
-import copy
+import contextlib
 import csv
 import json
 import shutil
@@ -342,13 +342,8 @@ def train(
     if not interrupted:
         monitor.report()
     seconds = time.perf_counter() - started
-    if keep_best is not None and keep_best.final_weights is not None:
-        # The checkpoint continues the run: its last weights, not the kept snapshot that model.zip holds.
-        kept_weights = copy.deepcopy(model.policy.state_dict())
-        model.policy.load_state_dict(keep_best.final_weights)
-        save_checkpoint(model, run_dir, monitor.episodes)
-        model.policy.load_state_dict(kept_weights)
-    else:
+    # The checkpoint continues the run: its last weights, not the kept snapshot that model.zip holds.
+    with keep_best.last_weights() if keep_best is not None else contextlib.nullcontext():
         save_checkpoint(model, run_dir, monitor.episodes)
     model._episode_num = monitor.episodes
     evaluation = None
