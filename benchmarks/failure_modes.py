@@ -21,7 +21,7 @@ import torch as th
 
 from gh_harvest import HarvestConfig
 from gh_harvest.episode import GreedyEpisode
-from gh_harvest.evaluation import EVAL_SEED_START, observation_wrapping, replay_layout
+from gh_harvest.evaluation import EVAL_SEED_START, episode_layouts, observation_wrapping
 from gh_harvest.run_config import model_env
 from gh_harvest.training import load_model
 
@@ -36,8 +36,8 @@ def failure_modes(model_path: str, episodes: int, tail: int = 50, env_id: str | 
     wrapping = observation_wrapping(model, HarvestConfig.from_kwargs(**env_kwargs))
     loads: Counter[int] = Counter()
     tail_cells, covered = [], []
-    for seed in range(EVAL_SEED_START, EVAL_SEED_START + episodes):
-        episode = GreedyEpisode(model, replay_layout(seed, **env_kwargs), env_kwargs, seed=seed, **wrapping)
+    for k, layout in enumerate(episode_layouts(episodes, EVAL_SEED_START, **env_kwargs)):
+        episode = GreedyEpisode(model, layout, env_kwargs, seed=EVAL_SEED_START + k, **wrapping)
         positions = [int(episode.harvest.world.position[0]) for _ in episode]
         if episode.info.get("is_success"):
             continue

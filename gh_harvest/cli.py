@@ -146,8 +146,8 @@ def evaluate(
     import torch
 
     from gh_harvest import run_config
+    from gh_harvest.evaluation import episode_layouts, observation_wrapping
     from gh_harvest.evaluation import evaluate as run_evaluation
-    from gh_harvest.evaluation import observation_wrapping, replay_layout
     from gh_harvest.planners import make_planner
     from gh_harvest.training import load_model, write_evaluation
 
@@ -205,7 +205,8 @@ def evaluate(
         from gh_harvest.animation import play_frames, write_gif
 
         wrapping = observation_wrapping(agent, harvest_config)  # the first evaluated episode itself, replayed
-        frames, info = play_frames(agent, replay_layout(seed, **env_kwargs), env_kwargs, **wrapping, seed=seed)
+        first = episode_layouts(1, seed, **env_kwargs)[0]
+        frames, info = play_frames(agent, first, env_kwargs, **wrapping, seed=seed)
         try:
             write_gif(frames, gif)
         except OSError as error:

@@ -23,7 +23,7 @@ class GreedyEpisode:
 
     :param agent: anything with SB3's recurrent ``predict`` (a model or a planner).
     :param layout: the greenhouse to play, as a reset option; None plays the env's own (``reset(seed=seed)``).
-        ``gh_harvest.evaluation.replay_layout`` gives the one that replays an evaluated episode exactly.
+        ``gh_harvest.evaluation.episode_layouts`` gives the one that replays an evaluated episode exactly.
     :param env_kwargs: ``HarvestConfig`` fields of the env.
     :param seed: seed of the env's reset: the randomness of the episode (fruit ripening, regrowth), so that the
         same call plays the same episode.

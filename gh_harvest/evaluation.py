@@ -118,15 +118,16 @@ class EvaluationResult:
         return asdict(self) | {key: list(value) for key, value in asdict(self).items() if isinstance(value, tuple)}
 
 
-def replay_layout(seed: int, **env_kwargs: Any) -> Layout | None:
-    """The layout option ``evaluate`` plays its episode of ``seed`` with: None where the config has its own layout.
+def episode_layouts(n_episodes: int, seed: int = EVAL_SEED_START, **env_kwargs: Any) -> list[Layout | None]:
+    """The layout option ``evaluate`` plays episode k with (reset with ``seed + k``): the layout that reset draws,
+    or None for every episode where the config has a layout of its own.
 
-    ``GreedyEpisode(agent, replay_layout(s, **kw), kw, seed=s)`` then replays that very episode, its random
-    ripening and regrowth included (``evaluate`` seeds each env and, without a layout setting, sets its layout).
+    ``GreedyEpisode(agent, episode_layouts(1, s, **kw)[0], kw, seed=s)`` replays that very episode, its random
+    ripening and regrowth included.
     """
     if HarvestConfig.from_kwargs(**env_kwargs).layout is not None:
-        return None
-    return evaluation_layouts(1, seed, **env_kwargs)[0]
+        return [None] * n_episodes
+    return list(evaluation_layouts(n_episodes, seed, **env_kwargs))
 
 
 def evaluation_layouts(n_episodes: int, seed: int = EVAL_SEED_START, **env_kwargs: Any) -> list[Layout]:
@@ -208,8 +209,7 @@ def evaluate(
     env_kwargs = dict(env_kwargs or {})
     config = HarvestConfig.from_kwargs(**env_kwargs)
     wrapping = observation_wrapping(agent, config)
-    fixed = config.layout is not None
-    layouts = None if fixed else evaluation_layouts(n_episodes, seed, **env_kwargs)
+    layouts = episode_layouts(n_episodes, seed, **env_kwargs)
 
     returns = np.zeros(n_episodes)
     successes = np.zeros(n_episodes, dtype=bool)
@@ -220,7 +220,7 @@ def evaluate(
     for first in range(0, n_episodes, batch_size):
         n = min(batch_size, n_episodes - first)
         venv = make_vec_env(n, seed=seed + first, env_kwargs=env_kwargs, **wrapping)
-        if layouts is not None:
+        if config.layout is None:
             venv.set_options([{"layout": layout} for layout in layouts[first : first + n]])
         if isinstance(agent, Planner):
             agent.bind(venv.unwrapped)

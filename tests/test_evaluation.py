@@ -12,10 +12,10 @@ from gh_harvest.errors import UserError
 from gh_harvest.evaluation import (
     EVAL_SEED_START,
     EvaluationResult,
+    episode_layouts,
     evaluate,
     evaluation_layouts,
     format_markdown,
-    replay_layout,
 )
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
@@ -121,6 +121,8 @@ def test_a_replay_is_the_evaluated_episode(variant):
     config = HarvestConfig.from_kwargs(**kwargs)
     for seed in (EVAL_SEED_START, EVAL_SEED_START + 7):
         played = evaluate(make_planner("frontier", config), 1, seed=seed, env_kwargs=kwargs)
-        frames, info = play_frames(make_planner("frontier", config), replay_layout(seed, **kwargs), kwargs, seed=seed)
+        frames, info = play_frames(
+            make_planner("frontier", config), episode_layouts(1, seed, **kwargs)[0], kwargs, seed=seed
+        )
         assert len(frames) - 1 == played.steps[0] and info["is_success"] == played.successes[0]
         assert info["collisions"] == played.collisions[0]
