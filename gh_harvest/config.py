@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gh_harvest.layout import NAMED_LAYOUTS, Layout, LayoutError, as_layout, rows_free_cells
+from gh_harvest.layout import NAMED_LAYOUTS, Layout, LayoutError, as_layout, read_map_file, rows_free_cells
 
 LAYOUT_KINDS = ("random", "rows")
 
@@ -40,7 +41,7 @@ class HarvestConfig:
     reward_collision: float = -300.0
     reward_move: float = -10.0
     # Fixed greenhouse played every episode instead of a random one: a map text (see ``Layout.from_string``),
-    # the name of one of ``NAMED_LAYOUTS`` or the path of a map file; stored as the map text it names,
+    # the name of one of ``NAMED_LAYOUTS`` or the path of a map file (a str or a Path); stored as the map text it names,
     # so a run's recorded config replays the same greenhouse.
     layout: str | None = field(default=None, repr=False)
     # How random greenhouses are drawn: "random" scatters fruit and obstacles (the paper), "rows" lays
@@ -116,18 +117,20 @@ class HarvestConfig:
 
     def _check_layout(self, spec: Any) -> str:
         """The map text ``spec`` names, checked to be playable under this config."""
+        if isinstance(spec, os.PathLike):
+            spec = os.fspath(spec)
         if not isinstance(spec, str):
             raise ConfigError(f"layout must be a map text, a layout name or a map file, got {type(spec).__name__}")
-        if spec in NAMED_LAYOUTS:
-            text = NAMED_LAYOUTS[spec]
-        elif "\n" in spec.strip() or not _is_file(spec):
-            text = spec
-        else:
-            text = Path(spec).read_text()
         try:
+            if spec in NAMED_LAYOUTS:
+                text = NAMED_LAYOUTS[spec]
+            elif "\n" in spec.strip() or not _is_file(spec):
+                text = spec
+            else:
+                text = read_map_file(spec)
             layout = Layout.from_string(text)
         except LayoutError as error:
-            if text is spec and "\n" not in spec.strip():
+            if spec not in NAMED_LAYOUTS and "\n" not in spec.strip() and not _is_file(spec):
                 raise ConfigError(
                     f"layout {spec!r} is neither a named layout ({', '.join(NAMED_LAYOUTS)}) nor an existing map "
                     f"file, and as a map text: {error}"
@@ -150,15 +153,25 @@ class HarvestConfig:
             )
         if layout.unripe.any() and self.ripeness_levels == 1:
             raise ConfigError("the layout has unripe fruit 'f' but ripeness_levels is 1; set ripeness_levels >= 2")
-        # A plant that regrows can fill the robot on its own, given time.
-        needed = 1 if self.regrow_steps else self.capacity
-        reachable = int(layout.fruit[layout.reachable()].sum())
+        needed, reachable = self.fruit_needed(), self.fruit_to_harvest(layout)
         if reachable < needed:
+            ripening = " that can ripen" if self.ripeness_levels > 1 and self.ripen_prob == 0 else ""
             raise ConfigError(
-                f"the layout has {reachable} fruit(s) reachable from the base, fewer than {needed} "
+                f"the layout has {reachable} fruit(s) reachable from the base{ripening}, fewer than {needed} "
                 f"(capacity={self.capacity}, regrow_steps={self.regrow_steps}), so no episode can end; "
                 "add fruit, lower capacity or let plants regrow"
             )
+
+    def fruit_needed(self) -> int:
+        """Fruits a greenhouse must offer for an episode to end: a plant that regrows can fill the robot alone."""
+        return 1 if self.regrow_steps else self.capacity
+
+    def fruit_to_harvest(self, layout: Layout) -> int:
+        """Fruits of ``layout`` the robot can reach and pick: unripe fruit counts only if it can ripen."""
+        pickable = layout.reachable()
+        if self.ripeness_levels > 1 and self.ripen_prob == 0:
+            pickable &= layout.unripe == 0
+        return int(layout.fruit[pickable].sum())
 
     def option_layout(self, option: Layout | str) -> Layout:
         """The ``Layout`` of a reset option (a layout or its map text), checked by ``check_layout``."""

@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 
 BASE, FRUIT, PLANT, OBSTACLE, UNRIPE = "B", "F", ".", "#", "f"
 COUNTS = "23456789"
+MAX_FRUITS_PER_PLANT = 9  # the most a map character (2-9) can write
 MAP_CHARS = (BASE, FRUIT, PLANT, OBSTACLE, UNRIPE, *COUNTS)
 
 # Greenhouses that ``HarvestConfig(layout=NAME)`` plays by name.
@@ -82,6 +83,10 @@ class Layout:
             raise LayoutError(f"the base cell {self.base} must be free of obstacles and fruit")
         if (obstacles & (fruit > 0)).any():
             raise LayoutError("a cell cannot hold both an obstacle and fruit")
+        if fruit.min(initial=0) < 0:
+            raise LayoutError(f"fruit counts must be >= 0, the layout has {fruit.min()}")
+        if fruit.max(initial=0) > MAX_FRUITS_PER_PLANT:
+            raise LayoutError(f"a plant bears at most {MAX_FRUITS_PER_PLANT} fruits, the layout has {fruit.max()}")
         object.__setattr__(self, "obstacles", obstacles)
         object.__setattr__(self, "fruit", fruit)
         object.__setattr__(self, "base", (row, col))
@@ -103,9 +108,7 @@ class Layout:
         Unripe fruit is written ``f`` whatever its stage and count, so only maps of ripe fruit
         (or unripe fruit one stage short, single fruits) read back exactly.
         """
-        if self.fruit.max(initial=0) > 9:
-            raise LayoutError(f"a plant with {self.fruit.max()} fruits cannot be written as a map character (1-9)")
-        counts = np.array([PLANT, FRUIT, *COUNTS])[np.clip(self.fruit, 0, 9)]
+        counts = np.array([PLANT, FRUIT, *COUNTS])[self.fruit]
         grid = np.where(self.obstacles, OBSTACLE, np.where(self.unripe > 0, UNRIPE, counts))
         grid[self.base] = BASE
         return "\n".join("".join(row) for row in grid)
@@ -143,11 +146,7 @@ class Layout:
     @classmethod
     def from_file(cls, path: str | Path) -> Layout:
         """Read a text map from a file."""
-        try:
-            text = Path(path).read_text()
-        except OSError as error:
-            raise LayoutError(f"cannot read the map file {path}: {error.strerror}") from None
-        return cls.from_string(text)
+        return cls.from_string(read_map_file(path))
 
     def reachable(self) -> np.ndarray:
         """Boolean (height, width) mask of the cells the robot can reach from the base."""
@@ -161,6 +160,16 @@ class Layout:
             and np.array_equal(self.fruit, other.fruit)
             and np.array_equal(self.unripe, other.unripe)
         )
+
+
+def read_map_file(path: str | Path) -> str:
+    """The text of a map file; ``LayoutError`` if it cannot be read as text."""
+    try:
+        return Path(path).read_text()
+    except OSError as error:
+        raise LayoutError(f"cannot read the map file {path}: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise LayoutError(f"cannot read the map file {path}: not a text file; draw the map as text") from None
 
 
 def reachable_from(passable: np.ndarray, start: tuple[int, int]) -> np.ndarray:
@@ -198,20 +207,25 @@ def as_layout(layout: Layout | str) -> Layout:
 def random_layout(config: HarvestConfig, rng: np.random.Generator) -> Layout:
     """Draw a random greenhouse of ``config.layout_kind``, resampling until it is solvable.
 
-    A layout is solvable when at least ``capacity`` fruits can be reached from the base (moves are
-    reversible, so the way back exists too). Each fruit plant bears ``fruits_per_plant`` fruits;
-    with ripening, each plant's fruit starts at a uniformly drawn ripeness stage. Every draw comes
-    from ``rng``, so the same generator state gives the same layout.
+    A layout is solvable when at least ``capacity`` fruits can be reached from the base and picked
+    (moves are reversible, so the way back exists too; see ``HarvestConfig.fruit_to_harvest``). Each
+    fruit plant bears ``fruits_per_plant`` fruits; with ripening, each plant's fruit starts at a
+    uniformly drawn ripeness stage. Every draw comes from ``rng``, so the same generator state gives
+    the same layout.
     """
     draw = rows_layout if config.layout_kind == "rows" else scattered_layout
-    layout = draw(config, rng)
-    if config.fruits_per_plant == 1 and config.ripeness_levels == 1:
-        return layout
-    fruit = layout.fruit * config.fruits_per_plant
-    unripe = None
-    if config.ripeness_levels > 1:
-        unripe = np.where(fruit > 0, rng.integers(0, config.ripeness_levels, fruit.shape), 0)
-    return Layout(obstacles=layout.obstacles, fruit=fruit, base=layout.base, unripe=unripe)
+    while True:
+        layout = draw(config, rng)
+        if config.fruits_per_plant == 1 and config.ripeness_levels == 1:
+            return layout
+        fruit = layout.fruit * config.fruits_per_plant
+        unripe = None
+        if config.ripeness_levels > 1:
+            unripe = np.where(fruit > 0, rng.integers(0, config.ripeness_levels, fruit.shape), 0)
+        layout = Layout(obstacles=layout.obstacles, fruit=fruit, base=layout.base, unripe=unripe)
+        # Only unripe fruit that never ripens (ripen_prob 0) can leave a drawn greenhouse short of fruit.
+        if config.fruit_to_harvest(layout) >= config.fruit_needed():
+            return layout
 
 
 def scattered_layout(config: HarvestConfig, rng: np.random.Generator) -> Layout:

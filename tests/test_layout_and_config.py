@@ -41,6 +41,24 @@ def test_a_bad_map_is_a_clear_error(text, message):
         Layout.from_string(text)
 
 
+@pytest.mark.parametrize(
+    ("fruit", "message"),
+    [(-1, "fruit counts must be >= 0, the layout has -1"), (10, "a plant bears at most 9 fruits, the layout has 10")],
+)
+def test_a_layout_with_impossible_fruit_counts_is_refused(fruit, message):
+    with pytest.raises(LayoutError, match=message):
+        Layout(obstacles=np.zeros((1, 3), bool), fruit=np.array([[0, fruit, 1]]), base=(0, 0))
+
+
+def test_a_map_file_can_be_given_as_a_path(tmp_path):
+    (tmp_path / "map.txt").write_text(MAP)
+    config = HarvestConfig(layout=tmp_path / "map.txt")
+    assert config.layout == MAP and HarvestConfig(layout=str(tmp_path / "map.txt")) == config
+    (tmp_path / "map.png").write_bytes(b"\x89PNG\r\n\x1a\n\xff")
+    with pytest.raises(ConfigError, match=r"cannot read the map file .*map.png: not a text file"):
+        HarvestConfig(layout=tmp_path / "map.png")
+
+
 def test_a_missing_map_file_is_a_clear_error(tmp_path):
     with pytest.raises(LayoutError, match="cannot read the map file"):
         Layout.from_file(tmp_path / "nope.txt")

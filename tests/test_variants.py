@@ -228,7 +228,7 @@ def test_fruit_ripens_one_stage_per_step_with_certainty_at_ripen_prob_1():
 
 
 def test_ripeness_is_a_colour_scale_from_pale_to_green():
-    env = HarvestEnv(ripeness_levels=4, ripen_prob=0.0)
+    env = HarvestEnv(ripeness_levels=4)  # the colours are read at the reset, before any fruit can ripen
     layout = Layout.from_string("B...")
     stages = np.array([[0, 3, 2, 1]], dtype=np.uint8)
     env.reset(seed=0, options={"layout": Layout(layout.obstacles, np.array([[0, 1, 1, 1]]), (0, 0), stages)})
@@ -251,6 +251,15 @@ def test_ripening_draws_match_ripen_prob_and_do_not_depend_on_the_batch():
     vec.step(np.full(500, 0))  # everyone bumps into the top wall
     ripe = sum(vec.world.layout(i).unripe.sum() == 0 for i in range(500))
     assert 30 <= ripe <= 70
+
+
+def test_random_layouts_without_ripening_have_enough_ripe_fruit():
+    # ripen_prob 0 leaves unripe fruit unripe for good: a random greenhouse needs capacity ripe fruits.
+    config = HarvestConfig(min_fruits=2, max_fruits=2, ripeness_levels=4, ripen_prob=0.0)
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        layout = random_layout(config, rng)
+        assert layout.fruit[layout.reachable() & (layout.unripe == 0)].sum() >= config.capacity
 
 
 def test_random_ripening_layouts_start_at_every_stage():
@@ -356,6 +365,9 @@ def test_the_rows_variant_plays_a_20x40_field():
         ({"layout": "no-such-greenhouse"}, "neither a named layout .*greenhouse-10x10.* nor an existing map file"),
         ({"layout": "B.#F"}, r"0 fruit\(s\) reachable from the base, fewer than 2 \(capacity=2"),
         ({"layout": "BfF"}, "unripe fruit 'f' but ripeness_levels is 1"),
+        # Fruit that never ripens can never be picked, so it does not count toward ending an episode.
+        ({"layout": "BfF", "ripeness_levels": 2, "ripen_prob": 0.0}, r"1 fruit\(s\) reachable .*that can ripen"),
+        ({"layout": "Bff", "ripeness_levels": 2, "ripen_prob": 0.0, "regrow_steps": 5}, "0 fruit.* fewer than 1"),
         ({"layout": "B3F"}, "a plant with 3 fruits, more than fruits_per_plant=1"),
         ({"layout": "B.x"}, "as a map text: the map has unknown character"),
         ({"layout": "B.\nx."}, "layout: the map has unknown character"),
