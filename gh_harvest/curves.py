@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,36 +29,48 @@ def _nanmean(values: np.ndarray) -> float:
     return float(known.mean()) if len(known) else float("nan")
 
 
-def plot_curves(episodes_csv: str | Path, png: str | Path, title: str = "", window: int = WINDOW) -> None:
-    """Four panels against training episodes, each over the last ``window`` episodes: the mean accuracy
-    (Fig. 4, DRQN's ``train/accuracy``; other algorithms get a note instead) and the max / min / mean
-    return (Figs. 5-7)."""
+def plot_curves(
+    episodes_csv: str | Path, png: str | Path, title: str = "", window: int = WINDOW, logs_accuracy: bool = True
+) -> None:
+    """Draw ``draw_curves`` of a run's ``episodes.csv`` into ``png``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = read_episodes(episodes_csv)
+    figure = draw_curves(read_episodes(episodes_csv), title, window, logs_accuracy)
+    figure.savefig(png, dpi=100)
+    plt.close(figure)
+
+
+def draw_curves(data: dict[str, np.ndarray], title: str = "", window: int = WINDOW, logs_accuracy: bool = True) -> Any:
+    """A matplotlib figure of four panels against training episodes, each over the last ``window``
+    episodes: the mean accuracy (Fig. 4, DRQN's ``train/accuracy``; for an algorithm that does not
+    log it, ``logs_accuracy=False``, a note instead) and the max / min / mean return (Figs. 5-7)."""
+    import matplotlib.pyplot as plt
+
     episodes = data.get("episode", np.array([]))
     returns = data.get("return", np.array([]))
     figure, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
+    # DRQN logs accuracy from its first gradient step on, so the episodes before it have none.
+    no_accuracy = "no value yet (no gradient step before)" if logs_accuracy else "not logged by this algorithm"
     panels = [
-        (f"Fig. 4: accuracy (mean of the last {window} episodes)", data.get("accuracy", np.array([])), _nanmean),
-        (f"Fig. 5: max return (last {window} episodes)", returns, np.max),
-        (f"Fig. 6: min return (last {window} episodes)", returns, np.min),
-        (f"Fig. 7: mean return (last {window} episodes)", returns, np.mean),
+        (f"Fig. 4: accuracy (mean of the last {window} episodes)", data.get("accuracy", []), _nanmean, no_accuracy),
+        (f"Fig. 5: max return (last {window} episodes)", returns, np.max, "no episode yet"),
+        (f"Fig. 6: min return (last {window} episodes)", returns, np.min, "no episode yet"),
+        (f"Fig. 7: mean return (last {window} episodes)", returns, np.mean, "no episode yet"),
     ]
-    for axis, (name, values, reduce) in zip(axes.ravel(), panels, strict=True):
+    for axis, (name, values, reduce, note) in zip(axes.ravel(), panels, strict=True):
         axis.set_title(name, fontsize=10)
         axis.grid(alpha=0.3)
-        shown = rolling(values, window, reduce) if len(values) else values
+        shown = rolling(values, window, reduce) if len(values) else np.array([])
         if len(shown) and not np.all(np.isnan(shown)):
-            axis.plot(episodes, shown, lw=1)
+            # A line needs two points: the first episodes of a run are drawn as dots.
+            axis.plot(episodes, shown, lw=1, marker="." if len(shown) < 10 else None)
         else:
-            axis.text(0.5, 0.5, "not logged by this algorithm", ha="center", va="center", transform=axis.transAxes)
+            axis.text(0.5, 0.5, note, ha="center", va="center", transform=axis.transAxes)
     for axis in axes[1]:
         axis.set_xlabel("training episode")
     figure.suptitle(title)
     figure.tight_layout()
-    figure.savefig(png, dpi=100)
-    plt.close(figure)
+    return figure

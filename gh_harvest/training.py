@@ -354,7 +354,8 @@ def train(
                     "max_collisions": keep_best.max_collisions}  # fmt: skip
             record = {**kept, "seed_start": VALIDATION_SEED_START, "checks": keep_best.history}
             (run_dir / "validation.json").write_text(json.dumps(record, indent=2) + "\n")
-        plot_curves(run_dir / "episodes.csv", run_dir / "curves.png", title=f"{algo} on {config['env_id']}")
+        title = f"{algo} on {config['env_id']}"
+        plot_curves(run_dir / "episodes.csv", run_dir / "curves.png", title, logs_accuracy=algo == "drqn")
         evaluation = evaluate_run(model, config, run_dir, on_evaluation)
     return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
 

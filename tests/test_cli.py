@@ -356,6 +356,27 @@ def test_curves_roll_over_the_last_episodes(tmp_path):
         assert picture.size[0] > 500
 
 
+def test_curves_of_a_first_episode_show_its_point_and_say_why_a_panel_is_empty():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from gh_harvest.curves import draw_curves
+
+    def drawn(data, logs_accuracy=True):
+        axes = draw_curves(data, window=100, logs_accuracy=logs_accuracy).axes
+        return [
+            ([line.get_ydata().tolist() for line in axis.lines], [t.get_text() for t in axis.texts]) for axis in axes
+        ]
+
+    one = {"episode": np.array([1.0]), "return": np.array([-250.0]), "accuracy": np.array([np.nan])}
+    accuracy, *returns = drawn(one)
+    assert accuracy == ([], ["no value yet (no gradient step before)"])
+    assert returns == [([[-250.0]], [])] * 3
+    assert draw_curves(one).axes[1].lines[0].get_marker() == "."  # a lone point is drawn as a dot
+    assert drawn(one, logs_accuracy=False)[0] == ([], ["not logged by this algorithm"])
+    assert drawn({})[1:] == [([], ["no episode yet"])] * 3
+
+
 @pytest.mark.parametrize(
     ("value", "start", "end"), [(0.001, 0.001, 0.001), ("lin_0.002", 0.002, 0.0), ("lin_0.001_0.0001", 0.001, 0.0001)]
 )
