@@ -180,6 +180,27 @@ def test_joining_with_other_settings_or_another_study_dir_is_refused(tiny_study)
     assert len(load_study(_journal(out)).trials) == 3  # nothing was added or lost
 
 
+def test_joining_with_another_sampler_or_pruner_is_refused_unless_the_study_predates_them(tiny_study, tmp_path):
+    out = tmp_path / "copy"
+    out.mkdir()
+    shutil.copy(tiny_study / "study.journal", out / "study.journal")
+    config = write_tiny_config(tmp_path)
+    for options, message in [
+        ({}, 'sampler (study: "random", here: "tpe")'),
+        ({"sampler": "random", "pruner": "none"}, 'pruner (study: "median", here: "none")'),
+    ]:
+        with pytest.raises(UserError) as error:
+            tune(config=config, out=out, n_trials=1, **options, **TINY_OPTIONS)
+        assert f"other settings: {message};" in str(error.value)
+    # A study made before the sampler and pruner were recorded is joined with whichever.
+    old = load_study(_journal(out))
+    old.set_user_attr(
+        "settings", {k: v for k, v in old.user_attrs["settings"].items() if k not in ("sampler", "pruner")}
+    )
+    tune(config=config, out=out, n_trials=1, max_trials=3, pruner="none", **TINY_OPTIONS)
+    assert len(load_study(_journal(out)).trials) == 3
+
+
 def test_a_diverging_trial_is_pruned_with_its_reason(tmp_path):
     config = write_tiny_config(tmp_path, "  learning_rate: 1.0e+37\n")
     space = tmp_path / "space.yaml"
@@ -327,7 +348,7 @@ def test_a_study_is_scored_on_validation_layouts_and_refuses_one_scored_on_held_
     old = load_study(_journal(out))
     old.set_user_attr("settings", old.user_attrs["settings"] | {"eval_seed": EVAL_SEED_START})
     with pytest.raises(UserError) as error:
-        tune(config=write_tiny_config(tmp_path), out=out, n_trials=1, **TINY_OPTIONS)
+        tune(config=write_tiny_config(tmp_path), out=out, n_trials=1, sampler="random", **TINY_OPTIONS)
     assert "other settings: eval_seed (study: 1000000, here: 2000000);" in str(error.value)
     assert len(load_study(_journal(out)).trials) == 3
 

@@ -82,6 +82,9 @@ def run_study(
         # Validation layouts, never the held-out ones: a study scored on those (1_000_000) is refused on join.
         "eval_seed": VALIDATION_SEED_START,
         "seed": seed,
+        # Workers with another sampler or pruner would draw or stop their trials by other rules.
+        "sampler": sampler,
+        "pruner": pruner,
     }
     new_out = not out.exists()
     try:

@@ -17,6 +17,9 @@ from tuning.storage import BASE_TRIAL_ATTR
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "halving", "none")
 SETTINGS_ATTR = "settings"
+# Settings that gh-harvest tune began to record after studies were made without them: such a study's
+# workers are not checked on them.
+SETTINGS_ADDED_LATER = ("sampler", "pruner")
 
 
 def make_sampler(name: str, seed: int) -> Any:
@@ -138,7 +141,8 @@ def _check_settings(study: Any, settings: dict[str, Any]) -> None:
     if recorded is None or study.direction != optuna.study.StudyDirection.MAXIMIZE:
         raise UserError(f"study {study.study_name!r} was not made by gh-harvest tune; pick another --study-name")
     mine = _plain(settings)
-    differing = sorted(key for key in set(recorded) | set(mine) if recorded.get(key) != mine.get(key))
+    keys = (set(recorded) | set(mine)) - {key for key in SETTINGS_ADDED_LATER if key not in recorded}
+    differing = sorted(key for key in keys if recorded.get(key) != mine.get(key))
     if differing:
         shown = ", ".join(f"{k} (study: {_short(recorded.get(k))}, here: {_short(mine.get(k))})" for k in differing)
         raise UserError(
