@@ -10,11 +10,15 @@ from gh_harvest.evaluation import evaluate
 from gh_harvest.planners import FrontierPlanner, OraclePlanner, RandomPlanner, make_planner
 
 
-def play_single(planner, text: str, **kwargs):
-    """One episode of ``planner`` on a map through a plain HarvestEnv: (return, info, actions)."""
+def play_single(planner, text: str, bind: bool = False, **kwargs):
+    """One episode of ``planner`` on a map through a plain HarvestEnv: (return, info, actions).
+
+    Only with ``bind`` does the planner get the env, and with it the hidden map (the oracle needs it).
+    """
     env = HarvestEnv(**kwargs)
     obs, _ = env.reset(seed=0, options={"layout": text})
-    planner.bind(env)
+    if bind:
+        planner.bind(env)
     state, start, total, actions = None, np.ones(1, dtype=bool), 0.0, []
     while True:
         action, state = planner.predict(obs[None], state, start)
@@ -28,14 +32,14 @@ def play_single(planner, text: str, **kwargs):
 
 def test_oracle_drives_the_shortest_route():
     # Two fruits to the right: 4 steps out, 4 back.
-    total, info, actions = play_single(OraclePlanner(), "B.F.F\n.....")
+    total, info, actions = play_single(OraclePlanner(), "B.F.F\n.....", bind=True)
     assert info["is_success"] and info["steps"] == 8 and total == 1000 + 2 * 250 - 8 * 10
     assert actions == [3, 3, 3, 3, 2, 2, 2, 2]
 
 
 def test_oracle_counts_fruit_picked_on_the_way():
     # The only way to the far fruits crosses the near one, which is picked on entering (load 1 of 2).
-    total, info, _ = play_single(OraclePlanner(), "BF.F\n####\n...F")
+    total, info, _ = play_single(OraclePlanner(), "BF.F\n####\n...F", bind=True)
     assert info["is_success"] and info["steps"] == 6 and total == 1500 - 60
 
 
@@ -47,15 +51,18 @@ def test_oracle_beats_or_equals_frontier_on_every_layout():
 
 def test_frontier_explores_from_its_window_only():
     # The fruit is out of sight behind a corridor; the planner is never bound to the env (no hidden map).
-    planner = FrontierPlanner()
-    text = "B..#F\n##.#.\n...#.\n.##..\n....F"
-    total, info, _ = play_single(planner, text)
+    total, info, _ = play_single(FrontierPlanner(), "B..#F\n##.#.\n...#.\n.##..\n....F")
     assert info["is_success"] and info["collisions"] == 0
-    # The same map with a different, unseen far corner gives the same first moves: only what was seen counts.
-    other = "B..#F\n##.#F\n...#.\n.##..\n....F"
-    _, _, first = play_single(FrontierPlanner(), text)
-    _, _, second = play_single(FrontierPlanner(), other)
-    assert first[:6] == second[:6]
+    # Fruit out of sight to the left, or to the right: the oracle, which reads the map, sets off toward it;
+    # the frontier planner sees the same empty window in both and makes the same first move.
+    left, right = ".......\nFF.B...\n.......", ".......\n...B.FF\n......."
+    oracle = [play_single(OraclePlanner(), text, bind=True)[2][0] for text in (left, right)]
+    assert oracle == [2, 3]
+    frontier = [play_single(FrontierPlanner(), text) for text in (left, right)]
+    assert frontier[0][2][0] == frontier[1][2][0]
+    assert all(info["is_success"] for _, info, _ in frontier)
+    # Bound, it still acts on the window only: the same first move with the hidden map in reach.
+    assert [play_single(FrontierPlanner(), text, bind=True)[2] for text in (left, right)] == [a for *_, a in frontier]
 
 
 def test_frontier_gets_a_fruit_seen_behind_an_obstacle_by_exploring():
