@@ -95,6 +95,16 @@ def test_uint8_pixels_are_scaled_and_keep_the_env_layout():
     raw = HarvestEnv().reset(seed=3)[0]
     action, _ = model.predict(raw, deterministic=True)
     assert raw.dtype == np.uint8 and 0 <= int(action) < 4
+    # Both paths see the pixels in [0, 1]: the same Q-values as the float window / 255 without scaling.
+    q_net = model.policy.q_net
+    zeros = tuple(th.zeros(1, 1, q_net.lstm.hidden_size) for _ in range(2))
+    pixels = th.as_tensor(raw)[None, None]
+    sequence_q, _ = q_net(pixels, zeros)
+    step_q, _ = q_net.step(pixels[0], zeros)
+    q_net.scale_uint8 = False
+    unit_q, _ = q_net(pixels.float() / 255.0, zeros)
+    th.testing.assert_close(sequence_q, unit_q)
+    th.testing.assert_close(step_q, unit_q[0])
 
 
 def test_policies_reject_unsupported_spaces():
@@ -112,8 +122,11 @@ def test_the_policy_alone_saves_and_loads(tmp_path):
     ).policy
     policy.save(tmp_path / "policy.pth")
     loaded = type(policy).load(tmp_path / "policy.pth")
+    for name, weights in policy.state_dict().items():
+        th.testing.assert_close(loaded.state_dict()[name], weights, rtol=0, atol=0, msg=name)
     obs = HarvestVecEnv(2, seed=3).reset()
-    np.testing.assert_array_equal(
-        policy.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0]
-    )
+    _, q_values, (h, c), _ = policy.predict_with_q(obs, None, None)
+    _, loaded_q, (loaded_h, loaded_c), _ = loaded.predict_with_q(obs, None, None)
+    np.testing.assert_array_equal(loaded_q, q_values)
+    np.testing.assert_array_equal(np.stack([loaded_h, loaded_c]), np.stack([h, c]))
     assert loaded.lstm_hidden_size == 8 and loaded.net_arch == [8]
