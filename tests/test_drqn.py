@@ -187,22 +187,50 @@ def test_logs_the_papers_figures(tmp_path):
     model.set_logger(configure(str(tmp_path), ["csv"]))
     model.learn(3000, log_interval=4)
     with open(tmp_path / "progress.csv") as f:
-        header = next(csv.reader(f))
+        rows = list(csv.DictReader(f))
     for key in ("rollout/ep_rew_mean", "rollout/ep_rew_max", "rollout/ep_rew_min", "rollout/success_rate",
                 "rollout/ep_collisions_mean", "rollout/exploration_rate", "train/loss", "train/accuracy"):  # fmt: skip
-        assert key in header
+        assert key in rows[0]
+    trained = [row for row in rows if row["train/accuracy"]]
+    assert len(trained) >= 2, "rows after the first gradient steps"
+    for row in trained:
+        low, mean, high = (float(row[f"rollout/ep_rew_{k}"]) for k in ("min", "mean", "max"))
+        assert low <= mean <= high and low < high
+        assert 0.0 <= float(row["train/accuracy"]) <= 1.0 and float(row["train/loss"]) > 0
+        assert 0.0 <= float(row["rollout/success_rate"]) <= 1.0 and float(row["rollout/ep_collisions_mean"]) >= 0
+    epsilons = [float(row["rollout/exploration_rate"]) for row in rows]
+    assert epsilons == sorted(epsilons, reverse=True) and epsilons[-1] < epsilons[0]
+
+
+def first_episode_returns(model, env) -> list[float]:
+    """Each env's first greedy episode, played on the Q-network with the LSTM state threaded by hand."""
+    obs, q_net = env.reset(), model.policy.q_net
+    state = tuple(th.zeros(1, env.num_envs, q_net.lstm.hidden_size) for _ in range(2))
+    returns, done = np.zeros(env.num_envs), np.zeros(env.num_envs, dtype=bool)
+    while not done.all():
+        with th.no_grad():
+            q_values, state = q_net.step(th.as_tensor(obs), state)
+        obs, rewards, dones, _ = env.step(q_values.argmax(dim=1).numpy())
+        returns += rewards * ~done
+        done |= dones
+    return returns.tolist()
 
 
 def test_callbacks_and_evaluate_policy_with_single_and_batched_envs(tmp_path):
-    for env in (HarvestEnv(), HarvestVecEnv(3, seed=0)):
+    for n_envs, env in ((1, HarvestEnv()), (3, HarvestVecEnv(3, seed=0))):
         model = small_drqn(env)
-        eval_callback = EvalCallback(HarvestVecEnv(2, seed=99), n_eval_episodes=2, eval_freq=100, verbose=0)
-        checkpoints = CheckpointCallback(save_freq=200, save_path=str(tmp_path / "ckpt"), name_prefix="drqn")
+        eval_callback = EvalCallback(
+            HarvestVecEnv(2, seed=99), n_eval_episodes=2, eval_freq=100, log_path=str(tmp_path / f"eval{n_envs}")
+        )
+        checkpoints = CheckpointCallback(save_freq=200, save_path=str(tmp_path / f"ckpt{n_envs}"), name_prefix="drqn")
         model.learn(600, callback=[eval_callback, checkpoints])
-        assert eval_callback.last_mean_reward > -np.inf
-        assert any((tmp_path / "ckpt").glob("drqn_*_steps.zip"))
+        # Both count calls, i.e. batched steps: an evaluation every 100 and a checkpoint every 200 of them.
+        assert eval_callback.evaluations_timesteps == [100 * n_envs * k for k in range(1, 600 // n_envs // 100 + 1)]
+        saved = sorted(path.name for path in (tmp_path / f"ckpt{n_envs}").iterdir())
+        assert saved == sorted(f"drqn_{200 * n_envs * k}_steps.zip" for k in range(1, 600 // n_envs // 200 + 1))
+        # evaluate_policy carries the recurrent state: its mean is that of the episodes played by hand.
         mean, _ = evaluate_policy(model, HarvestVecEnv(2, seed=7), n_eval_episodes=2)
-        assert mean <= 1000 + 250 * 10
+        assert mean == pytest.approx(np.mean(first_episode_returns(model, HarvestVecEnv(2, seed=7))))
 
 
 def test_action_count_loss_teaches_the_lstm_to_count_its_actions(tmp_path):
