@@ -30,14 +30,18 @@ LOOP_CELLS = 10
 
 
 def failure_modes(model_path: str, episodes: int, tail: int = 50, env_id: str | None = None) -> dict[str, Any]:
-    """Counts of failed episodes by final load, and how many of them end cycling over few cells."""
-    model = load_model(model_path)
+    """``count_failures`` of a saved model, on the env of its run config (or ``env_id``)."""
     _, env_kwargs = model_env(model_path, env_id)
-    wrapping = observation_wrapping(model, HarvestConfig.from_kwargs(**env_kwargs))
+    return count_failures(load_model(model_path), env_kwargs, episodes, tail)
+
+
+def count_failures(agent: Any, env_kwargs: dict[str, Any], episodes: int, tail: int = 50) -> dict[str, Any]:
+    """Counts of ``agent``'s failed held-out episodes by final load, and how many of them end cycling over few cells."""
+    wrapping = observation_wrapping(agent, HarvestConfig.from_kwargs(**env_kwargs))
     loads: Counter[int] = Counter()
     tail_cells, covered = [], []
     for k, layout in enumerate(episode_layouts(episodes, EVAL_SEED_START, **env_kwargs)):
-        episode = GreedyEpisode(model, layout, env_kwargs, seed=EVAL_SEED_START + k, **wrapping)
+        episode = GreedyEpisode(agent, layout, env_kwargs, seed=EVAL_SEED_START + k, **wrapping)
         positions = [int(episode.harvest.world.position[0]) for _ in episode]
         if episode.info.get("is_success"):
             continue

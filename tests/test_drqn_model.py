@@ -24,10 +24,11 @@ def test_shipped_model_loads_and_reproduces_its_recorded_episodes(name):
     result = evaluate(model, EPISODES, env_kwargs=record["env"])
     recorded_returns = np.array(record["per_episode"]["returns"][:EPISODES])
     recorded_successes = np.array(record["per_episode"]["successes"][:EPISODES])
-    # Greedy actions on fixed layouts: the same episodes, up to float rounding flipping a rare near-tie.
-    same = np.isclose(np.array(result.returns), recorded_returns)
-    assert same.mean() >= 0.9, f"only {same.sum()} of {EPISODES} episodes replay as recorded"
-    assert abs(result.success_rate - recorded_successes.mean()) <= 0.06
+    # Greedy actions on fixed layouts: the same episodes (all 50 on the machine that trained them), up to
+    # another CPU's float rounding flipping a rare near-tie.
+    differ = np.flatnonzero(~np.isclose(np.array(result.returns), recorded_returns))
+    assert len(differ) <= 2, f"episodes {differ.tolist()} of the first {EPISODES} no longer replay as recorded"
+    assert abs(result.success_rate - recorded_successes.mean()) <= 2 / EPISODES
 
 
 def test_the_visits_preset_holds_the_settings_the_shipped_visits_model_was_trained_with():
@@ -68,7 +69,32 @@ def test_failure_modes_count_the_same_failures_as_evaluate():
     result = failure_modes(str(path), episodes=30)
     played = evaluate(DRQN.load(path, device="cpu"), 30)
     assert result["failures"] == round(30 * (1 - played.success_rate)) > 0
-    assert sum(result["failures_by_final_load"].values()) == result["failures"]
-    cycling = next(value for key, value in result.items() if key.startswith("cycling"))
-    assert 0 <= cycling <= result["failures"]
-    assert 1 <= result["distinct_cells_in_last_50_steps_mean"] <= 50
+
+
+class AlwaysUp:
+    """An agent that drives up forever: it never comes back, so every episode fails, stuck on one cell."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        return np.zeros(len(observation), dtype=np.int64), state
+
+
+def test_failure_modes_of_an_agent_whose_failures_are_known():
+    import sys
+
+    sys.path.insert(0, str(MODELS.parent / "benchmarks"))
+    from failure_modes import count_failures
+
+    from gh_harvest.evaluation import EVAL_SEED_START, episode_layouts
+
+    result = count_failures(AlwaysUp(), {}, episodes=60)
+    assert result["failures"] == 60 and result["cycling (<= 10 cells in the last 50 steps)"] == 60
+    assert result["distinct_cells_in_last_50_steps_mean"] == 1.0  # pressed against a wall or an obstacle
+    # Its load is the fruit in the base's column up to the first obstacle or the edge, at most the capacity.
+    loads = []
+    for layout in episode_layouts(60, EVAL_SEED_START):
+        row, col = layout.base
+        blocked = np.flatnonzero(layout.obstacles[:row, col])
+        top = blocked[-1] + 1 if len(blocked) else 0
+        loads.append(min(int(layout.fruit[top:row, col].sum()), 2))
+    expected = {str(load): loads.count(load) for load in sorted(set(loads))}
+    assert result["failures_by_final_load"] == expected and len(expected) > 1
