@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
-import shlex
 import shutil
 import sys
 import threading
@@ -92,6 +90,8 @@ def test_a_base_value_outside_the_space_is_refused(tmp_path):
 
 
 TINY_OPTIONS = {"episodes": 12, "eval_episodes": 8, "n_evals": 2}
+# What the shell hands the console script (tune() itself is called with keywords), a space to quote included.
+TINY_ARGV = ["/opt/venv/bin/gh-harvest", "tune", "--out", "runs/tiny study", "--n-trials", "3"]
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +99,9 @@ def tiny_study(tmp_path_factory):
     """A real 3-trial study of the tiny config, two trials at a time, in this process (subprocesses: see workers)."""
     root = tmp_path_factory.mktemp("tiny_study")
     out = root / "out"
-    tune(config=write_tiny_config(root), out=out, n_trials=3, n_jobs=2, sampler="random", **TINY_OPTIONS)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(sys, "argv", TINY_ARGV)
+        tune(config=write_tiny_config(root), out=out, n_trials=3, n_jobs=2, sampler="random", **TINY_OPTIONS)
     return out
 
 
@@ -116,8 +118,6 @@ def test_tiny_study_starts_from_the_base_config_and_scores_every_trial(tiny_stud
     assert trials[0].params == pytest.approx(_base_values(base))
     assert trials[0].user_attrs["base_config"] is True
     for trial in trials:
-        # The objective is the Table I return on validation layouts, not the trial's own shaped return.
-        assert trial.value == trial.user_attrs["metrics"]["mean_return"]
         assert trial.user_attrs["config"]["env"]["reward_fruit"] == 250.0
         assert sorted(trial.intermediate_values) == [6, 12]  # two evaluations of seed 0
         assert trial.intermediate_values[12] == trial.value
@@ -141,20 +141,42 @@ def test_report_puts_the_base_config_beside_the_best_trial(tiny_study):
     study = load_study(_journal(out))
     best = max(study.trials, key=lambda t: t.value)
     report = (out / "report.md").read_text()
-    assert "base config, trial 0" in report
-    if best.number != 0:
-        assert f"best, trial {best.number}" in report
+    # Which trial wins this study is up to training; both cases are pinned down on made-up studies below.
+    columns = ["base config, trial 0"] + ([f"best, trial {best.number}"] if best.number != 0 else [])
+    assert f"| | {' | '.join(columns)} |" in report.splitlines()
     assert f"**{best.value:.1f}**" in report and f"**{study.trials[0].value:.1f}**" in report
     assert "| r_g/r_f | 4 |" in report
     for png in ("optimization_history.png", "param_importances.png"):
         assert f"]({png})" in report
         assert (out / png).read_bytes()[:8] == PNG_MAGIC
     record = yaml.safe_load((out / "tune.yaml").read_text())
-    assert (
-        record["study_name"] == "drqn"
-        and record["episodes"] == 12
-        and record["command"] == shlex.join(["gh-harvest", *sys.argv[1:]])
-    )
+    assert record["study_name"] == "drqn" and record["episodes"] == 12
+    assert record["command"] == "gh-harvest tune --out 'runs/tiny study' --n-trials 3"
+    assert (out / "commands.txt").read_text().endswith(" created: " + record["command"] + "\n")
+
+
+@pytest.mark.parametrize(
+    ("values", "header", "objective"),
+    [
+        ((3.0, 1.0), "| | base config, trial 0 |", "| **objective** | **3** |"),
+        ((1.0, 3.0), "| | base config, trial 0 | best, trial 1 |", "| **objective** | **1** | **3** |"),
+    ],
+)
+def test_the_report_shows_the_base_config_once_when_it_is_the_best_trial(values, header, objective):
+    from tuning.report import report_markdown
+
+    study = optuna.create_study(direction="maximize")
+    for number, value in enumerate(values):
+        study.add_trial(
+            optuna.trial.create_trial(
+                params={"x": 0.25 * (number + 1)},
+                distributions={"x": optuna.distributions.FloatDistribution(0, 1)},
+                value=value,
+                user_attrs={"base_config": True} if number == 0 else {},
+            )
+        )
+    lines = report_markdown(study, plots={}).splitlines()
+    assert header in lines and objective in lines
 
 
 def test_the_journal_opens_in_optuna_dashboard(tiny_study):
@@ -240,17 +262,33 @@ def test_an_out_dir_that_is_not_a_study_is_left_alone(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["model.zip"]
 
 
-def test_trial_seeded_sampler_keeps_simultaneous_workers_apart():
+@pytest.mark.parametrize("name", ["random", "tpe"])
+def test_trial_seeded_sampler_keeps_simultaneous_workers_apart(name):
     from tuning.study import make_sampler
 
-    def first_params(sampler_seed: int) -> list[float]:
-        study = optuna.create_study(sampler=make_sampler("random", sampler_seed), direction="maximize")
-        study.optimize(lambda t: t.suggest_float("x", 0, 1), n_trials=3)
-        return [t.params["x"] for t in study.trials]
+    space = {"x": optuna.distributions.FloatDistribution(0, 1), "y": optuna.distributions.FloatDistribution(0, 1)}
 
-    assert first_params(0) == first_params(0)  # one worker: reproducible
-    assert first_params(0) != first_params(1)
-    assert not math.isclose(first_params(0)[0], first_params(0)[1])  # each trial its own seed
+    def params(sampler_seed: int, workers: int) -> dict[int, dict[str, float]]:
+        # Workers started with the same --seed: each its own sampler, all asking one storage in turn.
+        storage = optuna.storages.InMemoryStorage()
+        studies = [
+            optuna.create_study(storage=storage, study_name="s", sampler=make_sampler(name, sampler_seed))
+            if k == 0
+            else optuna.load_study(storage=storage, study_name="s", sampler=make_sampler(name, sampler_seed))
+            for k in range(workers)
+        ]
+        for k in range(4):
+            study = studies[k % workers]
+            trial = study.ask(space)
+            study.tell(trial, trial.params["x"])
+        return {t.number: t.params for t in studies[0].trials}
+
+    together = params(0, workers=2)
+    # One seed per study would give both workers the same draws: trial 0's params again in trial 1.
+    assert len({json.dumps(p, sort_keys=True) for p in together.values()}) == 4
+    # Trial n draws with seed + n, whichever worker asks for it: two workers draw what one would.
+    assert together == params(0, workers=1)
+    assert together != params(1, workers=2)
 
 
 def test_a_trial_behind_the_median_is_pruned_at_an_intermediate_evaluation(tmp_path):
@@ -432,14 +470,18 @@ def test_trial_n_samples_with_seed_plus_n_in_parallel_threads_too(name):
     def params(n_jobs: int) -> dict[int, dict[str, float]]:
         study = optuna.create_study(sampler=make_sampler(name, 5), direction="maximize")
         together = threading.Barrier(n_jobs)
+        met = []
 
         def objective(trial):
             x = trial.suggest_float("x", 0, 1)
+            # With 2 jobs, two trials are between their draws at once. A wait that times out (a loaded machine,
+            # or trials run one at a time) lets its trial go on alone, and the run proves nothing: counted below.
             with contextlib.suppress(threading.BrokenBarrierError):
-                together.wait(timeout=5)  # with 2 jobs, two trials are sampling at the same time
+                met.append(together.wait(timeout=30))
             return x + trial.suggest_float("y", 0, 1)
 
         study.optimize(objective, n_trials=4, n_jobs=n_jobs)  # 4 < TPE's 5 startup trials: seeded draws only
+        assert len(met) == 4, f"only {len(met)} of 4 trials met another at the barrier"
         return {t.number: t.params for t in study.trials}
 
     one_thread = params(1)

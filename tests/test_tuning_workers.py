@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import signal
+from collections import Counter
 
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from optuna.trial import TrialState
@@ -24,18 +25,21 @@ def _params_key(trial) -> str:
 
 def test_two_workers_share_one_journal_study(tmp_path):
     config, out = write_tiny_config(tmp_path), tmp_path / "out"
-    command = ["--config", config, "--out", out, "--n-trials", "1", *TINY_TRIAL, *UNPRUNED]
+    # Two trials each: whichever worker takes the base trial 0 samples once, the other twice, so both sample.
+    command = ["--config", config, "--out", out, "--n-trials", "2", *TINY_TRIAL, *UNPRUNED]
     with workers(command, command) as started:
         for worker in started:
             _, stderr = worker.communicate(timeout=120)
             assert worker.returncode == 0, stderr
     trials = _study(out).get_trials()
-    assert [t.state for t in trials] == [TrialState.COMPLETE] * 2
+    assert [t.state for t in trials] == [TrialState.COMPLETE] * 4
     assert sum(bool(t.user_attrs.get("base_config")) for t in trials) == 1  # trial 0 enqueued once
-    assert len({_params_key(t) for t in trials}) == 2
-    assert len({t.user_attrs["worker"] for t in trials}) == 2  # both processes ran trials
+    # Both workers start from the same --seed: one seed per worker would repeat the first draw.
+    sampled = [t for t in trials if not t.user_attrs.get("base_config")]
+    assert len({_params_key(t) for t in sampled}) == 3
+    assert sorted(Counter(t.user_attrs["worker"] for t in trials).values()) == [2, 2]  # both processes ran trials
     log = (out / "commands.txt").read_text()
-    assert log.count("created:") == 1 and log.count("joined:") == 1 and log.count("--n-trials 1") == 2
+    assert log.count("created:") == 1 and log.count("joined:") == 1 and log.count("--n-trials 2") == 2
 
 
 def _interrupt_during_a_trial(tmp_path, how: signal.Signals):
