@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -28,9 +29,20 @@ def tiny_drqn() -> DRQN:
                 burn_in=4, train_freq=4, policy_kwargs={"net_arch": [16], "lstm_hidden_size": 16}, seed=0)  # fmt: skip
 
 
-def test_the_best_validation_weights_are_restored_and_training_is_unchanged():
+def test_the_best_validation_weights_are_restored_and_training_is_unchanged(monkeypatch):
     plain = tiny_drqn()
     plain.learn(3000, total_episodes=60)
+    played = []
+
+    def second_best(*args, **kwargs):
+        # Left to itself this run's last validation scores best, and its kept weights would be its last ones.
+        # Every validation but the second is marked down by more than a 30-step SMALL episode can score or lose:
+        # the second snapshot is kept, and it must be the one restored.
+        result = evaluate(*args, **kwargs)
+        played.append(result.mean_return)
+        return dataclasses.replace(result, mean_return=result.mean_return - (0 if len(played) == 2 else 1e6))
+
+    monkeypatch.setattr("gh_harvest.callbacks.evaluate", second_best)
     model = tiny_drqn()
     keep = KeepBestOnValidation(every=15, n_episodes=10, env_kwargs=SMALL)
     model.learn(3000, total_episodes=60, callback=keep)
@@ -42,11 +54,17 @@ def test_the_best_validation_weights_are_restored_and_training_is_unchanged():
     checked_at = [point["training_episodes"] for point in keep.history]
     assert checked_at == sorted(set(checked_at)), "each snapshot is validated once"
     scores = [point["mean_return"] for point in keep.history]
-    assert keep.best_score == max(scores)
+    assert keep.best_score == max(scores) == played[1] and keep.best_episodes == checked_at[1] < checked_at[-1]
+    assert not all(th.equal(weight, keep.final_weights[name]) for name, weight in keep.best_weights.items())
     for name, weight in model.policy.state_dict().items():
         assert th.equal(weight, keep.best_weights[name]), name
     again = evaluate(model, 10, seed=VALIDATION_SEED_START, env_kwargs=SMALL)
     assert again.mean_return == pytest.approx(keep.best_score)
+    with keep.last_weights():
+        for name, weight in model.policy.state_dict().items():
+            assert th.equal(weight, keep.final_weights[name]), name
+    for name, weight in model.policy.state_dict().items():
+        assert th.equal(weight, keep.best_weights[name]), name
 
 
 def test_bad_intervals_are_refused():

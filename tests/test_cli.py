@@ -205,7 +205,24 @@ def test_recurrent_ppo_trains_and_evaluate_detects_each_algorithm(capsys, tmp_pa
 
 
 @pytest.mark.parametrize("preset", ["odometry", "visits"])
-def test_the_odometry_and_visits_presets_train_and_evaluate_through_their_wrapper(capsys, tmp_path, preset):
+def test_the_odometry_and_visits_presets_train_and_evaluate_through_their_wrapper(
+    capsys, tmp_path, monkeypatch, preset
+):
+    import dataclasses
+
+    import gh_harvest.callbacks
+
+    played = []  # the validations' own figures, in order
+    real = gh_harvest.callbacks.evaluate
+
+    def scripted(*args, **kwargs):
+        # Falling returns, and collisions in the first validation only: the limit of 0 passes over the first
+        # (the best return) for the second, and the last one is never kept, whatever these tiny runs play.
+        played.append(real(*args, **kwargs))
+        first = len(played) == 1
+        return dataclasses.replace(played[-1], mean_return=-len(played), collisions_per_episode=float(first))
+
+    monkeypatch.setattr(gh_harvest.callbacks, "evaluate", scripted)
     small = {
         "drqn": {"learning_starts": 100, "batch_size": 4, "policy_kwargs": {"net_arch": [8], "lstm_hidden_size": 8}},
         **{"validate_every": 3, "validate_from": 0, "validation_episodes": 2, "validation_max_collisions": 0.0},
@@ -218,12 +235,18 @@ def test_the_odometry_and_visits_presets_train_and_evaluate_through_their_wrappe
     config = yaml.safe_load((run / "config.yaml").read_text())
     assert config["previous_action_reward"] is True and config["visit_targets"] is (preset == "visits")
     validation = json.loads((run / "validation.json").read_text())
-    assert len(validation["checks"]) >= 2 and validation["kept_episodes"] >= 3 and validation["max_collisions"] == 0
-    # The best return among the collision-free snapshots (among all when none is).
-    pool = [check for check in validation["checks"] if check["collisions_per_episode"] == 0] or validation["checks"]
-    best = max(check["mean_return"] for check in pool)
+    checks = validation["checks"]
+    assert len(checks) == len(played) >= 3 and validation["max_collisions"] == 0
+    assert validation["kept_episodes"] == checks[1]["training_episodes"] < checks[-1]["training_episodes"]
     kept = DRQN.load(run / "model.zip", device="cpu")
-    assert evaluate(kept, 2, seed=VALIDATION_SEED_START).mean_return == best, "model.zip holds the kept snapshot"
+    progress = json.loads((run / "checkpoints" / "progress.json").read_text())
+    last = DRQN.load(run / "checkpoints" / progress["model"], device="cpu")
+    assert progress["episodes"] == checks[-1]["training_episodes"]
+    # Each replays its own validation: model.zip the kept snapshot's, the checkpoint the last weights'.
+    assert evaluate(kept, 2, seed=VALIDATION_SEED_START).mean_return == played[1].mean_return
+    assert evaluate(last, 2, seed=VALIDATION_SEED_START).mean_return == played[-1].mean_return
+    kept_weights, last_weights = kept.policy.state_dict(), last.policy.state_dict()
+    assert not all(np.array_equal(kept_weights[name], last_weights[name]) for name in kept_weights)
     code, out, err = run_cli(capsys, "evaluate", "--model", run / "model.zip", "--episodes", "3", "--no-progress",
                              "--gif", tmp_path / "episode.gif")  # fmt: skip
     assert code == 0, err

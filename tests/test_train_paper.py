@@ -2,28 +2,65 @@
 
 from __future__ import annotations
 
+import dataclasses
+import importlib.util
 import json
 import subprocess
 import sys
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 import torch as th
 
+import gh_harvest.callbacks
 from gh_harvest import DRQN
 from gh_harvest.evaluation import evaluate
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "train_paper.py"
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+SCRIPT = BENCHMARKS / "train_paper.py"
+# A validation's scripted (mean return, collisions per episode), at 15, 30, 45 and 60 episodes: the highest return
+# is the second's, and the highest among the collision-free ones the first's, so neither choice is the last weights.
+SCRIPTED = [(-2.0, 0.0), (-1.0, 1.0), (-3.0, 0.0), (-4.0, 1.0)]
 
 
-def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path):
+def script(name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(f"benchmark_{name}", BENCHMARKS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def run_script(monkeypatch, capsys, name: str, *args: str) -> tuple[int, str, str]:
+    """``python benchmarks/NAME.py ARGS`` in this process (so the test can script its validations)."""
+    main = script(name).main
+    capsys.readouterr()
+    with monkeypatch.context() as patch:
+        patch.setattr(sys, "argv", [name, *map(str, args)])
+        code = main()
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path, monkeypatch, capsys):
+    played = []  # what each validation really played
+    real = gh_harvest.callbacks.evaluate
+
+    def scripted(*args, **kwargs):
+        # Played as they come, this run's best validation is its last (kept weights == last weights) and none is
+        # free of collisions (a --max-collisions 0 choice would fall back to all): the scripted figures are not.
+        played.append(real(*args, **kwargs))
+        mean_return, collisions = SCRIPTED[len(played) - 1]
+        return dataclasses.replace(played[-1], mean_return=mean_return, collisions_per_episode=collisions)
+
+    monkeypatch.setattr(gh_harvest.callbacks, "evaluate", scripted)
     out = tmp_path / "run-0.5"  # a dot in the name must not eat the suffix
     small = ["--set", "learning_starts=100", "--set", "batch_size=4", "--set", "policy_kwargs.lstm_hidden_size=8"]
     args = ["--out", str(out), "--preset", "odometry", "--episodes", "60", "--n-envs", "2", "--eval-episodes", "20",
             "--validate-every", "15", "--validate-from", "15", "--validation-episodes", "5", "--print-every", "1000",
             "--save-snapshots", *small]  # fmt: skip
-    done = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
+    code, _, err = run_script(monkeypatch, capsys, "train_paper", *args)
+    assert code == 0, err
     record = json.loads(Path(f"{out}.json").read_text())
     assert record["previous_action_reward"] is True and record["selection"]["kept"].startswith("best validation")
     # A dotted --set changes one policy_kwargs entry and keeps the preset's others.
@@ -34,30 +71,40 @@ def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path):
     # --save-snapshots: one snapshot per validation, and the kept one is the saved model.
     snapshots = th.load(f"{out}.snapshots.pt")
     validations = record["selection"]["validation"]
-    assert [s["training_episodes"] for s in snapshots] == [v["training_episodes"] for v in validations]
-    assert len(snapshots) >= 4, "validated at 15, 30, 45 and 60 episodes"
+    checked_at = [v["training_episodes"] for v in validations]
+    assert [s["training_episodes"] for s in snapshots] == checked_at == [15, 30, 45, 60]
     kept_at = int(record["selection"]["kept"].split(" at ")[1].split()[0])
-    kept = next(s["state_dict"] for s in snapshots if s["training_episodes"] == kept_at)
+    assert kept_at == 30, "the highest scripted return"
+    kept = snapshots[1]["state_dict"]
     for name, value in model.policy.state_dict().items():
         th.testing.assert_close(value, kept[name])
-    # study_snapshots.py choosing again on the run's own 5 validation layouts keeps the run's snapshot.
-    study = Path(__file__).resolve().parents[1] / "benchmarks" / "study_snapshots.py"
-    args_study = [str(out), "--reselect", "5", "--eval-episodes", "20", "--average", "1"]
-    done = subprocess.run([sys.executable, str(study), *args_study], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    rows = [json.loads(line) for line in done.stdout.splitlines()]
-    assert rows[-1]["kept_episode"] == kept_at
-    assert rows[-1]["held_out_return"] == record["metrics"]["mean_return"]
-    assert rows[0]["from_episode"] == validations[-1]["training_episodes"]  # the average of one: the last weights
+    last = snapshots[-1]["state_dict"]
+    assert not all(th.equal(kept[name], last[name]) for name in kept)
+    # Reported beside the kept ones: the last weights' held-out figures. They differ here, so a report of the kept
+    # weights in their place would show.
+    last_held_out = record["selection"]["last_weights_held_out"]
+    assert last_held_out["mean_return"] != record["metrics"]["mean_return"]
+
+    # study_snapshots.py: the average of one snapshot is the last weights, played as the record reports them; choosing
+    # again on the run's own 5 validation layouts replays each validation and keeps the best of what they played
+    # (--validation-episodes only sizes the average's validation, which nothing here checks).
+    args_study = [str(out), "--reselect", "5", "--eval-episodes", "20", "--average", "1", "--validation-episodes", "5"]
+    code, stdout, err = run_script(monkeypatch, capsys, "study_snapshots", *args_study)
+    assert code == 0, err
+    rows = [json.loads(line) for line in stdout.splitlines()]
+    assert rows[0]["from_episode"] == 60 and rows[0]["held_out_return"] == last_held_out["mean_return"]
+    assert [row["validation_5"] for row in rows[1:-1]] == [result.summary() for result in played]
+    best = max(range(len(played)), key=lambda k: played[k].mean_return)  # the first of equals
+    assert rows[-1]["kept_episode"] == checked_at[best]
+    model.policy.load_state_dict(snapshots[best]["state_dict"])
+    assert rows[-1]["held_out_return"] == evaluate(model, 20).mean_return
     # --max-collisions 0 on the record's own validation figures: the best return among collision-free snapshots.
     args_study = [str(out), "--max-collisions", "0", "--eval-episodes", "20"]
-    done = subprocess.run([sys.executable, str(study), *args_study], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    row = json.loads(done.stdout.splitlines()[-1])
-    pool = [v for v in validations if v["collisions_per_episode"] == 0] or validations
-    assert row["kept_episode"] == max(pool, key=lambda v: v["mean_return"])["training_episodes"]
-    again = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True, timeout=60)
-    assert again.returncode == 2 and "exists" in again.stderr, "an existing record is never overwritten"
+    code, stdout, err = run_script(monkeypatch, capsys, "study_snapshots", *args_study)
+    assert code == 0, err
+    assert json.loads(stdout.splitlines()[-1])["kept_episode"] == 15
+    code, _, err = run_script(monkeypatch, capsys, "train_paper", *args)
+    assert code == 2 and "exists" in err, "an existing record is never overwritten"
 
 
 def test_the_run_trains_its_whole_episode_budget_when_episodes_run_long(tmp_path):
