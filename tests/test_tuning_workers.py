@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 from collections import Counter
 
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from optuna.trial import TrialState
-from tuning_helpers import TINY_TRIAL, load_study, run_tune, trials_in, wait_for, workers, write_tiny_config
+from tuning_helpers import TINY_TRIAL, load_study, paused, run_tune, trials_in, wait_for, workers, write_tiny_config
 
 # Pruning is tested in test_tuning.py; here every trial runs to the end, so the counts are exact.
 UNPRUNED = ["--pruner", "none"]
@@ -43,18 +44,37 @@ def test_two_workers_share_one_journal_study(tmp_path):
 
 
 def _interrupt_during_a_trial(tmp_path, how: signal.Signals):
-    """Start a 3-trial worker, stop it with ``how`` while trial >= 1 runs; return (out, finished, stopped, process)."""
+    """Start a worker, stop it with ``how`` while trial >= 1 runs; return (out, finished, stopped, process)."""
     config, out = write_tiny_config(tmp_path), tmp_path / "out"
-    with workers(["--config", config, "--out", out, "--n-trials", "3", *LONGER_TRIAL]) as (worker,):
-        wait_for(
-            lambda: (
-                (out / "study.journal").exists()
-                and trials_in(lambda: _study(out), TrialState.COMPLETE)
-                and any("config" in t.user_attrs for t in trials_in(lambda: _study(out), TrialState.RUNNING))
-            ),
-            what="a finished trial and one training",
+    journal = out / "study.journal"
+
+    def training() -> bool:
+        # In the objective: the trial's config is recorded and its metrics (the objective's last write) are not.
+        # A signal after that could land in Optuna's tell, outside the trial, or once the trial has finished.
+        return any(
+            "config" in t.user_attrs and "metrics" not in t.user_attrs
+            for t in trials_in(lambda: _study(out), TrialState.RUNNING)
         )
-        worker.send_signal(how)
+
+    # More trials than it will run: a trial missed on a loaded machine leaves others to catch.
+    with workers(["--config", config, "--out", out, "--n-trials", "6", *LONGER_TRIAL]) as (worker,):
+
+        def signalled() -> bool:
+            assert worker.poll() is None, f"the worker ended before a trial was caught: {worker.communicate()[1]}"
+            if not journal.exists():
+                return False
+            with paused(worker):
+                # Read with the worker stopped, so a trial seen training is still training when the signal lands
+                # (SIGINT is delivered as the worker continues). Not while it holds the journal's lock file:
+                # killed, it would leave the file behind, and the resume would wait out Optuna's 30 s for it.
+                if os.path.lexists(f"{journal}.lock"):
+                    return False
+                if not (trials_in(lambda: _study(out), TrialState.COMPLETE) and training()):
+                    return False
+                worker.send_signal(how)
+                return True
+
+        wait_for(signalled, what="a finished trial and one training")
         worker.communicate(timeout=60)
     study = _study(out)
     finished = {t.number: (t.params, t.value) for t in study.get_trials(states=(TrialState.COMPLETE,))}

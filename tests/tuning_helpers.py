@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import signal
 import subprocess
 import sys
 import time
@@ -64,17 +65,45 @@ def workers(*commands: list[str | Path]) -> Iterator[list[subprocess.Popen]]:
                 worker.communicate()
 
 
+@contextlib.contextmanager
+def paused(process: subprocess.Popen) -> Iterator[None]:
+    """``process`` stopped (SIGSTOP), every thread of it, for the block; continued (SIGCONT) after it.
+
+    What the study shows while the process is stopped stays true until the block ends, so a signal sent
+    in the block lands in the state that was read.
+    """
+    process.send_signal(signal.SIGSTOP)
+    try:
+        # SIGSTOP takes effect when each thread next enters the kernel, not when kill() returns.
+        wait_for(lambda: _stopped(process.pid), timeout=10, what=f"process {process.pid} to stop", every=0.01)
+        yield
+    finally:
+        process.send_signal(signal.SIGCONT)
+
+
+def _stopped(pid: int) -> bool:
+    """Whether every thread of process ``pid`` is stopped (or gone)."""
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            state = (task / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:  # a thread that has just ended
+            continue
+        if state not in "TtZX":
+            return False
+    return True
+
+
 def load_study(storage: object, name: str = "drqn") -> optuna.Study:
     return optuna.load_study(study_name=name, storage=storage)
 
 
-def wait_for(condition, timeout: float = 60.0, what: str = "condition") -> None:
-    """Poll ``condition()`` until it is true; fail the test after ``timeout`` seconds."""
+def wait_for(condition, timeout: float = 60.0, what: str = "condition", every: float = 0.2) -> None:
+    """Poll ``condition()`` every ``every`` seconds until it is true; fail the test after ``timeout`` seconds."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if condition():
             return
-        time.sleep(0.2)
+        time.sleep(every)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
