@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from stable_baselines3.common.preprocessing import is_image_space
 
 from gh_harvest.config import HarvestConfig
 from gh_harvest.env import VARIANTS, HarvestEnv, observation_space
@@ -154,6 +155,10 @@ def observation_wrapping(agent: Any, config: HarvestConfig) -> dict[str, Any]:
     if space is None or space.shape == env_shape:
         return {"frame_stack": 1, "previous_action_reward": False}
     shape = tuple(space.shape)
+    if sb3_transposed(space):
+        # A plain SB3 model (DQN, RecurrentPPO): SB3 trained it on the window turned to (C, H, W) and its predict
+        # turns the env's (H, W, C) one the same way, so it plays the env's observations as it was trained.
+        shape = (*shape[1:], shape[0])
     if len(shape) == 3 and shape[:2] == env_shape[:2] and shape[2] % env_shape[2] == 0:
         return {"frame_stack": shape[2] // env_shape[2], "previous_action_reward": False}
     if is_augmented(space, env_space, spaces.Discrete(len(action_names(config)))):
@@ -162,6 +167,20 @@ def observation_wrapping(agent: Any, config: HarvestConfig) -> dict[str, Any]:
         f"the model was trained on observations of shape {shape}, but this greenhouse gives {env_shape} "
         f"(view_radius {config.view_radius}); evaluate it with the env settings it was trained with"
     )
+
+
+def sb3_transposed(space: spaces.Space) -> bool:
+    """Whether ``space`` is a window that SB3's ``VecTransposeImage`` turned from (H, W, C) to (C, H, W).
+
+    SB3 takes a uint8 image's smallest axis for its channels and transposes one whose smallest axis is not the
+    first. The models trained here keep the env's layout (``gh_harvest.drqn.drqn.wrap_env_in_its_layout``), plain
+    SB3 ones do not; their predict transposes (H, W, C) observations for them (``maybe_transpose``). The windows
+    are square, so no (H, W, C) shape reads as a transposed one.
+    """
+    if not isinstance(space, spaces.Box) or not is_image_space(space):
+        return False
+    channels, height, width = space.shape
+    return int(np.argmin(space.shape)) == 0 and int(np.argmin((height, width, channels))) != 0
 
 
 def check_action_space(agent: Any, config: HarvestConfig) -> None:

@@ -34,6 +34,7 @@ from stable_baselines3.common.save_util import load_from_pkl
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.config import HarvestConfig
 from gh_harvest.curves import plot_curves
+from gh_harvest.drqn.drqn import wrap_env_in_its_layout
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, EvaluationResult, evaluate, format_markdown
 from gh_harvest.make import make_vec_env
@@ -54,11 +55,19 @@ class EpisodicDQN(DQN):
     """
 
     total_episodes: int | None = None
+    # The env's (H, W, C) window, as DRQN: SB3 would transpose a wider one (5x5x3) but not a 3x3x3 one.
+    _wrap_env = staticmethod(wrap_env_in_its_layout)
 
     def _on_step(self) -> None:
         super()._on_step()
         if self.total_episodes:
             self.exploration_rate = self.exploration_schedule(1.0 - min(1.0, self._episode_num / self.total_episodes))
+
+
+class WindowRecurrentPPO(RecurrentPPO):
+    """sb3-contrib's ``RecurrentPPO`` on the env's own (H, W, C) window at every view radius, as DRQN and dqn."""
+
+    _wrap_env = staticmethod(wrap_env_in_its_layout)
 
 
 def algorithm_class(algo: str) -> type[BaseAlgorithm]:
@@ -67,7 +76,7 @@ def algorithm_class(algo: str) -> type[BaseAlgorithm]:
         from gh_harvest.drqn import DRQN
 
         return DRQN
-    classes: dict[str, type[BaseAlgorithm]] = {"recurrent-ppo": RecurrentPPO, "dqn": EpisodicDQN}
+    classes: dict[str, type[BaseAlgorithm]] = {"recurrent-ppo": WindowRecurrentPPO, "dqn": EpisodicDQN}
     if algo not in classes:
         raise UserError(f"unknown algorithm {algo!r}; choose one of drqn, recurrent-ppo, dqn")
     return classes[algo]

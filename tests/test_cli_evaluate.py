@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 import typer
+import yaml
 from test_cli import run_cli
 
 import gh_harvest.evaluation
@@ -195,3 +196,45 @@ def test_the_record_of_a_variant_with_a_layout_setting_names_the_map_and_the_see
     record = json.loads(out.read_text())
     assert "layout setting" in record["layouts"] and f"seed={EVAL_SEED_START} + k" in record["layouts"]
     assert record["layout"]["file"] is None and record["seed_start"] == EVAL_SEED_START
+
+
+# --- 5. wider windows: every algorithm trains, evaluates and replays them ---------------------
+
+# Per case: the view radius and the run's settings. SB3 guesses an image's channel axis as its smallest, so it
+# reads a 5x5x3 window (and a 7x7x6 stack) as channel-last, unlike a 3x3x3 one or a 5x5x6 stack.
+WIDE = {
+    "drqn": (2, {"drqn": {"learning_starts": 100, "batch_size": 4, "seq_len": 8, "burn_in": 2}}),
+    "recurrent-ppo": (2, {"recurrent-ppo": {"n_steps": 16, "batch_size": 32, "n_epochs": 1}}),
+    "dqn": (2, {"frame_stack": 1, "dqn": {"learning_starts": 100, "batch_size": 4}}),
+    "dqn-stacked": (3, {"frame_stack": 2, "dqn": {"learning_starts": 100, "batch_size": 4}}),
+}
+
+
+@pytest.mark.parametrize("case", list(WIDE))
+def test_every_algorithm_trains_and_evaluates_a_wider_window_in_the_envs_layout(capsys, tmp_path, case):
+    from gh_harvest.animation import play_frames
+    from gh_harvest.evaluation import episode_layouts, observation_wrapping
+    from gh_harvest.training import load_model
+
+    algo, (radius, settings) = case.removesuffix("-stacked"), WIDE[case]
+    env_kwargs = {"view_radius": radius}
+    (tmp_path / "wide.yaml").write_text(yaml.safe_dump({"algo": algo, "env": env_kwargs, **settings}))
+    run = tmp_path / "run"
+    code, _, err = run_cli(capsys, "train", "--config", tmp_path / "wide.yaml", "--run-dir", run, "--episodes", "2",
+                           "--n-envs", "2", "--eval-episodes", "2", "--no-progress")  # fmt: skip
+    assert code == 0, err
+    assert set(json.loads((run / "evaluation.json").read_text())["agents"]) == {algo, "frontier", "oracle"}
+    # The model saw the window as the env gives it, (H, W, C) with the stacked frames last, as with a 3x3 window.
+    stack, side = settings.get("frame_stack", 1), 2 * radius + 1
+    model = load_model(run / "model.zip")
+    assert model.observation_space.shape == (side, side, 3 * stack)
+    record, gif = tmp_path / "wide.json", tmp_path / "wide.gif"
+    code, out, err = run_cli(capsys, "evaluate", "--model", run / "model.zip", "--episodes", "2", "--no-progress",
+                             "--json", record, "--gif", gif)  # fmt: skip
+    assert code == 0, err
+    assert algo in out and gif.is_file() and json.loads(record.read_text())["agents"][algo]["episodes"] == 2
+    # The replay (GIF, failure_modes.py) plays the first evaluated episode itself.
+    wrapping = observation_wrapping(model, HarvestConfig.from_kwargs(**env_kwargs))
+    assert wrapping == {"frame_stack": stack, "previous_action_reward": False}
+    frames, info = play_frames(model, episode_layouts(1, **env_kwargs)[0], env_kwargs, **wrapping, seed=EVAL_SEED_START)
+    assert len(frames) - 1 == info["steps"] == evaluate(model, 1, env_kwargs=env_kwargs).steps[0]

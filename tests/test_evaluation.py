@@ -30,10 +30,10 @@ def test_episode_k_plays_the_layout_of_reset_with_seed_start_plus_k():
     assert layouts[0] != layouts[1]
 
 
-def reference_returns(agent, n_episodes: int, recurrent: bool = False) -> list[float]:
+def reference_returns(agent, n_episodes: int, recurrent: bool = False, **env_kwargs) -> list[float]:
     """The protocol written plainly: one HarvestEnv, one episode at a time."""
     returns = []
-    env = HarvestEnv()
+    env = HarvestEnv(**env_kwargs)
     for k in range(n_episodes):
         obs, _ = env.reset(seed=EVAL_SEED_START + k)
         if isinstance(agent, OraclePlanner | FrontierPlanner):
@@ -67,6 +67,35 @@ def test_frame_stacked_dqn_is_detected_and_mismatched_spaces_are_refused():
     assert result.episodes == 4
     with pytest.raises(UserError, match="shape"):
         evaluate(model, 2, env_kwargs={"view_radius": 2})
+
+
+def test_a_plain_recurrent_ppo_on_a_window_sb3_transposed_plays_as_trained():
+    # SB3 reads a 5x5x3 window as channel-last and trains a plain model on it turned to (3, 5, 5); its predict
+    # turns the env's window the same way, so evaluate() plays it (gh-harvest's own models keep (5, 5, 3)).
+    model = RecurrentPPO("MlpLstmPolicy", HarvestVecEnv(2, seed=0, view_radius=2), n_steps=8, seed=0, device="cpu",
+                         policy_kwargs={"lstm_hidden_size": 8, "net_arch": [8]})  # fmt: skip
+    assert model.observation_space.shape == (3, 5, 5)
+    batched = evaluate(model, 4, env_kwargs={"view_radius": 2})
+    assert list(batched.returns) == pytest.approx(reference_returns(model, 4, view_radius=2))
+
+
+def test_a_plain_frame_stacked_dqn_on_a_window_sb3_transposed_plays_and_replays_as_trained():
+    from gh_harvest.episode import GreedyEpisode
+    from gh_harvest.evaluation import observation_wrapping
+
+    env_kwargs = {"view_radius": 3}
+    model = DQN("MlpPolicy", make_vec_env(2, seed=0, env_kwargs=env_kwargs, frame_stack=2), seed=0, device="cpu",
+                policy_kwargs={"net_arch": [8]})  # fmt: skip
+    assert model.observation_space.shape == (6, 7, 7)  # the 7x7x6 stack, transposed by SB3
+    wrapping = observation_wrapping(model, HarvestConfig.from_kwargs(**env_kwargs))
+    assert wrapping == {"frame_stack": 2, "previous_action_reward": False}
+    result = evaluate(model, 3, env_kwargs=env_kwargs)
+    for k, layout in enumerate(episode_layouts(3, **env_kwargs)):
+        episode = GreedyEpisode(model, layout, env_kwargs, seed=EVAL_SEED_START + k, **wrapping)
+        actions = [action for action, _ in episode]
+        assert len(actions) == episode.info["steps"] == result.steps[k]
+        assert episode.info["collisions"] == result.collisions[k]
+        assert episode.info["fruits_collected"] == result.fruits_collected[k]
 
 
 def test_summary_figures_from_episodes():

@@ -17,6 +17,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise
@@ -25,7 +26,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
 from stable_baselines3.common.utils import polyak_update, safe_mean, should_collect_more_steps
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecTransposeImage
 from torch.nn import functional as F
 
 from gh_harvest.drqn.buffers import SequenceReplayBuffer, SequenceSamples
@@ -74,6 +75,20 @@ def resolve_policy(name: str, aliases: dict[str, type[BasePolicy]]) -> type[Base
         f"unknown policy {name!r}; known policies: {', '.join(known)} "
         f"(add one through the {POLICY_ENTRY_POINT_GROUP!r} entry-point group, or pass the class)"
     )
+
+
+def wrap_env_in_its_layout(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
+    """SB3's ``BaseAlgorithm._wrap_env`` without the ``VecTransposeImage`` it adds: the model sees the env's layout.
+
+    SB3 takes an image's smallest axis for its channels and transposes what it reads as channel-last, so the
+    greenhouse's (H, W, C) window would be kept at 3x3x3 (or a 5x5x12 frame stack) and turned to (C, H, W) at
+    5x5x3: two layouts by window size, while evaluation, ``GreedyEpisode`` and the frame stacking along the last
+    axis play the env's own. The networks here flatten the window, so the layout buys them nothing.
+    """
+    wrapped = BaseAlgorithm._wrap_env(env, verbose, monitor_wrapper)
+    if isinstance(wrapped, VecTransposeImage) and wrapped is not env:
+        return wrapped.venv  # added just now (one the caller put there stays)
+    return wrapped
 
 
 def next_state_values(online_q: th.Tensor, target_q: th.Tensor, double_q: bool) -> th.Tensor:
@@ -252,6 +267,9 @@ class DRQN(OffPolicyAlgorithm):
         self._episodes_at_learn_start = 0
         if _init_setup_model:
             self._setup_model()
+
+    # The env's (H, W, C) window at every view radius, not SB3's transposed one where it reads it as channel-last.
+    _wrap_env = staticmethod(wrap_env_in_its_layout)
 
     def _get_policy_from_name(self, policy_name: str) -> type[BasePolicy]:
         return resolve_policy(policy_name, self.policy_aliases)
