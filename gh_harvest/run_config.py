@@ -16,6 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import yaml
 
 from gh_harvest.config import ConfigError, HarvestConfig
@@ -260,9 +261,26 @@ def model_env(model_path: str | Path | None, env_id: str | None = None) -> tuple
     saved = Path(model_path).parent / "config.yaml" if model_path is not None else None
     if env_id is None and saved is not None and saved.is_file():
         config = read_yaml(saved)
-        return config.get("env_id", DEFAULT_ENV_ID), dict(config.get("env") or {})
-    env_id = env_id or DEFAULT_ENV_ID
+        saved_id = config.get("env_id", DEFAULT_ENV_ID)
+        check_env_id(saved_id, f"{saved}: env_id", "; fix it there or pass --env-id")
+        return saved_id, dict(config.get("env") or {})
+    env_id = DEFAULT_ENV_ID if env_id is None else env_id  # '' names no env: not the default one
+    check_env_id(env_id, "--env-id")
     return env_id, registered_kwargs(env_id)
+
+
+def check_env_id(env_id: Any, source: str, hint: str = "") -> None:
+    """Error (one line, naming the valid ids) unless ``env_id`` is a registered greenhouse env id.
+
+    A run config's ``env_id`` is never played otherwise (its ``env`` section is), so a bad one would only be
+    copied into the evaluation record.
+    """
+    # The ids registered_kwargs accepts: gh_harvest's own, and any variant registered on its entry point.
+    valid = sorted(name for name, spec in gym.registry.items() if str(spec.entry_point).startswith("gh_harvest."))
+    if not isinstance(env_id, str) or env_id not in valid:
+        raise UserError(
+            f"{source} {env_id!r} is not a registered greenhouse env; valid env ids: {', '.join(valid)}{hint}"
+        )
 
 
 def env_kwargs(config: dict[str, Any]) -> dict[str, Any]:

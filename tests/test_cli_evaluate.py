@@ -94,6 +94,30 @@ def test_the_library_evaluate_refuses_another_action_space_as_well(models):
         evaluate(model, 2)
 
 
+# --- 1b. the env id: one the registry has ------------------------------------------------------
+
+ENV_IDS = "GreenhouseHarvest-MultiFruit-v0, GreenhouseHarvest-Ripening-v0, GreenhouseHarvest-Rows-v0, "
+
+
+@pytest.mark.parametrize("saved", ["Nope-v0", 5, ["a"], "", "CartPole-v1"])
+def test_a_run_config_with_a_bad_env_id_is_refused_naming_the_valid_ones(capsys, models, tmp_path, no_evaluation,
+                                                                          saved):  # fmt: skip
+    # The run config's env section is what is played: a bad env_id beside it was recorded in the --json output.
+    (tmp_path / "model.zip").write_bytes(models["v0"].read_bytes())
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump({"env_id": saved, "env": {}}))
+    record = tmp_path / "r.json"
+    code, out, err = run_cli(capsys, "evaluate", "--model", tmp_path / "model.zip", "--json", record, *QUICK)
+    assert_one_line_error(code, out, err, str(tmp_path / "config.yaml"), repr(saved), ENV_IDS, "--env-id")
+    assert not record.exists()
+
+
+@pytest.mark.parametrize("env_id", ["", "Nope-v0", "CartPole-v1"])
+def test_a_bad_env_id_option_is_refused_naming_the_valid_ones(capsys, models, no_evaluation, env_id):
+    for source in (["--model", models["v0"]], ["--baseline", "frontier"]):
+        code, out, err = run_cli(capsys, "evaluate", *source, "--env-id", env_id, *QUICK)
+        assert_one_line_error(code, out, err, f"--env-id {env_id!r}", ENV_IDS)
+
+
 # --- 2. output paths and the seed, checked up front ---------------------------------------------
 
 
