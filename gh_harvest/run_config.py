@@ -9,6 +9,7 @@ written to a run directory is complete, so ``--config RUN/config.yaml`` repeats 
 from __future__ import annotations
 
 import copy
+import datetime
 import inspect
 import types
 import typing
@@ -54,21 +55,26 @@ def presets() -> list[str]:
 
 def load_preset(name: str) -> dict[str, Any]:
     """A shipped preset by name (``paper``, ``odometry``); ``extends: NAME`` in one puts it on top of another."""
-    path = PRESETS_DIR / f"{name}.yaml"
-    if not path.is_file():
+    # A name from the presets folder only: ``../x`` or an absolute path would read some other YAML file.
+    if name not in presets():
         raise UserError(f"unknown preset {name!r}; available presets: {', '.join(presets())}")
-    data = read_yaml(path)
+    data = read_yaml(PRESETS_DIR / f"{name}.yaml")
     base = data.pop("extends", None)
     return merge(load_preset(base), data) if base else data
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
-    """A YAML mapping from a file, with a one-line error for a missing or malformed file."""
+    """A YAML mapping from a file, with a one-line error for a missing or malformed file.
+
+    Its keys and those of its sections (mappings) must be setting names (strings).
+    """
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except OSError as error:
         raise UserError(f"cannot read the config file {path}: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"the config file {path} is not UTF-8 text; save it as UTF-8 YAML") from None
     except yaml.YAMLError as error:
         where = getattr(error, "problem_mark", None)
         line = f" at line {where.line + 1}" if where is not None else ""
@@ -77,7 +83,41 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
         return {}
     if not isinstance(data, dict):
         raise UserError(f"the config file {path} must hold a mapping of settings, not a {type(data).__name__}")
+    check_names(data, f"the config file {path}")
     return data
+
+
+def check_names(config: dict[Any, Any], where: str) -> None:
+    """Raise ``UserError`` for a key of ``config`` or of one of its sections (mappings) that is not a string.
+
+    YAML reads a key such as ``1``, ``on`` or ``null`` as a number, true/false or null: as a setting's name it would
+    fail later with a TypeError (sorting, ``**kwargs``) instead of an error that names it.
+    """
+    for key, value in config.items():
+        _check_name(key, where, "")
+        if isinstance(value, dict):
+            for inner in value:
+                _check_name(inner, where, f" in {key}")
+
+
+def _check_name(key: Any, where: str, inside: str) -> None:
+    if isinstance(key, str):
+        return
+    hint = ""
+    if isinstance(key, bool):
+        kind, hint = "true/false", " (quote a name that YAML reads as true/false: 'on', 'off', 'yes', 'no')"
+    elif key is None:
+        kind, hint = "null", " (quote a name that YAML reads as null: 'null', '~')"
+    elif isinstance(key, (int, float)):
+        kind = "a number"
+    elif isinstance(key, datetime.date):  # a datetime too
+        kind = "a date"
+    else:
+        kind = f"a {type(key).__name__}"
+    shown = key.isoformat() if isinstance(key, datetime.date) else repr(key)
+    raise UserError(
+        f"{where}: the key {shown}{inside} is {kind} to YAML, not a setting name; write a setting's name{hint}"
+    )
 
 
 def with_defaults(config: dict[str, Any]) -> dict[str, Any]:
@@ -115,6 +155,13 @@ def resolve(
 def validate(config: dict[str, Any]) -> None:
     """Raise ``UserError`` naming the valid choices for any unknown key or bad value."""
     config = with_defaults(config)  # an absent optional setting is its default, as for an older run directory
+    check_names(config, "the config")
+    # Before any section is read (``.get`` on a list would fail): each is a mapping or absent.
+    sections = {"env": "HarvestConfig settings", **{algo: "constructor arguments" for algo in ALGORITHMS}}
+    for section, holds in sections.items():
+        value = config.get(section, {})
+        if not isinstance(value, dict):
+            raise UserError(f"{section} must be a mapping of {holds}, not {_kind_of(value)}")
     valid = sorted([*RUN_KEYS, *OPTIONAL_RUN_KEYS, "env", *ALGORITHMS])
     unknown = sorted(set(config) - set(valid))
     if unknown:
@@ -135,6 +182,8 @@ def validate(config: dict[str, Any]) -> None:
             raise UserError(f"{key} must be 0 or more episodes, got {config[key]}")
     if config["seed"] < 0:
         raise UserError(f"seed must be 0 or more (numpy and gymnasium take no negative seeds), got {config['seed']}")
+    if config["seed"] > 2**32 - 1:  # numpy's and SB3's seeding takes 32 bits
+        raise UserError(f"seed must be between 0 and {2**32 - 1}, got {config['seed']}")
     check_device(config["device"])
     limit = config["validation_max_collisions"]
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit < 0):
@@ -153,16 +202,12 @@ def validate(config: dict[str, Any]) -> None:
     auxiliary_loss = (config.get("drqn") or {}).get("auxiliary_loss", 0)
     if config["algo"] == "drqn" and auxiliary_loss and not config["visit_targets"]:
         raise UserError("drqn's auxiliary_loss needs visit_targets: true (VecVisitTargets then gives its targets)")
-    if not isinstance(config.get("env", {}), dict):
-        raise UserError("env must be a mapping of HarvestConfig settings")
     try:
         HarvestConfig.from_kwargs(**env_kwargs(config))
     except ConfigError as error:
         raise UserError(f"env: {error}") from None
     for algo in ALGORITHMS:
         section = config.get(algo, {})
-        if not isinstance(section, dict):
-            raise UserError(f"{algo} must be a mapping of constructor arguments")
         if "learning_rate" in section:
             learning_rate(section["learning_rate"])
         valid_args = constructor_arguments(algo)
@@ -225,6 +270,13 @@ def check_argument_types(algo: str, section: dict[str, Any]) -> None:
         raise UserError(f"{algo}.{key} must be {expected}, got {value!r}{hint_text}")
 
 
+def _kind_of(value: Any) -> str:
+    """``value``'s kind in YAML's words, for error messages."""
+    if value is None or isinstance(value, bool):
+        return "null" if value is None else "true/false"
+    return {list: "a list", str: "a string", int: "a number", float: "a number"}.get(type(value), type(value).__name__)
+
+
 def _is_kind(value: Any, kind: type) -> bool:
     if kind is bool or isinstance(value, bool):
         return kind is bool and isinstance(value, bool)
@@ -261,6 +313,8 @@ def model_env(model_path: str | Path | None, env_id: str | None = None) -> tuple
     saved = Path(model_path).parent / "config.yaml" if model_path is not None else None
     if env_id is None and saved is not None and saved.is_file():
         config = read_yaml(saved)
+        if not isinstance(config.get("env") or {}, dict):
+            raise UserError(f"{saved}: env must be a mapping of HarvestConfig settings, not {_kind_of(config['env'])}")
         saved_id = config.get("env_id", DEFAULT_ENV_ID)
         check_env_id(saved_id, f"{saved}: env_id", "; fix it there or pass --env-id")
         return saved_id, dict(config.get("env") or {})

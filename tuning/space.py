@@ -78,13 +78,15 @@ class SearchSpace:
     def from_file(cls, path: str | Path | None = None) -> SearchSpace:
         """Read and validate a space file; ``None`` reads the default ``tuning/space.yaml``."""
         if path is None:
-            text = (Path(__file__).parent / DEFAULT_SPACE).read_text()
+            text = (Path(__file__).parent / DEFAULT_SPACE).read_text(encoding="utf-8")
             source = f"tuning/{DEFAULT_SPACE}"
         else:
             try:
-                text = Path(path).read_text()
+                text = Path(path).read_text(encoding="utf-8")
             except OSError as error:
                 raise UserError(f"cannot read the search space {path}: {error.strerror}") from None
+            except UnicodeDecodeError:
+                raise UserError(f"the search space {path} is not UTF-8 text; save it as UTF-8 YAML") from None
             source = str(path)
         try:
             data = yaml.safe_load(text)

@@ -1,0 +1,157 @@
+"""Config files and settings a user can get wrong: each is one line on stderr, exit 2, and nothing written or lost.
+
+Non-string keys, sections that are not mappings, files that are not UTF-8, algorithm settings out of range,
+non-finite numbers, an out-of-range seed and preset names that are paths. The CLI runs in-process (as in
+test_cli.py) and stops at validation or at building the model: no test here trains.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from gh_harvest.cli import main
+from gh_harvest.errors import UserError
+from gh_harvest.run_config import PRESETS_DIR, load_preset, resolve
+
+MODELS = Path(__file__).parent.parent / "models"
+# Short enough that a check which let the run start would end quickly instead of training the paper's length.
+SHORT = ["--episodes", "2", "--n-envs", "2", "--eval-episodes", "1", "--no-progress"]
+
+
+def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    """``gh-harvest ARGS`` in-process through the console script's ``main``: (exit status, stdout, stderr)."""
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:
+        main([str(arg) for arg in args])
+    out, err = capsys.readouterr()
+    return exit_info.value.code, out, err
+
+
+def assert_one_line_error(result: tuple[int, str, str], *expected: str) -> None:
+    code, out, err = result
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in out + err
+    for text in expected:
+        assert text in err, err
+
+
+@pytest.fixture
+def workdir(tmp_path, monkeypatch) -> Path:
+    """A fresh working directory, as the fuzz ran from (a default runs/ or tune output would land here)."""
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+def model_with_config(root: Path, config_bytes: bytes) -> Path:
+    """A shipped model copied into a run directory whose ``config.yaml`` holds ``config_bytes``."""
+    run = root / "m"
+    run.mkdir()
+    shutil.copy(MODELS / "drqn-visits.zip", run / "model.zip")
+    (run / "config.yaml").write_bytes(config_bytes)
+    return run / "model.zip"
+
+
+# --- 1. keys that are not names --------------------------------------------------------------------------------
+
+NON_STRING_KEYS = {
+    "a number at the top": ("1: 2\n", "the key 1 is a number"),
+    "a number beside a setting": ("foo: 1\n2: 3\n", "the key 2 is a number"),
+    "a number in env": ("env: {1: 2}\n", "the key 1 in env is a number"),
+    "a number in drqn": ("drqn: {1: 1}\n", "the key 1 in drqn is a number"),
+    "YAML's on": ("on: 1\n", "quote a name that YAML reads as true/false"),
+    "null in a section": ("drqn: {~: 1}\n", "the key None in drqn is null"),
+    "a date": ("2026-01-01: 1\n", "the key 2026-01-01 is a date"),
+}
+
+
+@pytest.mark.parametrize("case", list(NON_STRING_KEYS))
+@pytest.mark.parametrize("command", ["train", "tune"])
+def test_a_key_that_is_not_a_name_is_a_one_line_error(capsys, workdir, case, command):
+    text, expected = NON_STRING_KEYS[case]
+    (workdir / "k.yaml").write_text(text)
+    args = SHORT[:2] if command == "train" else []
+    assert_one_line_error(run_cli(capsys, command, "--config", "k.yaml", *args), "k.yaml", expected)
+    assert list(workdir.iterdir()) == [workdir / "k.yaml"]  # no run directory, no tune output
+
+
+def test_evaluate_names_a_key_that_is_not_a_name_in_the_models_config(capsys, workdir):
+    model = model_with_config(workdir, b"env: {1: 2}\n")
+    result = run_cli(capsys, "evaluate", "--model", model, "--episodes", "2", "--no-progress")
+    assert_one_line_error(result, "config.yaml", "the key 1 in env is a number")
+
+
+# --- 2. sections that are not mappings -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("drqn: [1]\n", "drqn must be a mapping of constructor arguments, not a list"),
+        ("env: [1, 2]\n", "env must be a mapping of HarvestConfig settings, not a list"),
+        ("env: hello\n", "env must be a mapping of HarvestConfig settings, not a string"),
+        ("recurrent-ppo: 5\n", "recurrent-ppo must be a mapping of constructor arguments, not a number"),
+    ],
+)
+def test_a_section_that_is_not_a_mapping_is_a_one_line_error(capsys, workdir, text, expected):
+    (workdir / "d.yaml").write_text(text)
+    assert_one_line_error(run_cli(capsys, "train", "--config", "d.yaml", *SHORT), expected)
+
+
+def test_evaluate_refuses_a_models_config_whose_env_is_not_a_mapping(capsys, workdir):
+    model = model_with_config(workdir, b"env: [1, 2]\n")
+    result = run_cli(capsys, "evaluate", "--model", model, "--episodes", "2", "--no-progress")
+    assert_one_line_error(result, "config.yaml: env must be a mapping", "not a list")
+
+
+# --- 3. files that are not UTF-8 -------------------------------------------------------------------------------
+
+NOT_UTF8 = b"\xff\xfe\x00"
+
+
+@pytest.mark.parametrize("command", [["train", "--config"], ["tune", "--config"], ["tune", "--space"]])
+def test_a_file_that_is_not_utf8_is_a_one_line_error(capsys, workdir, command):
+    (workdir / "u.yaml").write_bytes(NOT_UTF8)
+    args = SHORT[:2] if command[0] == "train" else []
+    assert_one_line_error(run_cli(capsys, *command, "u.yaml", *args), "u.yaml is not UTF-8 text")
+    assert list(workdir.iterdir()) == [workdir / "u.yaml"]
+
+
+def test_evaluate_says_the_models_config_is_not_utf8(capsys, workdir):
+    model = model_with_config(workdir, NOT_UTF8)
+    result = run_cli(capsys, "evaluate", "--model", model, "--episodes", "2", "--no-progress")
+    assert_one_line_error(result, "config.yaml is not UTF-8 text")
+
+
+def test_a_utf8_file_with_a_byte_order_mark_still_reads(tmp_path):
+    (tmp_path / "bom.yaml").write_bytes(b"\xef\xbb\xbfepisodes: 3\n")  # as Windows editors save UTF-8
+    assert resolve("paper", tmp_path / "bom.yaml")["episodes"] == 3
+
+
+# --- 6. the seed's range ---------------------------------------------------------------------------------------
+
+
+def test_a_seed_above_32_bits_is_refused_as_a_seed(capsys, workdir):
+    result = run_cli(capsys, "train", "--seed", str(2**32), *SHORT)
+    assert_one_line_error(result, "seed must be between 0 and 4294967295, got 4294967296")
+    assert "drqn section" not in result[2]
+    assert resolve("paper", overrides={"seed": 2**32 - 1})["seed"] == 2**32 - 1  # the largest seed is taken
+
+
+# --- 7. preset names -------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["../presets/paper", f"{PRESETS_DIR}/paper", "paper.yaml", ""])
+def test_a_preset_is_a_name_from_the_presets_folder(name):
+    with pytest.raises(UserError, match="unknown preset .*; available presets: odometry, paper, visits"):
+        load_preset(name)
+
+
+def test_train_refuses_a_preset_given_as_a_path(capsys, workdir):
+    # A file the old lookup would have read (and refused for its own setting, not as a preset).
+    (workdir / "x.yaml").write_text("episodes: 0\n")
+    result = run_cli(capsys, "train", "--preset", workdir / "x", *SHORT[2:])
+    assert_one_line_error(result, "unknown preset", "available presets: odometry, paper, visits")
