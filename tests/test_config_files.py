@@ -7,11 +7,13 @@ test_cli.py) and stops at validation or at building the model: no test here trai
 
 from __future__ import annotations
 
+import math
 import shutil
 from pathlib import Path
 
 import pytest
 
+from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
 from gh_harvest.cli import main
 from gh_harvest.errors import UserError
 from gh_harvest.run_config import PRESETS_DIR, load_preset, resolve
@@ -129,6 +131,85 @@ def test_evaluate_says_the_models_config_is_not_utf8(capsys, workdir):
 def test_a_utf8_file_with_a_byte_order_mark_still_reads(tmp_path):
     (tmp_path / "bom.yaml").write_bytes(b"\xef\xbb\xbfepisodes: 3\n")  # as Windows editors save UTF-8
     assert resolve("paper", tmp_path / "bom.yaml")["episodes"] == 3
+
+
+# --- 4. DRQN's settings out of range ---------------------------------------------------------------------------
+
+BAD_DRQN_SETTINGS = [
+    ("batch_size", 0),
+    ("batch_size", -5),
+    ("train_freq", 0),
+    ("train_freq", -1),
+    ("train_freq", (0, "episode")),
+    ("n_torch_threads", 0),
+    ("gamma", 5.0),
+    ("gamma", math.nan),
+    ("tau", 2.0),
+    ("tau", 0.0),
+    ("exploration_initial_eps", 5.0),
+    ("exploration_final_eps", -0.1),
+    ("learning_starts", -10),
+    ("gradient_steps", -2),
+    ("buffer_size", 0),
+    ("target_update_interval", 0),
+    ("reward_scale", math.inf),
+    ("reward_scale", 0.0),
+    ("max_grad_norm", 0.0),
+    ("learning_rate", math.inf),
+    ("learning_rate", -1e-3),
+    ("action_count_loss", math.inf),
+    ("stats_window_size", 0),
+]
+
+
+@pytest.mark.parametrize(("name", "value"), BAD_DRQN_SETTINGS)
+def test_drqn_refuses_settings_out_of_range_when_built(name, value):
+    with pytest.raises(ValueError, match=f"^{name} must be .*, got "):
+        DRQN("LstmQPolicy", HarvestEnv(), **{name: value})
+
+
+def test_drqn_takes_the_edges_of_its_ranges():
+    model = DRQN(
+        "LstmQPolicy", HarvestEnv(), gamma=1.0, tau=1.0, learning_starts=0, exploration_initial_eps=1.0,
+        exploration_final_eps=0.0, gradient_steps=0, max_grad_norm=math.inf, n_torch_threads=None,
+        train_freq=(1, "episode"), buffer_size=1000,
+    )  # fmt: skip
+    assert model.gamma == 1.0 and model.max_grad_norm == math.inf
+
+
+def test_drqn_keeps_sb3s_meaning_of_gradient_steps_minus_one():
+    """-1: after each collection, as many gradient steps as env steps collected (SB3's OffPolicyAlgorithm)."""
+    model = DRQN("LstmQPolicy", HarvestVecEnv(2, seed=0), learning_starts=16, batch_size=4, seq_len=8, burn_in=4,
+                 train_freq=4, gradient_steps=-1, policy_kwargs={"net_arch": [16], "lstm_hidden_size": 16},
+                 seed=0)  # fmt: skip
+    model.learn(64)
+    # Collections of 4 steps x 2 envs end at 8, 16, ..., 64 env steps; those past learning_starts=16 train 8 each.
+    assert model._n_updates == 6 * 8
+
+
+@pytest.mark.parametrize(
+    "setting",
+    ["batch_size: 0", "batch_size: -5", "train_freq: 0", "train_freq: -1", "n_torch_threads: 0", "gamma: 5",
+     "tau: 2", "exploration_initial_eps: 5", "learning_starts: -10", "gradient_steps: -2"],
+)  # fmt: skip
+def test_train_refuses_drqn_settings_out_of_range_before_writing_a_run_dir(capsys, workdir, setting):
+    (workdir / "b.yaml").write_text(f"drqn: {{learning_starts: 50, {setting}}}\n")
+    name = setting.partition(":")[0]
+    result = run_cli(capsys, "train", "--config", "b.yaml", "--run-dir", "rd", *SHORT)
+    assert_one_line_error(result, "cannot build drqn from the config's drqn section", f"{name} must be")
+    assert not (workdir / "rd").exists()
+
+
+def test_a_run_that_force_would_replace_is_left_as_it_was_when_the_settings_are_out_of_range(capsys, workdir):
+    run = workdir / "rd"
+    run.mkdir()
+    files = {"config.yaml": b"algo: drqn\n", "model.zip": b"the old run's model", "episodes.csv": b"episode\n1\n"}
+    for name, data in files.items():
+        (run / name).write_bytes(data)
+    (workdir / "b.yaml").write_text("drqn: {learning_starts: 50, batch_size: 0}\n")
+    result = run_cli(capsys, "train", "--config", "b.yaml", "--run-dir", run, "--force", *SHORT)
+    assert_one_line_error(result, "batch_size must be a positive number")
+    assert {path.name: path.read_bytes() for path in run.iterdir()} == files
 
 
 # --- 6. the seed's range ---------------------------------------------------------------------------------------

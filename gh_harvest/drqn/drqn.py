@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import io
 import math
+import numbers
 import pathlib
 from collections import deque
+from collections.abc import Callable
 from copy import deepcopy
 from importlib.metadata import EntryPoint, distributions
 from typing import Any, ClassVar, TypeVar
@@ -40,6 +42,30 @@ EXPLORATION_DECAYS = ("linear", "exponential")
 _EXPONENTIAL_RATE = 5.0
 # Action counts are regressed in tens: an excursion of a few dozen steps gives targets of order one.
 ACTION_COUNT_SCALE = 0.1
+# The allowed values of DRQN's numeric arguments: (test, what is allowed). Out-of-range values would otherwise pass
+# the constructor and fail inside ``learn`` (batch_size 0, train_freq 0) or train nonsense silently (gamma 5).
+# NaN fails every test; infinity every one that needs a finite number.
+ARGUMENT_RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "learning_rate": (lambda v: 0 < v < math.inf, "a positive finite number, or a schedule"),
+    "buffer_size": (lambda v: v >= 1, "a positive number of transitions"),
+    "learning_starts": (lambda v: v >= 0, "0 or more env steps"),
+    "batch_size": (lambda v: v >= 1, "a positive number of windows"),
+    "tau": (lambda v: 0 < v <= 1, "in (0, 1]: the share of the way the target network moves (1: a copy)"),
+    "gamma": (lambda v: 0 <= v <= 1, "a discount factor between 0 and 1"),
+    "train_freq": (lambda v: v >= 1, "a positive number of steps or episodes"),
+    # SB3's OffPolicyAlgorithm.learn reads -1 as "as many as env steps collected" and skips training at 0.
+    "gradient_steps": (lambda v: v >= -1, "0 or more, or -1 (as many as env steps collected)"),
+    "target_update_interval": (lambda v: v >= 1, "a positive number of env steps"),
+    "exploration_initial_eps": (lambda v: 0 <= v <= 1, "a probability between 0 and 1"),
+    "exploration_final_eps": (lambda v: 0 <= v <= 1, "a probability between 0 and 1"),
+    "reward_scale": (lambda v: 0 < v < math.inf, "a positive finite number"),
+    "max_grad_norm": (lambda v: v > 0, "a positive number (.inf: no clipping)"),
+    "action_count_loss": (lambda v: 0 <= v < math.inf, "a finite weight >= 0"),
+    "auxiliary_loss": (lambda v: 0 <= v < math.inf, "a finite weight >= 0"),
+    "auxiliary_targets": (lambda v: v >= 0, "0 or more entries"),
+    "stats_window_size": (lambda v: v >= 1, "a positive number of episodes"),
+    "n_torch_threads": (lambda v: v >= 1, "a positive number of threads, or None (YAML: null; torch's own setting)"),
+}
 
 
 def policy_entry_points() -> list[EntryPoint]:
@@ -89,6 +115,20 @@ def wrap_env_in_its_layout(env: GymEnv, verbose: int = 0, monitor_wrapper: bool 
     if isinstance(wrapped, VecTransposeImage) and wrapped is not env:
         return wrapped.venv  # added just now (one the caller put there stays)
     return wrapped
+
+
+def check_arguments(arguments: dict[str, Any]) -> None:
+    """Raise ``ValueError`` for a numeric DRQN argument outside ``ARGUMENT_RANGES``.
+
+    Only numbers are tested (a schedule, ``None`` or a ``(n, unit)`` train_freq's unit pass): the type checks are
+    SB3's and the config loader's.
+    """
+    for name, (allowed, meaning) in ARGUMENT_RANGES.items():
+        value = arguments.get(name)
+        if name == "train_freq" and isinstance(value, tuple) and value:
+            value = value[0]
+        if isinstance(value, numbers.Real) and not isinstance(value, bool) and not allowed(value):
+            raise ValueError(f"{name} must be {meaning}, got {value!r}")
 
 
 def next_state_values(online_q: th.Tensor, target_q: th.Tensor, double_q: bool) -> th.Tensor:
@@ -203,6 +243,7 @@ class DRQN(OffPolicyAlgorithm):
         n_torch_threads: int | None = 1,
         _init_setup_model: bool = True,
     ) -> None:
+        check_arguments(locals())
         if exploration_decay not in EXPLORATION_DECAYS:
             raise ValueError(f"exploration_decay must be one of {EXPLORATION_DECAYS}, got {exploration_decay!r}")
         if not 0.0 <= exploration_fraction <= 1.0:
