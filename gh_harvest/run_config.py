@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import datetime
 import inspect
+import math
 import types
 import typing
 from collections.abc import Callable
@@ -186,8 +187,10 @@ def validate(config: dict[str, Any]) -> None:
         raise UserError(f"seed must be between 0 and {2**32 - 1}, got {config['seed']}")
     check_device(config["device"])
     limit = config["validation_max_collisions"]
-    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, (int, float)) or limit < 0):
-        raise UserError(f"validation_max_collisions must be a number >= 0 or null, got {limit!r}")
+    if limit is not None and (
+        isinstance(limit, bool) or not isinstance(limit, (int, float)) or not math.isfinite(limit) or limit < 0
+    ):  # finite: validation.json records it, and JSON has no NaN or infinity
+        raise UserError(f"validation_max_collisions must be a finite number >= 0 or null (no limit), got {limit!r}")
     if config["algo"] not in ALGORITHMS:
         raise UserError(f"unknown algorithm {config['algo']!r}; choose one of {', '.join(ALGORITHMS)}")
     if config["previous_action_reward"] and config["algo"] == "dqn":
@@ -296,13 +299,15 @@ def learning_rate(value: Any) -> float | Callable[[float], float]:
 
         start, _, end = value[len("lin_") :].partition("_")
         try:
-            return LinearSchedule(float(start), float(end) if end else 0.0, 1.0)
+            ends = float(start), float(end) if end else 0.0
         except ValueError:
-            pass
-    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            ends = (math.nan,)
+        if all(math.isfinite(x) for x in ends):
+            return LinearSchedule(*ends, 1.0)
+    elif isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
         return float(value)
     raise UserError(
-        "learning_rate must be a number, lin_<start> (linear decay to 0) or lin_<start>_<end>, e.g. lin_0.001; "
+        "learning_rate must be a finite number, lin_<start> (linear decay to 0) or lin_<start>_<end>, e.g. lin_0.001; "
         f"got {value!r}"
     )
 

@@ -15,6 +15,7 @@ import pytest
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
 from gh_harvest.cli import main
+from gh_harvest.config import ConfigError, HarvestConfig
 from gh_harvest.errors import UserError
 from gh_harvest.run_config import PRESETS_DIR, load_preset, resolve
 
@@ -210,6 +211,33 @@ def test_a_run_that_force_would_replace_is_left_as_it_was_when_the_settings_are_
     result = run_cli(capsys, "train", "--config", "b.yaml", "--run-dir", run, "--force", *SHORT)
     assert_one_line_error(result, "batch_size must be a positive number")
     assert {path.name: path.read_bytes() for path in run.iterdir()} == files
+
+
+# --- 5. non-finite numbers -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("value", [math.inf, -math.inf, math.nan])
+def test_rewards_must_be_finite(value):
+    with pytest.raises(ConfigError, match="reward_goal must be a number, not infinite or NaN"):
+        HarvestConfig(reward_goal=value)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("env: {reward_goal: .inf}\n", "reward_goal must be a number, not infinite or NaN"),
+        ("validation_max_collisions: .nan\n", "validation_max_collisions must be a finite number"),
+        ("validation_max_collisions: .inf\n", "validation_max_collisions must be a finite number"),
+        ("drqn: {learning_rate: .inf}\n", "learning_rate must be a finite number"),
+        ("drqn: {learning_rate: .nan}\n", "learning_rate must be a finite number"),
+        ("drqn: {learning_rate: lin_inf}\n", "learning_rate must be a finite number"),
+        ("drqn: {learning_rate: lin_0.001_nan}\n", "learning_rate must be a finite number"),
+    ],
+)
+def test_train_refuses_non_finite_numbers(capsys, workdir, text, expected):
+    (workdir / "n.yaml").write_text(text)
+    assert_one_line_error(run_cli(capsys, "train", "--config", "n.yaml", "--run-dir", "rd", *SHORT), expected)
+    assert not (workdir / "rd").exists()
 
 
 # --- 6. the seed's range ---------------------------------------------------------------------------------------
