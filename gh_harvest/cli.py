@@ -112,6 +112,9 @@ def train(
             resolved, target, command, force=force, resume=resume is not None,
             on_progress=on_progress, on_evaluation=on_evaluation,
         )  # fmt: skip
+    if result.interrupted and result.episodes >= resolved["episodes"]:
+        console.print(f"stopped before the evaluation was written; finish it with: gh-harvest train --resume {target}")
+        raise typer.Exit(130)
     if result.interrupted:
         console.print(f"stopped after {result.episodes} episodes; continue with: gh-harvest train --resume {target}")
         raise typer.Exit(130)
@@ -217,6 +220,10 @@ def evaluate(
 
 def _check_output_file(option: str, path: Path, example: str, force: bool, inputs: dict[str, Path | None]) -> None:
     """Refuse, before anything runs, an output path that cannot be written or would replace a file unasked."""
+    try:
+        path.exists()
+    except OSError as error:  # a name too long, say: the file system refuses to look it up
+        raise UserError(f"{option} {path}: {error.strerror}; choose another path") from None
     if path.is_dir():
         raise UserError(f"{option} {path} is a directory; pass a file path, e.g. {path / example}")
     if option == "--gif" and path.suffix.lower() != ".gif":
@@ -303,6 +310,8 @@ def main(argv: list[str] | None = None) -> None:
         print("gh-harvest: interrupted", file=sys.stderr)
         sys.exit(130)
     except typer.Exit as error:
+        if isinstance(error.__cause__, KeyboardInterrupt):  # typer's translation of a Ctrl-C nothing caught
+            print("gh-harvest: interrupted", file=sys.stderr)
         sys.exit(error.exit_code)
     sys.exit(code if isinstance(code, int) else 0)
 

@@ -11,12 +11,15 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import fcntl
 import json
+import os
+import pickle
 import shutil
 import time
 import zipfile
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -46,6 +49,7 @@ EPISODE_COLUMNS = ("episode", "return", "steps", "success", "collisions", "fruit
 CHECKPOINTS = "checkpoints"
 PROGRESS_FILE = "progress.json"
 REPLAY_BUFFER = "replay_buffer.pkl"
+LOCK_FILE = ".lock"  # held by the training in the directory, so that a second one is refused
 
 
 class EpisodicDQN(DQN):
@@ -85,7 +89,11 @@ def algorithm_class(algo: str) -> type[BaseAlgorithm]:
 def detect_algorithm(model_path: str | Path) -> str:
     """Which of the three algorithms saved ``model_path``, read from the zip's ``data`` record."""
     path = Path(model_path)
-    if not path.is_file():
+    try:
+        found = path.is_file()
+    except OSError as error:  # a name too long, say: the file system refuses to look it up
+        raise UserError(f"cannot look up the model {path}: {error.strerror}; pass the model.zip of a run") from None
+    if not found:
         raise UserError(f"no model file at {path}; pass the model.zip of a run (e.g. runs/NAME/model.zip)")
     try:
         with zipfile.ZipFile(path) as archive:
@@ -109,7 +117,7 @@ def load_model(model_path: str | Path, device: str = "cpu", env: Any = None) -> 
     algo = detect_algorithm(model_path)
     try:
         return algorithm_class(algo).load(model_path, env=env, device=device)
-    except (ValueError, KeyError, RuntimeError, EOFError, zipfile.BadZipFile) as error:
+    except (ValueError, KeyError, RuntimeError, EOFError, zipfile.BadZipFile, pickle.PickleError) as error:
         message = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise UserError(f"cannot load {algo} model {model_path}: {message}") from None
 
@@ -264,7 +272,7 @@ def check_run_dir(run_dir: Path, force: bool) -> None:
     """
     if run_dir.exists() and not run_dir.is_dir():
         raise UserError(f"{run_dir} exists and is not a directory; choose another --run-dir")
-    if not run_dir.exists() or not any(run_dir.iterdir()):
+    if not run_dir.exists() or not _run_files(run_dir):
         return
     is_run = (run_dir / "config.yaml").is_file()
     if not is_run:
@@ -283,16 +291,61 @@ def check_run_dir(run_dir: Path, force: bool) -> None:
     raise UserError(f"the run directory {run_dir} already holds a run; {hint}")
 
 
+def _run_files(run_dir: Path) -> list[Path]:
+    """What ``run_dir`` holds, but the lock file of the training that holds it."""
+    return [path for path in run_dir.iterdir() if path.name != LOCK_FILE]
+
+
 def prepare_run_dir(run_dir: Path) -> None:
-    """Create the run directory, replacing the run in it: call ``check_run_dir`` first (it refuses anything else)."""
+    """Empty the (locked) run directory of the run it held: call ``check_run_dir`` first (it refuses anything else)."""
     try:
-        if run_dir.is_dir() and any(run_dir.iterdir()):
-            shutil.rmtree(run_dir)  # a run, replaced with --force: check_run_dir refuses any other contents
+        for path in _run_files(run_dir):  # a run, replaced with --force: check_run_dir refuses any other contents
+            shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
+    except OSError as error:
+        raise UserError(
+            f"cannot empty the run directory {run_dir}: {error.strerror}; choose another --run-dir"
+        ) from None
+
+
+@contextlib.contextmanager
+def run_dir_lock(run_dir: Path) -> Iterator[None]:
+    """Hold ``run_dir`` (created if new) for one training: another ``gh-harvest train`` into it is refused meanwhile.
+
+    The lock is an ``flock`` on a file in the directory, so it ends with the process however that ends; the
+    holder removes the file when it is done, so a run directory keeps only the run. A directory this call
+    created and that nothing was written into is removed again.
+    """
+    lock = run_dir / LOCK_FILE
+    try:
+        if run_dir.exists() and not run_dir.is_dir():
+            raise UserError(f"{run_dir} exists and is not a directory; choose another --run-dir")
+        created = not run_dir.exists()
         run_dir.mkdir(parents=True, exist_ok=True)
+        handle = open(lock, "a")  # noqa: SIM115 (held open while the training runs)
     except OSError as error:
         raise UserError(
             f"cannot create the run directory {run_dir}: {error.strerror}; choose another --run-dir"
         ) from None
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            # The holder before us may have removed the file between our open and our lock: then ours is stale.
+            held = os.stat(lock).st_ino == os.fstat(handle.fileno()).st_ino
+        except (BlockingIOError, FileNotFoundError):
+            held = False
+        if not held:
+            raise UserError(
+                f"another gh-harvest train is running in {run_dir}; wait for it to end or choose another --run-dir"
+            )
+        try:
+            yield
+        finally:
+            lock.unlink(missing_ok=True)
+    finally:
+        handle.close()
+        if created and not any(run_dir.iterdir()):
+            with contextlib.suppress(OSError):
+                run_dir.rmdir()
 
 
 def train(
@@ -310,17 +363,59 @@ def train(
     there): counters, replay data and the episode log carry on.
     """
     torch.set_num_threads(1)
+    with run_dir_lock(run_dir):
+        if resume and evaluation_pending(run_dir, config):
+            _record_resume(config, run_dir, command)
+            return finish_evaluation(config, run_dir, on_evaluation)
+        return _train(config, run_dir, command, force, resume, on_progress, on_evaluation)
+
+
+def _record_resume(config: dict[str, Any], run_dir: Path, command: str) -> None:
+    (run_dir / "config.yaml").write_text(to_yaml(config))  # a longer --episodes is now the run's length
+    with open(run_dir / "command.txt", "a") as file:
+        file.write(command + "\n")
+
+
+def evaluation_pending(run_dir: Path, config: dict[str, Any]) -> bool:
+    """Whether the run in ``run_dir`` trained all its episodes and saved its model, but was stopped before its
+    evaluation was written (Ctrl-C during the evaluation)."""
+    progress = _read_progress(run_dir)
+    finished = progress is not None and progress["episodes"] >= config["episodes"]
+    return finished and (run_dir / "model.zip").is_file() and not (run_dir / "evaluation.json").is_file()
+
+
+def finish_evaluation(
+    config: dict[str, Any], run_dir: Path, on_evaluation: Callable[[str, int], None] | None = None
+) -> RunResult:
+    """Evaluate the finished run's ``model.zip`` and write its evaluation (what its Ctrl-C'd end did not)."""
+    progress = _read_progress(run_dir)
+    assert progress is not None
+    model = load_model(run_dir / "model.zip", device=config["device"])
+    try:
+        evaluation = evaluate_run(model, config, run_dir, on_evaluation)
+    except KeyboardInterrupt:
+        evaluation = None
+    return RunResult(run_dir, progress["episodes"], progress["timesteps"], 0.0, evaluation is None, evaluation)
+
+
+def _train(
+    config: dict[str, Any],
+    run_dir: Path,
+    command: str,
+    force: bool,
+    resume: bool,
+    on_progress: Callable[[dict[str, Any]], None] | None,
+    on_evaluation: Callable[[str, int], None] | None,
+) -> RunResult:
     algo, total = config["algo"], config["episodes"]
     wrapping = run_wrapping(config)
     if resume:
         model, episodes_done = _resume(config, run_dir, wrapping)
-        (run_dir / "config.yaml").write_text(to_yaml(config))  # a longer --episodes is now the run's length
-        with open(run_dir / "command.txt", "a") as file:
-            file.write(command + "\n")
+        _record_resume(config, run_dir, command)
     else:
         check_run_dir(run_dir, force)
         # Built before an old run is replaced: a config that cannot be built leaves that run as it was.
-        venv = make_vec_env(config["n_envs"], seed=config["seed"], env_kwargs=config["env"], **wrapping)
+        venv = _make_venv(config, config["seed"], wrapping)
         model = build_algorithm(config, venv, config["seed"], tensorboard_log=str(run_dir / "tb"))
         prepare_run_dir(run_dir)
         (run_dir / "config.yaml").write_text(to_yaml(config))
@@ -356,7 +451,7 @@ def train(
         save_checkpoint(model, run_dir, monitor.episodes)
     model._episode_num = monitor.episodes
     evaluation = None
-    if not interrupted:
+    if monitor.episodes >= total:  # every episode trained (a Ctrl-C at the very end too): the run's model is whole
         model.save(run_dir / "model.zip")
         if keep_best is not None:
             kept = {"kept_episodes": keep_best.best_episodes or 0, "metric": keep_best.metric,
@@ -365,8 +460,20 @@ def train(
             (run_dir / "validation.json").write_text(json.dumps(record, indent=2) + "\n")
         title = f"{algo} on {config['env_id']}"
         plot_curves(run_dir / "episodes.csv", run_dir / "curves.png", title, logs_accuracy=algo == "drqn")
-        evaluation = evaluate_run(model, config, run_dir, on_evaluation)
+        try:
+            if not interrupted:
+                evaluation = evaluate_run(model, config, run_dir, on_evaluation)
+        except KeyboardInterrupt:  # the model is saved: --resume writes the evaluation (finish_evaluation)
+            interrupted = True
     return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
+
+
+def _make_venv(config: dict[str, Any], seed: int, wrapping: dict[str, Any]) -> Any:
+    """The run's ``n_envs`` training greenhouses, with a one-line error when memory cannot hold them."""
+    try:
+        return make_vec_env(config["n_envs"], seed=seed, env_kwargs=config["env"], **wrapping)
+    except MemoryError:
+        raise UserError(f"not enough memory for {config['n_envs']:,} greenhouses; lower --n-envs") from None
 
 
 def run_wrapping(config: dict[str, Any]) -> dict[str, Any]:
@@ -387,6 +494,10 @@ def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_lo
     policy = kwargs.pop("policy")
     if "learning_rate" in kwargs:
         kwargs["learning_rate"] = learning_rate(kwargs["learning_rate"])
+    if isinstance(kwargs.get("train_freq"), list):  # YAML has no tuples: [4, episode] is SB3's (4, "episode")
+        kwargs["train_freq"] = tuple(kwargs["train_freq"])
+        if kwargs["train_freq"][1:] == ("episode",) and venv.num_envs > 1:  # SB3's DQN finds out only in learn
+            raise UserError(f"{algo}.train_freq counts episodes, which needs n_envs 1; count it in steps instead")
     if algo == "drqn" and config["previous_action_reward"]:
         # The wrapper's one-hot action and reward go to the LSTM directly, as in R2D2.
         policy_kwargs = dict(kwargs.get("policy_kwargs") or {})
@@ -402,25 +513,48 @@ def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_lo
         raise UserError(f"cannot build {algo} from the config's {algo} section: {error}") from None
 
 
+def _read_progress(run_dir: Path) -> dict[str, Any] | None:
+    """The newest checkpoint's counters (``progress.json``), None if there is no checkpoint; error if damaged."""
+    path = run_dir / CHECKPOINTS / PROGRESS_FILE
+    if not path.is_file():
+        return None
+    try:
+        progress = json.loads(path.read_text())
+        progress = {"episodes": int(progress["episodes"]), "timesteps": int(progress["timesteps"]),
+                    "model": str(progress["model"])}  # fmt: skip
+    except (ValueError, TypeError, KeyError, OSError) as error:
+        raise UserError(
+            f"the checkpoint record {path} is damaged ({type(error).__name__}); the run cannot be resumed from it: "
+            "start a new run (--force replaces this one)"
+        ) from None
+    return progress
+
+
 def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> tuple[BaseAlgorithm, int]:
-    progress_path = run_dir / CHECKPOINTS / PROGRESS_FILE
-    if not progress_path.is_file():
-        raise UserError(f"{run_dir} has no checkpoint to resume ({progress_path} is missing); start a new run instead")
-    progress = json.loads(progress_path.read_text())
-    episodes_done = int(progress["episodes"])
+    progress = _read_progress(run_dir)
+    if progress is None:
+        missing = run_dir / CHECKPOINTS / PROGRESS_FILE
+        raise UserError(f"{run_dir} has no checkpoint to resume ({missing} is missing); start a new run instead")
+    episodes_done = progress["episodes"]
     if episodes_done >= config["episodes"]:
         raise UserError(
             f"{run_dir} has trained all {episodes_done} of its episodes; pass --episodes N with N > "
             f"{config['episodes']} to extend it"
         )
     # Fresh layouts for the continuation (its env state was not saved), still far below the evaluation seeds.
-    venv = make_vec_env(config["n_envs"], seed=config["seed"] + episodes_done, env_kwargs=config["env"], **wrapping)
+    venv = _make_venv(config, config["seed"] + episodes_done, wrapping)
     model = load_model(run_dir / CHECKPOINTS / progress["model"], device=config["device"], env=venv)
     model.tensorboard_log = str(run_dir / "tb")
     model._episode_num = episodes_done
     buffer = run_dir / CHECKPOINTS / REPLAY_BUFFER
     if isinstance(model, OffPolicyAlgorithm) and buffer.is_file():
-        _load_replay_buffer(model, buffer)
+        try:
+            _load_replay_buffer(model, buffer)
+        except (pickle.PickleError, EOFError, ValueError, AttributeError) as error:
+            raise UserError(
+                f"the replay buffer {buffer} is damaged ({type(error).__name__}); the run cannot be resumed from it: "
+                "start a new run (--force replaces this one)"
+            ) from None
     _truncate_episode_log(run_dir / "episodes.csv", episodes_done)
     return model, episodes_done
 

@@ -303,6 +303,7 @@ def files(tmp_path_factory):
     (root / "home_without_visits.yaml").write_text("home_targets: true\n")
     (root / "text_batch_size.yaml").write_text("drqn:\n  batch_size: abc\n")
     (root / "text_tau.yaml").write_text("drqn:\n  tau: 1e-3\n")
+    (root / "episodic_train_freq.yaml").write_text("dqn:\n  train_freq: [1, episode]\n")
     return root
 
 
@@ -340,6 +341,14 @@ BAD_INPUTS = {
     "number YAML reads as text": (["train", "--config", "{root}/text_tau.yaml"], "write 1.0e-3"),
     "run directory under a file": (["train", "--run-dir", "{root}/junk.zip/run", "--episodes", "1"], "cannot create"),
     "tune output under a file": (["tune", "--out", "{root}/junk.zip/study"], "cannot create --out"),
+    "run directory name too long": (["train", "--run-dir", "{root}/" + "a" * 300, "--episodes", "1"], "too long"),
+    "model name too long": (["evaluate", "--model", "{root}/" + "m" * 300 + ".zip"], "too long"),
+    "JSON name too long": (["evaluate", "--baseline", "random", "--json", "{root}/" + "j" * 300], "too long"),
+    "more greenhouses than memory holds": (["train", "--n-envs", "100000000000", "--episodes", "1"], "lower --n-envs"),
+    "episodic training on several envs": (
+        ["train", "--algo", "dqn", "--config", "{root}/episodic_train_freq.yaml", "--n-envs", "2"],
+        "train_freq counts episodes, which needs n_envs 1",
+    ),
     "unknown option": (["evaluate", "--bogus"], "--bogus"),
     "bad option value": (["train", "--n-envs", "many"], "--n-envs"),
 }
@@ -352,6 +361,91 @@ def test_bad_input_is_one_line_and_exit_2(capsys, files, case):
     assert code == 2
     assert len(err.strip().splitlines()) == 1, err
     assert expected in err and "Traceback" not in err + out
+
+
+def test_a_second_training_into_a_live_run_directory_is_refused(capsys, tmp_path):
+    import fcntl
+
+    run = tmp_path / "run"
+    assert run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)[0] == 0
+    assert not (run / ".lock").exists(), "a finished training leaves only its run"
+    with open(run / ".lock", "a") as held:  # as the live training holds it
+        fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        before = {path: path.read_bytes() for path in run.rglob("*") if path.is_file()}
+        for flags in (["--run-dir", run, "--force"], ["--resume", run, "--episodes", "9"]):
+            code, _, err = run_cli(capsys, "train", *flags, "--no-progress")
+            assert code == 2 and err.strip() == f"gh-harvest: error: another gh-harvest train is running in {run}; " + (
+                "wait for it to end or choose another --run-dir"
+            )
+        assert {path: path.read_bytes() for path in run.rglob("*") if path.is_file()} == before
+    # Released (the training ended, however), the directory is a run again like any other.
+    assert run_cli(capsys, "train", "--resume", run, "--episodes", "9", "--no-progress")[0] == 0
+    assert not (run / ".lock").exists()
+    # A start refused before anything was written leaves no directory behind.
+    code, _, err = run_cli(capsys, "train", "--run-dir", tmp_path / "new", "--config", tmp_path / "none.yaml")
+    assert code == 2 and not (tmp_path / "new").exists()
+    code, _, err = run_cli(capsys, "train", "--run-dir", tmp_path / "new", "--seed", "4294967296", *TINY)
+    assert code == 2 and not (tmp_path / "new").exists(), err
+
+
+def test_ctrl_c_during_the_final_evaluation_is_finished_by_resume(capsys, tmp_path, monkeypatch):
+    import gh_harvest.training
+
+    run, evaluate_run = tmp_path / "run", gh_harvest.training.evaluate_run
+
+    def pressed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(gh_harvest.training, "evaluate_run", pressed)
+    code, _, err = run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)
+    expected = f"stopped before the evaluation was written; finish it with: gh-harvest train --resume {run}"
+    assert code == 130 and "".join(expected.split()) in "".join(err.split())  # however rich wraps the line
+    assert (run / "model.zip").is_file() and not (run / "evaluation.json").exists()
+    model = (run / "model.zip").read_bytes()
+    monkeypatch.setattr(gh_harvest.training, "evaluate_run", evaluate_run)
+    code, out, err = run_cli(capsys, "train", "--resume", run, "--eval-episodes", "2", "--no-progress")
+    assert code == 0, err
+    assert json.loads((run / "evaluation.json").read_text())["episodes"] == 2
+    assert (run / "model.zip").read_bytes() == model and len(episode_rows(run)) == 8  # nothing was trained again
+    assert yaml.safe_load((run / "config.yaml").read_text())["eval_episodes"] == 2
+    assert (run / "command.txt").read_text().splitlines()[-1].endswith("--eval-episodes 2 --no-progress")
+    # Evaluated, the run is finished: resuming it again is refused as before.
+    assert "to extend it" in run_cli(capsys, "train", "--resume", run, "--no-progress")[2]
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        (lambda run: (run / "checkpoints" / "progress.json").write_text("{bad"), "checkpoint record .* is damaged"),
+        (lambda run: (run / "checkpoints" / "progress.json").write_text("[]"), "checkpoint record .* is damaged"),
+        (lambda run: (run / "checkpoints" / "replay_buffer.pkl").write_bytes(b"garbage"), "replay buffer .* damaged"),
+        (lambda run: truncate(run / "checkpoints" / "replay_buffer.pkl", 1000), "replay buffer .* is damaged"),
+        (lambda run: damage_member(run / "checkpoints" / "model_8.zip", "policy.pth"), "cannot load dqn model"),
+    ],
+)
+def test_a_damaged_checkpoint_is_a_one_line_error_and_is_left_as_it_is(capsys, tmp_path, damage, message):
+    import re
+
+    run = tmp_path / "run"
+    assert run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)[0] == 0
+    damage(run)
+    before = {path: path.read_bytes() for path in run.rglob("*") if path.is_file()}
+    code, out, err = run_cli(capsys, "train", "--resume", run, "--episodes", "10", "--no-progress")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and re.search(message, err), err
+    assert {path: path.read_bytes() for path in run.rglob("*") if path.is_file()} == before
+
+
+def truncate(path: Path, size: int) -> None:
+    path.write_bytes(path.read_bytes()[:size])
+
+
+def damage_member(path: Path, member: str) -> None:
+    """Rewrite the zip at ``path`` with ``member`` replaced by garbage (a damaged torch file inside a sound zip)."""
+    with zipfile.ZipFile(path) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, b"garbage" if name == member else data)
 
 
 def test_model_of_another_observation_space_is_refused(capsys, tmp_path):

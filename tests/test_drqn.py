@@ -182,6 +182,15 @@ def test_learning_rate_schedules_count_episodes_when_training_for_episodes():
     assert all(np.diff(rates) <= 0)
 
 
+def test_training_per_episode_is_for_a_single_env():
+    # SB3 refuses it only once learn() starts; DRQN refuses it when built, before any run directory is written.
+    with pytest.raises(ValueError, match="train_freq in episodes needs a single env"):
+        small_drqn(HarvestVecEnv(2, seed=0), train_freq=(1, "episode"))
+    model = small_drqn(HarvestEnv(max_steps=20), train_freq=(1, "episode"), learning_starts=20)
+    model.learn(100)
+    assert model._n_updates > 0
+
+
 def test_logs_the_papers_figures(tmp_path):
     model = small_drqn(HarvestVecEnv(4, seed=0))
     model.set_logger(configure(str(tmp_path), ["csv"]))

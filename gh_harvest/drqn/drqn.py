@@ -336,6 +336,8 @@ class DRQN(OffPolicyAlgorithm):
         )
         self.policy = self.policy.to(self.device)
         self._convert_train_freq()
+        if self.n_envs > 1 and self.train_freq.unit.value != "step":  # as SB3, which finds out only in learn
+            raise ValueError("train_freq in episodes needs a single env; count it in steps with several envs")
         self.q_net = self.policy.q_net
         self.q_net_target = self.policy.q_net_target
         if self.action_count_loss > 0 and getattr(self.q_net, "count_head", None) is None:
@@ -502,8 +504,6 @@ class DRQN(OffPolicyAlgorithm):
         self.policy.set_training_mode(False)
         num_collected_steps, num_collected_episodes = 0, 0
         assert train_freq.frequency > 0, "Should at least collect one step or episode."
-        if env.num_envs > 1 and train_freq.unit.value != "step":
-            raise ValueError("train_freq in episodes needs a single env; count it in steps with several envs")
         callback.on_rollout_start()
         while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
             actions, buffer_actions = self._sample_action(learning_starts, action_noise, env.num_envs)
