@@ -37,7 +37,7 @@ from stable_baselines3.common.save_util import load_from_pkl
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.config import HarvestConfig
 from gh_harvest.curves import plot_curves
-from gh_harvest.drqn.drqn import wrap_env_in_its_layout
+from gh_harvest.drqn.drqn import ARGUMENT_RANGES, check_arguments, wrap_env_in_its_layout
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, EvaluationResult, evaluate, format_markdown
 from gh_harvest.make import make_vec_env
@@ -72,6 +72,35 @@ class WindowRecurrentPPO(RecurrentPPO):
     """sb3-contrib's ``RecurrentPPO`` on the env's own (H, W, C) window at every view radius, as DRQN and dqn."""
 
     _wrap_env = staticmethod(wrap_env_in_its_layout)
+
+
+# SB3's DQN and sb3-contrib's RecurrentPPO check few of their numbers: out of range, they train nonsense or fail
+# inside learn, after the run directory is written (RecurrentPPO's batch_size 1 gives NaN logits, n_steps 0 an
+# UnboundLocalError). The settings they share with DRQN mean the same, so they are checked alike.
+_SHARED = (
+    "learning_rate",
+    "buffer_size",
+    "learning_starts",
+    "tau",
+    "gamma",
+    "train_freq",
+    "gradient_steps",
+    "target_update_interval",
+    "exploration_initial_eps",
+    "exploration_final_eps",
+    "stats_window_size",
+)
+SB3_ARGUMENT_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
+    "dqn": {name: ARGUMENT_RANGES[name] for name in _SHARED}
+    | {"batch_size": (lambda v: v >= 1, "a positive number of transitions")},
+    "recurrent-ppo": {name: ARGUMENT_RANGES[name] for name in ("learning_rate", "gamma", "stats_window_size")}
+    | {
+        "n_steps": (lambda v: v >= 1, "a positive number of steps per env and rollout"),
+        "batch_size": (lambda v: v >= 2, "2 or more steps (advantages are normalised over each batch)"),
+        "n_epochs": (lambda v: v >= 1, "a positive number of passes over each rollout"),
+        "gae_lambda": (lambda v: 0 <= v <= 1, "between 0 and 1"),
+    },
+}
 
 
 def algorithm_class(algo: str) -> type[BaseAlgorithm]:
@@ -506,10 +535,11 @@ def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_lo
     if algo == "drqn" and config["visit_targets"]:
         kwargs.setdefault("auxiliary_targets", venv.n_targets)  # VecVisitTargets', under any wrapper above it
     try:
+        check_arguments(kwargs, SB3_ARGUMENT_RANGES.get(algo, {}))
         return algorithm_class(algo)(
             policy, venv, seed=seed, device=config["device"], tensorboard_log=tensorboard_log, **kwargs
         )
-    except (TypeError, ValueError, KeyError) as error:
+    except (TypeError, ValueError, KeyError, AssertionError) as error:  # SB3 asserts some of its settings
         raise UserError(f"cannot build {algo} from the config's {algo} section: {error}") from None
 
 

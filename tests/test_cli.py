@@ -304,6 +304,9 @@ def files(tmp_path_factory):
     (root / "text_batch_size.yaml").write_text("drqn:\n  batch_size: abc\n")
     (root / "text_tau.yaml").write_text("drqn:\n  tau: 1e-3\n")
     (root / "episodic_train_freq.yaml").write_text("dqn:\n  train_freq: [1, episode]\n")
+    (root / "ppo_batch_of_one.yaml").write_text("algo: recurrent-ppo\nrecurrent-ppo:\n  batch_size: 1\n")
+    (root / "ppo_no_steps.yaml").write_text("algo: recurrent-ppo\nrecurrent-ppo:\n  n_steps: 0\n")
+    (root / "dqn_discount_5.yaml").write_text("algo: dqn\ndqn:\n  gamma: 5\n")
     return root
 
 
@@ -349,6 +352,10 @@ BAD_INPUTS = {
         ["train", "--algo", "dqn", "--config", "{root}/episodic_train_freq.yaml", "--n-envs", "2"],
         "train_freq counts episodes, which needs n_envs 1",
     ),
+    # SB3 trains these to NaN, fails inside learn, or trains with them silently: refused when the model is built.
+    "RecurrentPPO batch of one": (["train", "--config", "{root}/ppo_batch_of_one.yaml"], "batch_size must be 2 or"),
+    "RecurrentPPO without steps": (["train", "--config", "{root}/ppo_no_steps.yaml"], "n_steps must be a positive"),
+    "DQN discount above 1": (["train", "--config", "{root}/dqn_discount_5.yaml"], "gamma must be a discount factor"),
     "unknown option": (["evaluate", "--bogus"], "--bogus"),
     "bad option value": (["train", "--n-envs", "many"], "--n-envs"),
 }

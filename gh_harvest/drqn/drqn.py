@@ -117,13 +117,15 @@ def wrap_env_in_its_layout(env: GymEnv, verbose: int = 0, monitor_wrapper: bool 
     return wrapped
 
 
-def check_arguments(arguments: dict[str, Any]) -> None:
-    """Raise ``ValueError`` for a numeric DRQN argument outside ``ARGUMENT_RANGES``.
+def check_arguments(
+    arguments: dict[str, Any], ranges: dict[str, tuple[Callable[[Any], bool], str]] = ARGUMENT_RANGES
+) -> None:
+    """Raise ``ValueError`` for a numeric argument outside ``ranges`` (DRQN's ``ARGUMENT_RANGES`` by default).
 
     Only numbers are tested (a schedule, ``None`` or a ``(n, unit)`` train_freq's unit pass): the type checks are
     SB3's and the config loader's.
     """
-    for name, (allowed, meaning) in ARGUMENT_RANGES.items():
+    for name, (allowed, meaning) in ranges.items():
         value = arguments.get(name)
         if name == "train_freq" and isinstance(value, tuple) and value:
             value = value[0]
