@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from cli_helpers import run_cli
 from PIL import Image
 from stable_baselines3.common.save_util import load_from_pkl
 
 from gh_harvest import DRQN
-from gh_harvest.cli import main
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
 from gh_harvest.training import load_model
 from gh_harvest.training import train as run_training
@@ -23,15 +23,6 @@ TINY = ["--episodes", "8", "--n-envs", "2", "--eval-episodes", "3", "--checkpoin
 FAST_PPO = {
     "recurrent-ppo": {"n_steps": 16, "batch_size": 32, "n_epochs": 1, "policy_kwargs": {"lstm_hidden_size": 16}}
 }
-
-
-def run_cli(capsys, *args: str) -> tuple[int, str, str]:
-    """``gh-harvest ARGS`` in-process through the console script's ``main``: (exit status, stdout, stderr)."""
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exit_info:
-        main([str(arg) for arg in args])
-    out, err = capsys.readouterr()
-    return exit_info.value.code, out, err
 
 
 def episode_rows(run_dir: Path) -> list[dict[str, str]]:

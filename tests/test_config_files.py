@@ -12,9 +12,9 @@ import shutil
 from pathlib import Path
 
 import pytest
+from cli_helpers import run_cli
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
-from gh_harvest.cli import main
 from gh_harvest.config import ConfigError, HarvestConfig
 from gh_harvest.errors import UserError
 from gh_harvest.run_config import PRESETS_DIR, load_preset, resolve
@@ -22,15 +22,6 @@ from gh_harvest.run_config import PRESETS_DIR, load_preset, resolve
 MODELS = Path(__file__).parent.parent / "models"
 # Short enough that a check which let the run start would end quickly instead of training the paper's length.
 SHORT = ["--episodes", "2", "--n-envs", "2", "--eval-episodes", "1", "--no-progress"]
-
-
-def run_cli(capsys, *args: str) -> tuple[int, str, str]:
-    """``gh-harvest ARGS`` in-process through the console script's ``main``: (exit status, stdout, stderr)."""
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exit_info:
-        main([str(arg) for arg in args])
-    out, err = capsys.readouterr()
-    return exit_info.value.code, out, err
 
 
 def assert_one_line_error(result: tuple[int, str, str], *expected: str) -> None:
