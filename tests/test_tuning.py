@@ -72,6 +72,8 @@ def _contains(bigger: dict, smaller: dict) -> bool:
             "which is searched too",
         ),
         ("params: [", "is not valid YAML"),
+        ("params: {1: {target: drqn.learning_rate, type: float, low: 1e-4, high: 1e-3}}", "parameter name 1 must be a"),
+        ("params: {null: {target: drqn.learning_rate, type: float, low: 1e-4, high: 1e-3}}", "name None must be a"),
     ],
 )
 def test_bad_space_files_are_one_line_errors(tmp_path, text, message):
@@ -574,3 +576,157 @@ def test_a_worker_joining_while_the_creator_records_its_settings_waits_for_them(
     study, was_created = create_or_join(storage, "s", settings, {}, None, None, settle_seconds=5.0)
     recorder.join()
     assert not was_created and study.user_attrs[SETTINGS_ATTR] == settings
+
+
+# --- files that are not what they should be, and seeds numpy refuses ----------------------------------------------
+
+
+def _one_line(error: pytest.ExceptionInfo) -> str:
+    message = str(error.value)
+    assert "\n" not in message
+    return message
+
+
+def _write_journal(path: Path) -> bytes:
+    """A journal of a few records (a study and its attributes), as Optuna writes it; returns its bytes."""
+    study = optuna.create_study(storage=JournalStorage(JournalFileBackend(str(path))), study_name="other")
+    study.set_user_attr("a", 1)
+    study.set_user_attr("b", 2)
+    return path.read_bytes()
+
+
+@pytest.mark.parametrize("content", [b"my notes\n", b"my notes", b"\x89PNG\r\n\x1a\n\x00\xff", b'{"a": 1}\n'])
+@pytest.mark.parametrize("where", ["storage", "default"])
+def test_a_journal_path_holding_another_file_is_refused_and_left_alone(tmp_path, content, where):
+    out = tmp_path / "out"
+    if where == "storage":
+        path, options = tmp_path / "notes.txt", {"storage": str(tmp_path / "notes.txt")}
+    else:
+        out.mkdir()
+        path, options = out / "study.journal", {}
+    path.write_bytes(content)
+    with pytest.raises(UserError) as error:
+        tune(out=out, config=write_tiny_config(tmp_path), n_trials=1, **options, **TINY_OPTIONS)
+    assert f"{path} " in _one_line(error) and "is not an Optuna journal" in _one_line(error)
+    assert ("choose another --out" in _one_line(error)) == (where == "default")
+    assert path.read_bytes() == content  # Optuna appended a record to it
+    assert sorted(p.name for p in path.parent.iterdir() if p.name != "tiny.yaml") == [path.name]
+    assert where == "default" or not out.exists()
+
+
+def test_an_empty_journal_file_is_a_new_journal(tmp_path):
+    from tuning.storage import open_storage
+
+    path = tmp_path / "new.journal"
+    path.touch()  # what Optuna itself creates before the first record
+    assert open_storage(str(path), tmp_path / "out").get_all_studies() == []
+    assert path.read_bytes() == b""
+
+
+@pytest.mark.parametrize("damage", ["cut", "line"])
+def test_a_damaged_journal_is_refused_and_left_alone_with_how_to_cut_it(tmp_path, damage):
+    out = tmp_path / "out"
+    out.mkdir()
+    journal = out / "study.journal"
+    lines = _write_journal(journal).splitlines(keepends=True)
+    if damage == "cut":  # a worker killed while writing its last record
+        damaged = b"".join(lines[:-1]) + lines[-1][: len(lines[-1]) // 2]
+        expected = "ends in a cut-off record"
+    else:
+        damaged = b"".join(lines[:1]) + b'{"op_code": 5, "worker\n' + b"".join(lines[1:])
+        expected = "is damaged at line 2 (not a journal record)"
+    journal.write_bytes(damaged)
+    with pytest.raises(UserError) as error:
+        tune(out=out, config=write_tiny_config(tmp_path), n_trials=1, **TINY_OPTIONS)
+    message = _one_line(error)
+    assert str(journal) in message and expected in message
+    assert journal.read_bytes() == damaged and sorted(p.name for p in out.iterdir()) == ["study.journal"]
+    # The advice works: truncate -s N leaves the whole records before the damage, which Optuna reads.
+    size = int(message.split("truncate -s ")[1].split()[0])
+    assert size == len(lines[0]) if damage == "line" else size == len(b"".join(lines[:-1]))
+    journal.write_bytes(damaged[:size])
+    from tuning.storage import check_journal
+
+    check_journal(journal, "the journal", "")
+    assert load_study(_journal(out), "other").study_name == "other"
+
+
+def test_a_record_another_worker_is_writing_is_waited_for(tmp_path):
+    from optuna.storages.journal import JournalFileSymlinkLock
+
+    from tuning.storage import check_journal
+
+    journal = tmp_path / "study.journal"
+    whole = _write_journal(journal)
+    record = b'{"op_code":4,"worker_id":"w","study_id":0,"key":"c","value":3}\n'
+    half_written = threading.Event()
+
+    def write_slowly():
+        """A worker's append as the reader may see it: under the journal's lock, half now, the rest later."""
+        lock = JournalFileSymlinkLock(str(journal))
+        lock.acquire()
+        try:
+            with open(journal, "ab") as handle:
+                handle.write(record[:20])
+                handle.flush()
+                half_written.set()
+                threading.Event().wait(0.3)
+                handle.write(record[20:])
+        finally:
+            lock.release()
+
+    writer = threading.Thread(target=write_slowly)
+    writer.start()
+    half_written.wait(5)
+    check_journal(journal, "the journal", "")  # no "cut-off record": the line was whole once the writer let go
+    writer.join()
+    assert journal.read_bytes() == whole + record
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"seed": -5}, "--seed must be between 0 and 4294967295, got -5"),
+        ({"seed": 2**32}, "--seed must be between 0 and 4294967295, got 4294967296"),
+        ({"seed": 2**32 - 1, "seeds": 2}, "--seed 4294967295 + --seeds 2 - 1 exceeds the largest seed, 4294967295"),
+    ],
+)
+def test_a_seed_numpy_refuses_is_refused_before_anything_is_written(tmp_path, options, message):
+    out = tmp_path / "out"
+    with pytest.raises(UserError) as error:
+        tune(out=out, config=write_tiny_config(tmp_path), n_trials=1, **options, **TINY_OPTIONS)
+    assert message in _one_line(error)
+    assert not out.exists()  # a rerun with a good seed is not refused as "other settings: seed"
+
+
+def test_trial_samplers_past_the_largest_seed_wrap_around():
+    from tuning.study import TrialSeededSampler
+
+    seeds = []
+    sampler = TrialSeededSampler(lambda s: seeds.append(s) or optuna.samplers.RandomSampler(seed=s), 2**32 - 1)
+    study = optuna.create_study(sampler=sampler)
+    study.optimize(lambda trial: trial.suggest_float("x", 0, 1), n_trials=2)
+    assert seeds == [2**32 - 1, 0] and len(study.get_trials(states=(TrialState.COMPLETE,))) == 2
+
+
+@pytest.mark.parametrize(
+    ("content", "problem"),
+    [
+        (b"study_name: drqn\n{{{\n", "not valid YAML at line 3"),  # where the parser gave up: the end
+        (b"- a\n- b\n", "no mapping with a study_name"),
+        (b"", "no mapping with a study_name"),  # a worker killed while writing it
+        (b"study_name: drqn\ncommand: gh-harvest tune \xff\n", "not UTF-8 text"),
+    ],
+)
+@pytest.mark.parametrize("storage", [None, "shared.journal"])
+def test_a_damaged_tune_record_is_refused_and_left_alone(tmp_path, content, problem, storage):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "tune.yaml").write_bytes(content)
+    options = {"storage": str(tmp_path / storage)} if storage else {}
+    with pytest.raises(UserError) as error:
+        tune(out=out, config=write_tiny_config(tmp_path), n_trials=1, **options, **TINY_OPTIONS)
+    message = _one_line(error)
+    assert f"{out / 'tune.yaml'}, the record of --out {out}, is damaged ({problem})" in message
+    assert ("delete it and rerun" in message) == (storage is None)
+    assert sorted(p.name for p in out.iterdir()) == ["tune.yaml"] and (out / "tune.yaml").read_bytes() == content

@@ -16,6 +16,7 @@ import typer
 from gh_harvest.errors import UserError
 
 TUNE_RECORD = "tune.yaml"
+MAX_SEED = 2**32 - 1  # numpy's and SB3's seeding takes 32 bits, as gh-harvest train's seed check says
 
 
 def tune(
@@ -77,6 +78,8 @@ def tune(
         raise UserError(f"--max-trials must be at least 1, got {max_trials}")
     if timeout is not None and timeout <= 0:
         raise UserError(f"--timeout must be a positive number of seconds, got {timeout}")
+    if seed is not None and not 0 <= seed <= MAX_SEED:
+        raise UserError(f"--seed must be between 0 and {MAX_SEED}, got {seed}")
     if n_evals > episodes:
         raise UserError(f"--n-evals ({n_evals}) cannot exceed --episodes ({episodes})")
     if not study_name.strip():

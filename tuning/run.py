@@ -17,7 +17,7 @@ from gh_harvest.drqn import DRQN, resolve_policy
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import VALIDATION_SEED_START
 from tuning.base import build_model, load_base_config
-from tuning.cli import TUNE_RECORD
+from tuning.cli import MAX_SEED, TUNE_RECORD
 from tuning.objective import Objective
 from tuning.report import PRUNED_REASON_ATTR, best_trial, write_results
 from tuning.space import SearchSpace, constructor_default
@@ -60,13 +60,17 @@ def run_study(
     started: str,
 ) -> None:
     """Run ``n_trials`` trials of study ``study_name`` in ``storage`` (created if new) and write ``out``'s results."""
+    seed_given = seed is not None
     th.set_num_threads(1)
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # trials are reported by _print_trial
     base_config = load_base_config(config_file)
     space = SearchSpace.from_file(space_file)
     space.check_config(base_config)
-    _check_record(out, study_name)
+    _check_record(out, study_name, storage)
     seed = base_config["seed"] if seed is None else seed
+    if seed + seeds - 1 > MAX_SEED:  # a trial trains seed .. seed + seeds - 1; numpy's seeds are 32-bit
+        source = "--seed" if seed_given else "the base config's seed"
+        raise UserError(f"{source} {seed} + --seeds {seeds} - 1 exceeds the largest seed, {MAX_SEED}; lower it")
     try:
         policy_class = resolve_policy(base_config["drqn"].get("policy", "LstmQPolicy"), DRQN.policy_aliases)
     except ValueError as error:
@@ -143,14 +147,35 @@ def run_study(
     console.print(f"{summary}; wrote {out / 'report.md'}" + (f" and {out / 'best.yaml'}" if best else ""))
 
 
-def _check_record(out: Path, study_name: str) -> None:
+def _check_record(out: Path, study_name: str, storage: str | None) -> None:
+    """Refuse an ``--out`` whose ``tune.yaml`` names another study, or is damaged (before anything is written)."""
     record = out / TUNE_RECORD
-    if record.exists():
-        recorded = yaml.safe_load(record.read_text()) or {}
-        if recorded.get("study_name") != study_name:
-            raise UserError(
-                f"--out {out} belongs to study {recorded.get('study_name')!r}; use another --out for {study_name!r}"
-            )
+    if not record.exists():
+        return
+    # Deleting a damaged record is safe only where the next worker may write it again: an --out that _check_out
+    # takes without a record holds the default journal.
+    remedy = (
+        "restore it, or delete it and rerun (the study is in the journal here; the record is written again)"
+        if storage is None
+        else "restore it, or choose a new --out (the study itself is in --storage)"
+    )
+    damaged = f"{record}, the record of --out {out}, is damaged"
+    try:
+        recorded = yaml.safe_load(record.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise UserError(f"cannot read {record}: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{damaged} (not UTF-8 text); {remedy}") from None
+    except yaml.YAMLError as error:
+        where = getattr(error, "problem_mark", None)
+        line = f" at line {where.line + 1}" if where is not None else ""
+        raise UserError(f"{damaged} (not valid YAML{line}); {remedy}") from None
+    if not isinstance(recorded, dict) or "study_name" not in recorded:
+        raise UserError(f"{damaged} (no mapping with a study_name); {remedy}")
+    if recorded["study_name"] != study_name:
+        raise UserError(
+            f"--out {out} belongs to study {recorded['study_name']!r}; use another --out for {study_name!r}"
+        )
 
 
 def _print_trial(study: optuna.Study, trial: FrozenTrial) -> None:
@@ -177,8 +202,8 @@ def _record(
     if not record.exists():
         shown_storage = storage if storage else str(out / "study.journal")
         header = {"study_name": study_name, "storage": redacted_url(shown_storage), "command": command}
-        record.write_text(yaml.safe_dump(header | settings, sort_keys=False))
-    with open(out / "commands.txt", "a") as handle:
+        record.write_text(yaml.safe_dump(header | settings, sort_keys=False), encoding="utf-8")
+    with open(out / "commands.txt", "a", encoding="utf-8") as handle:
         handle.write(f"{started} {'created' if created else 'joined'}: {command}\n")
 
 

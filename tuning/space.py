@@ -94,6 +94,10 @@ class SearchSpace:
             raise UserError(f"{source} is not valid YAML: {str(error).splitlines()[0]}") from None
         if not isinstance(data, dict) or not isinstance(data.get("params"), dict) or not data["params"]:
             raise UserError(f"{source} must hold a mapping 'params' of name: {{target, type, ...}}")
+        for name in data["params"]:
+            if not isinstance(name, str) or not name:
+                # YAML reads an unquoted 1, true or null as a number, a boolean or null; Optuna names are strings.
+                raise UserError(f"{source}: parameter name {name!r} must be a non-empty string; quote it")
         params = [_parse_parameter(source, name, spec) for name, spec in data["params"].items()]
         _check_targets(source, params)
         return cls(params, text, source)

@@ -12,7 +12,9 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import importlib.util
+import json
 import os
+import shlex
 import socket
 import time
 import warnings
@@ -23,7 +25,7 @@ from typing import Any
 import optuna
 from optuna.exceptions import UpdateFinishedTrialError
 from optuna.storages import RetryHeartbeatStaleTrialCallback
-from optuna.storages.journal import JournalFileBackend, JournalStorage
+from optuna.storages.journal import JournalFileBackend, JournalFileSymlinkLock, JournalStorage
 from optuna.trial import TrialState
 
 from gh_harvest.errors import UserError
@@ -33,6 +35,8 @@ WORKER_ATTR = "worker"
 RETRY_ATTR = "retry_of"
 BASE_TRIAL_ATTR = "base_config"
 FAIL_REASON_ATTR = "fail_reason"
+# How every line of an Optuna journal begins (JournalStorage._write_log puts op_code first).
+JOURNAL_RECORD_START = b'{"op_code":'
 
 
 def is_database_url(storage: str | None) -> bool:
@@ -53,9 +57,77 @@ def open_storage(storage: str | None, out: Path, heartbeat_interval: int = 60) -
     if path is not None:
         if path.exists() and not path.is_file():
             raise UserError(f"--storage {path} is not a journal file; give a file path or a database URL")
+        if path.is_file():
+            if storage:
+                check_journal(path, f"--storage {path}", "give a new file, a study journal or a database URL")
+            else:
+                check_journal(path, f"{path} (the journal of --out {out})", "move it away or choose another --out")
         path.parent.mkdir(parents=True, exist_ok=True)
         return JournalStorage(JournalFileBackend(str(path)))
     return _open_database(storage, heartbeat_interval)
+
+
+def check_journal(path: Path, label: str, other_file_remedy: str) -> None:
+    """Raise ``UserError`` unless the file ``path`` is empty (a new journal) or an Optuna journal of whole records.
+
+    Called before Optuna opens it: Optuna appends to whatever the file holds and fails only when it reads it back
+    (a notes file got a record appended, then a JSONDecodeError), and glues the next record to a cut-off last one
+    (a worker killed while writing it), losing both. Nothing is written to the file; ``label`` names it in the
+    messages, and ``other_file_remedy`` says what to do when it is not a journal at all.
+    """
+    data = _read_journal(path, label)
+    if not data:
+        return  # what JournalFileBackend creates before the first record: nothing to lose by appending
+    if not data.startswith(JOURNAL_RECORD_START) or (b"\n" in data and not _is_record(data.split(b"\n", 1)[0])):
+        raise UserError(
+            f"{label} is not an Optuna journal (a study file of gh-harvest tune) and is left as it is; "
+            f"{other_file_remedy}"
+        )
+    if not data.endswith(b"\n"):
+        # Optuna's readers skip a last line without its newline as a record another worker is writing now; that
+        # worker holds the journal's lock until the line is whole (a dead one's lock goes after Optuna's grace period).
+        lock = JournalFileSymlinkLock(str(path))
+        try:
+            lock.acquire()
+        except OSError as error:
+            raise UserError(f"cannot lock {label}: {error.strerror}; check the permissions of its folder") from None
+        try:
+            data = _read_journal(path, label)
+        finally:
+            lock.release()
+    *lines, tail = data.split(b"\n")  # as Optuna reads it: records end in \n
+    offset = 0
+    for number, line in enumerate(lines, start=1):
+        if not _is_record(line):
+            raise UserError(
+                f"{label} is damaged at line {number} (not a journal record); restore it from a backup, or keep "
+                f"a copy and cut it there with truncate -s {offset} {shlex.quote(str(path))} (the records before line "
+                f"{number} stay)"
+            )
+        offset += len(line) + 1
+    if tail:
+        raise UserError(
+            f"{label} ends in a cut-off record (a worker stopped while writing it); keep a copy, remove that "
+            f"line with truncate -s {offset} {shlex.quote(str(path))} and rerun"
+        )
+
+
+def _read_journal(path: Path, label: str) -> bytes:
+    try:
+        return path.read_bytes()
+    except OSError as error:
+        raise UserError(f"cannot read {label}: {error.strerror}") from None
+
+
+def _is_record(line: bytes) -> bool:
+    """Whether ``line`` is a journal record: a JSON object with an integer op_code and a worker_id."""
+    try:
+        record = json.loads(line)
+    except ValueError:  # not JSON, or not UTF-8 text (UnicodeDecodeError is a ValueError)
+        return False
+    return (
+        isinstance(record, dict) and isinstance(record.get("op_code"), int) and isinstance(record.get("worker_id"), str)
+    )
 
 
 def _open_database(storage: str, heartbeat_interval: int, attempts: int = 5) -> optuna.storages.RDBStorage:

@@ -45,7 +45,7 @@ def make_pruner(name: str) -> Any:
 
 
 class TrialSeededSampler(optuna.samplers.BaseSampler):
-    """A fresh sampler per trial, built by ``factory(seed + trial.number)``.
+    """A fresh sampler per trial, built by ``factory((seed + trial.number) % 2**32)``.
 
     One seed per study would make two workers that start together sample identical parameters;
     the trial number, unique in the storage, keeps workers apart and a single worker reproducible,
@@ -64,7 +64,8 @@ class TrialSeededSampler(optuna.samplers.BaseSampler):
         with self._lock:
             sampler = self._samplers.get(trial.number)
             if sampler is None:
-                sampler = self._samplers[trial.number] = self._factory(self._seed + trial.number)
+                # Modulo 2**32: numpy takes no larger seed, and a study's trial numbers have no upper bound.
+                sampler = self._samplers[trial.number] = self._factory((self._seed + trial.number) % 2**32)
             return sampler
 
     def infer_relative_search_space(self, study: optuna.Study, trial: FrozenTrial) -> dict[str, Any]:
