@@ -25,6 +25,8 @@ from gh_harvest.config import ConfigError, HarvestConfig
 from gh_harvest.errors import UserError
 from gh_harvest.make import DEFAULT_ENV_ID, registered_kwargs
 
+MAX_SEED = 2**32 - 1  # numpy's and SB3's seeding takes 32 bits
+
 PRESETS_DIR = Path(__file__).parent / "presets"
 ALGORITHMS = ("drqn", "recurrent-ppo", "dqn")
 RUN_KEYS = {
@@ -64,22 +66,28 @@ def load_preset(name: str) -> dict[str, Any]:
     return merge(load_preset(base), data) if base else data
 
 
+def load_yaml_file(path: str | Path, what: str, remedy: str | None = None) -> Any:
+    """The YAML document in the file ``path``, or a one-line ``UserError`` if it cannot be read, is not UTF-8 or
+    is not YAML; ``what`` names the file in it ("the config file"), ``remedy`` says what to do (else the fix)."""
+    try:
+        return yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except OSError as error:
+        raise UserError(f"cannot read {what} {path}: {error.strerror}") from None
+    except UnicodeDecodeError:
+        raise UserError(f"{what} {path} is not UTF-8 text; {remedy or 'save it as UTF-8 YAML'}") from None
+    except yaml.YAMLError as error:
+        where = getattr(error, "problem_mark", None)
+        line = f" at line {where.line + 1}" if where is not None else ""
+        raise UserError(f"{what} {path} is not valid YAML{line}; {remedy or 'fix its syntax'}") from None
+
+
 def read_yaml(path: str | Path) -> dict[str, Any]:
     """A YAML mapping from a file, with a one-line error for a missing or malformed file.
 
     Its keys and those of its sections (mappings) must be setting names (strings).
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise UserError(f"cannot read the config file {path}: {error.strerror}") from None
-    except UnicodeDecodeError:
-        raise UserError(f"the config file {path} is not UTF-8 text; save it as UTF-8 YAML") from None
-    except yaml.YAMLError as error:
-        where = getattr(error, "problem_mark", None)
-        line = f" at line {where.line + 1}" if where is not None else ""
-        raise UserError(f"the config file {path} is not valid YAML{line}; fix its syntax") from None
+    data = load_yaml_file(path, "the config file")
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -183,8 +191,8 @@ def validate(config: dict[str, Any]) -> None:
             raise UserError(f"{key} must be 0 or more episodes, got {config[key]}")
     if config["seed"] < 0:
         raise UserError(f"seed must be 0 or more (numpy and gymnasium take no negative seeds), got {config['seed']}")
-    if config["seed"] > 2**32 - 1:  # numpy's and SB3's seeding takes 32 bits
-        raise UserError(f"seed must be between 0 and {2**32 - 1}, got {config['seed']}")
+    if config["seed"] > MAX_SEED:
+        raise UserError(f"seed must be between 0 and {MAX_SEED}, got {config['seed']}")
     check_device(config["device"])
     limit = config["validation_max_collisions"]
     if limit is not None and (

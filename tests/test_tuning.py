@@ -727,6 +727,6 @@ def test_a_damaged_tune_record_is_refused_and_left_alone(tmp_path, content, prob
     with pytest.raises(UserError) as error:
         tune(out=out, config=write_tiny_config(tmp_path), n_trials=1, **options, **TINY_OPTIONS)
     message = _one_line(error)
-    assert f"{out / 'tune.yaml'}, the record of --out {out}, is damaged ({problem})" in message
+    assert message.startswith(f"--out {out}'s record {out / 'tune.yaml'} is ") and problem in message
     assert ("delete it and rerun" in message) == (storage is None)
     assert sorted(p.name for p in out.iterdir()) == ["tune.yaml"] and (out / "tune.yaml").read_bytes() == content

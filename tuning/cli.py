@@ -14,9 +14,9 @@ from typing import Annotated
 import typer
 
 from gh_harvest.errors import UserError
+from gh_harvest.run_config import MAX_SEED
 
 TUNE_RECORD = "tune.yaml"
-MAX_SEED = 2**32 - 1  # numpy's and SB3's seeding takes 32 bits, as gh-harvest train's seed check says
 
 
 def tune(

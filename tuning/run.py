@@ -16,6 +16,7 @@ from rich.console import Console
 from gh_harvest.drqn import DRQN, resolve_policy
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import VALIDATION_SEED_START
+from gh_harvest.run_config import load_yaml_file
 from tuning.base import build_model, load_base_config
 from tuning.cli import MAX_SEED, TUNE_RECORD
 from tuning.objective import Objective
@@ -159,19 +160,9 @@ def _check_record(out: Path, study_name: str, storage: str | None) -> None:
         if storage is None
         else "restore it, or choose a new --out (the study itself is in --storage)"
     )
-    damaged = f"{record}, the record of --out {out}, is damaged"
-    try:
-        recorded = yaml.safe_load(record.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise UserError(f"cannot read {record}: {error.strerror}") from None
-    except UnicodeDecodeError:
-        raise UserError(f"{damaged} (not UTF-8 text); {remedy}") from None
-    except yaml.YAMLError as error:
-        where = getattr(error, "problem_mark", None)
-        line = f" at line {where.line + 1}" if where is not None else ""
-        raise UserError(f"{damaged} (not valid YAML{line}); {remedy}") from None
+    recorded = load_yaml_file(record, f"--out {out}'s record", remedy)
     if not isinstance(recorded, dict) or "study_name" not in recorded:
-        raise UserError(f"{damaged} (no mapping with a study_name); {remedy}")
+        raise UserError(f"--out {out}'s record {record} is damaged: no mapping with a study_name; {remedy}")
     if recorded["study_name"] != study_name:
         raise UserError(
             f"--out {out} belongs to study {recorded['study_name']!r}; use another --out for {study_name!r}"

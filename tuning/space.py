@@ -11,9 +11,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from gh_harvest.errors import UserError
+from gh_harvest.run_config import load_yaml_file
 
 DEFAULT_SPACE = "space.yaml"
 _KEYS = {
@@ -77,21 +76,10 @@ class SearchSpace:
     @classmethod
     def from_file(cls, path: str | Path | None = None) -> SearchSpace:
         """Read and validate a space file; ``None`` reads the default ``tuning/space.yaml``."""
-        if path is None:
-            text = (Path(__file__).parent / DEFAULT_SPACE).read_text(encoding="utf-8")
-            source = f"tuning/{DEFAULT_SPACE}"
-        else:
-            try:
-                text = Path(path).read_text(encoding="utf-8")
-            except OSError as error:
-                raise UserError(f"cannot read the search space {path}: {error.strerror}") from None
-            except UnicodeDecodeError:
-                raise UserError(f"the search space {path} is not UTF-8 text; save it as UTF-8 YAML") from None
-            source = str(path)
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as error:
-            raise UserError(f"{source} is not valid YAML: {str(error).splitlines()[0]}") from None
+        source = f"tuning/{DEFAULT_SPACE}" if path is None else str(path)
+        file = Path(__file__).parent / DEFAULT_SPACE if path is None else Path(path)
+        data = load_yaml_file(file, "the search space")
+        text = file.read_text(encoding="utf-8")  # recorded with the study: its workers must share it
         if not isinstance(data, dict) or not isinstance(data.get("params"), dict) or not data["params"]:
             raise UserError(f"{source} must hold a mapping 'params' of name: {{target, type, ...}}")
         for name in data["params"]:
