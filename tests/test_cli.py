@@ -338,7 +338,6 @@ BAD_INPUTS = {
     "run directory name too long": (["train", "--run-dir", "{root}/" + "a" * 300, "--episodes", "1"], "too long"),
     "model name too long": (["evaluate", "--model", "{root}/" + "m" * 300 + ".zip"], "too long"),
     "JSON name too long": (["evaluate", "--baseline", "random", "--json", "{root}/" + "j" * 300], "too long"),
-    "more greenhouses than memory holds": (["train", "--n-envs", "100000000000", "--episodes", "1"], "lower --n-envs"),
     "episodic training on several envs": (
         ["train", "--algo", "dqn", "--config", "{root}/episodic_train_freq.yaml", "--n-envs", "2"],
         "train_freq counts episodes, which needs n_envs 1",
@@ -359,6 +358,22 @@ def test_bad_input_is_one_line_and_exit_2(capsys, files, case):
     assert code == 2
     assert len(err.strip().splitlines()) == 1, err
     assert expected in err and "Traceback" not in err + out
+
+
+def test_more_greenhouses_than_memory_holds_is_a_one_line_error(capsys, tmp_path, monkeypatch):
+    import gh_harvest.training
+
+    def out_of_memory(n_envs, **kwargs):
+        # What numpy raises for HarvestVecEnv(10**11) where the OS refuses the allocation; a real one could be
+        # granted lazily (overcommit) and fill the machine's memory instead.
+        raise MemoryError(f"Unable to allocate arrays for {n_envs} greenhouses")
+
+    monkeypatch.setattr(gh_harvest.training, "make_vec_env", out_of_memory)
+    code, _, err = run_cli(capsys, "train", "--n-envs", "100000000000", "--run-dir", tmp_path / "run", *TINY[:2])
+    assert code == 2 and err.strip() == "gh-harvest: error: not enough memory for 100,000,000,000 greenhouses; " + (
+        "lower --n-envs"
+    )
+    assert not (tmp_path / "run").exists()
 
 
 def test_a_second_training_into_a_live_run_directory_is_refused(capsys, tmp_path):
