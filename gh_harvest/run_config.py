@@ -96,17 +96,16 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def check_names(config: dict[Any, Any], where: str) -> None:
-    """Raise ``UserError`` for a key of ``config`` or of one of its sections (mappings) that is not a string.
+def check_names(config: dict[Any, Any], where: str, inside: str = "") -> None:
+    """Raise ``UserError`` for a key of ``config``, or of a mapping at any depth in it, that is not a string.
 
     YAML reads a key such as ``1``, ``on`` or ``null`` as a number, true/false or null: as a setting's name it would
     fail later with a TypeError (sorting, ``**kwargs``) instead of an error that names it.
     """
     for key, value in config.items():
-        _check_name(key, where, "")
+        _check_name(key, where, f" in {inside}" if inside else "")
         if isinstance(value, dict):
-            for inner in value:
-                _check_name(inner, where, f" in {key}")
+            check_names(value, where, f"{inside}.{key}" if inside else str(key))
 
 
 def _check_name(key: Any, where: str, inside: str) -> None:

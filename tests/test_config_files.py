@@ -55,6 +55,7 @@ NON_STRING_KEYS = {
     "a number at the top": ("1: 2\n", "the key 1 is a number"),
     "a number beside a setting": ("foo: 1\n2: 3\n", "the key 2 is a number"),
     "a number in env": ("env: {1: 2}\n", "the key 1 in env is a number"),
+    "a number in policy_kwargs": ("drqn: {policy_kwargs: {1: 2}}\n", "the key 1 in drqn.policy_kwargs is a number"),
     "a number in drqn": ("drqn: {1: 1}\n", "the key 1 in drqn is a number"),
     "YAML's on": ("on: 1\n", "quote a name that YAML reads as true/false"),
     "null in a section": ("drqn: {~: 1}\n", "the key None in drqn is null"),
