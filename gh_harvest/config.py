@@ -164,8 +164,10 @@ class HarvestConfig:
             )
 
     def fruit_needed(self) -> int:
-        """Fruits a greenhouse must offer for an episode to end: a plant that regrows can fill the robot alone."""
-        return 1 if self.regrow_steps else self.capacity
+        """Fruits a greenhouse must offer for an episode to end: a plant that regrows can fill the robot alone,
+        unless its new fruit never ripens (it regrows unripe; with ``ripen_prob`` 0 it stays so)."""
+        regrown_ripens = self.ripeness_levels == 1 or self.ripen_prob > 0
+        return 1 if self.regrow_steps and regrown_ripens else self.capacity
 
     def fruit_to_harvest(self, layout: Layout) -> int:
         """Fruits of ``layout`` the robot can reach and pick: unripe fruit counts only if it can ripen."""

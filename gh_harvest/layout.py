@@ -28,6 +28,8 @@ if TYPE_CHECKING:
 BASE, FRUIT, PLANT, OBSTACLE, UNRIPE = "B", "F", ".", "#", "f"
 COUNTS = "23456789"
 MAX_FRUITS_PER_PLANT = 9  # the most a map character (2-9) can write
+# Draws before random_layout gives up on a config whose greenhouses almost never have enough ripe fruit.
+MAX_RIPENESS_DRAWS = 10_000
 MAP_CHARS = (BASE, FRUIT, PLANT, OBSTACLE, UNRIPE, *COUNTS)
 
 # Greenhouses that ``HarvestConfig(layout=NAME)`` plays by name.
@@ -214,7 +216,7 @@ def random_layout(config: HarvestConfig, rng: np.random.Generator) -> Layout:
     the same layout.
     """
     draw = rows_layout if config.layout_kind == "rows" else scattered_layout
-    while True:
+    for _ in range(MAX_RIPENESS_DRAWS):
         layout = draw(config, rng)
         if config.fruits_per_plant == 1 and config.ripeness_levels == 1:
             return layout
@@ -226,6 +228,10 @@ def random_layout(config: HarvestConfig, rng: np.random.Generator) -> Layout:
         # Only unripe fruit that never ripens (ripen_prob 0) can leave a drawn greenhouse short of fruit.
         if config.fruit_to_harvest(layout) >= config.fruit_needed():
             return layout
+    raise LayoutError(
+        f"no greenhouse in {MAX_RIPENESS_DRAWS:,} draws had {config.fruit_needed()} ripe fruits to reach (ripen_prob 0 "
+        "leaves unripe fruit unripe); raise ripen_prob, lower capacity or ripeness_levels, or add fruit"
+    )
 
 
 def scattered_layout(config: HarvestConfig, rng: np.random.Generator) -> Layout:

@@ -17,7 +17,7 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import gh_harvest
-from gh_harvest import VARIANTS, ConfigError, HarvestConfig, HarvestEnv, HarvestVecEnv, Layout
+from gh_harvest import VARIANTS, ConfigError, HarvestConfig, HarvestEnv, HarvestVecEnv, Layout, LayoutError
 from gh_harvest.layout import NAMED_LAYOUTS, plant_rows, random_layout
 from gh_harvest.world import OBSTACLE, PICK, counter_uniforms
 
@@ -262,6 +262,12 @@ def test_random_layouts_without_ripening_have_enough_ripe_fruit():
         assert layout.fruit[layout.reachable() & (layout.unripe == 0)].sum() >= config.capacity
 
 
+def test_random_layouts_give_up_on_a_config_that_almost_never_has_enough_ripe_fruit():
+    config = HarvestConfig(capacity=20, min_fruits=20, max_fruits=20, ripeness_levels=2, ripen_prob=0.0)
+    with pytest.raises(LayoutError, match="no greenhouse in 10,000 draws had 20 ripe fruits"):
+        random_layout(config, np.random.default_rng(0))  # each draw has 20 ripe fruits with chance 2**-20
+
+
 def test_random_ripening_layouts_start_at_every_stage():
     config = HarvestConfig(**VARIANTS["GreenhouseHarvest-Ripening-v0"])
     rng = np.random.default_rng(0)
@@ -367,7 +373,9 @@ def test_the_rows_variant_plays_a_20x40_field():
         ({"layout": "BfF"}, "unripe fruit 'f' but ripeness_levels is 1"),
         # Fruit that never ripens can never be picked, so it does not count toward ending an episode.
         ({"layout": "BfF", "ripeness_levels": 2, "ripen_prob": 0.0}, r"1 fruit\(s\) reachable .*that can ripen"),
-        ({"layout": "Bff", "ripeness_levels": 2, "ripen_prob": 0.0, "regrow_steps": 5}, "0 fruit.* fewer than 1"),
+        ({"layout": "Bff", "ripeness_levels": 2, "ripen_prob": 0.0, "regrow_steps": 5}, "0 fruit.* fewer than 2"),
+        # Regrown fruit starts unripe and, at ripen_prob 0, stays so: one ripe plant cannot fill the robot.
+        ({"layout": "BF..", "ripeness_levels": 2, "ripen_prob": 0.0, "regrow_steps": 1}, "1 fruit.* fewer than 2"),
         ({"layout": "B3F"}, "a plant with 3 fruits, more than fruits_per_plant=1"),
         ({"layout": "B.x"}, "as a map text: the map has unknown character"),
         ({"layout": "B.\nx."}, "layout: the map has unknown character"),
