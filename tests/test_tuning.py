@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import shutil
 import sys
 import threading
@@ -730,3 +731,18 @@ def test_a_damaged_tune_record_is_refused_and_left_alone(tmp_path, content, prob
     assert message.startswith(f"--out {out}'s record {out / 'tune.yaml'} is ") and problem in message
     assert ("delete it and rerun" in message) == (storage is None)
     assert sorted(p.name for p in out.iterdir()) == ["tune.yaml"] and (out / "tune.yaml").read_bytes() == content
+
+
+def test_a_relative_journal_path_gets_a_lock_that_points_at_the_journal(tmp_path, monkeypatch):
+    # Optuna's lock is a symlink to the journal; one to a relative name would dangle from the lock's folder, and
+    # a worker killed while holding it would leave the next one spinning on it (os.stat fails, retried at once).
+    from tuning.storage import open_storage
+
+    monkeypatch.chdir(tmp_path)
+    backend = open_storage(None, Path("runs/tune"))._backend
+    backend._lock.acquire()
+    try:
+        lock = tmp_path / "runs/tune/study.journal.lock"
+        assert Path(os.readlink(lock)).is_absolute() and lock.resolve() == tmp_path / "runs/tune/study.journal"
+    finally:
+        backend._lock.release()

@@ -63,7 +63,9 @@ def open_storage(storage: str | None, out: Path, heartbeat_interval: int = 60) -
             else:
                 check_journal(path, f"{path} (the journal of --out {out})", "move it away or choose another --out")
         path.parent.mkdir(parents=True, exist_ok=True)
-        return JournalStorage(JournalFileBackend(str(path)))
+        # Absolute: Optuna's lock is a symlink to the journal, and one to a relative name points nowhere from the
+        # lock's own folder, so a worker killed while holding it would leave the next one spinning on it for good.
+        return JournalStorage(JournalFileBackend(os.path.abspath(path)))
     return _open_database(storage, heartbeat_interval)
 
 
@@ -86,7 +88,7 @@ def check_journal(path: Path, label: str, other_file_remedy: str) -> None:
     if not data.endswith(b"\n"):
         # Optuna's readers skip a last line without its newline as a record another worker is writing now; that
         # worker holds the journal's lock until the line is whole (a dead one's lock goes after Optuna's grace period).
-        lock = JournalFileSymlinkLock(str(path))
+        lock = JournalFileSymlinkLock(os.path.abspath(path))  # as open_storage names it
         try:
             lock.acquire()
         except OSError as error:
