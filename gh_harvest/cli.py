@@ -29,6 +29,7 @@ app = typer.Typer(
 console = Console(stderr=True)
 BASELINES = ("random", "frontier", "oracle")
 _invocation: list[str] = []  # the arguments ``main`` was called with, recorded in a run's command.txt
+_interrupt_reported: list[bool] = []  # set by a command that said itself how it was stopped (Ctrl-C)
 
 
 @app.command()
@@ -112,15 +113,19 @@ def train(
             resolved, target, command, force=force, resume=resume is not None,
             on_progress=on_progress, on_evaluation=on_evaluation,
         )  # fmt: skip
+    _interrupt_reported[:] = [result.interrupted]
     if result.interrupted and result.episodes >= resolved["episodes"]:
         console.print(f"stopped before the evaluation was written; finish it with: gh-harvest train --resume {target}")
         raise typer.Exit(130)
     if result.interrupted:
         console.print(f"stopped after {result.episodes} episodes; continue with: gh-harvest train --resume {target}")
         raise typer.Exit(130)
-    console.print(
-        f"trained {result.episodes} episodes ({result.timesteps:,} steps) in {result.seconds:.0f} s -> {target}"
-    )
+    if result.evaluated_only:
+        console.print(f"evaluated the model of {target} ({result.episodes} episodes, trained before)")
+    else:
+        console.print(
+            f"trained {result.episodes} episodes ({result.timesteps:,} steps) in {result.seconds:.0f} s -> {target}"
+        )
     _print_table(result.evaluation, f"held-out layouts ({resolved['eval_episodes']} episodes)")
 
 
@@ -295,6 +300,7 @@ def _print_table(rows: dict[str, EvaluationResult] | None, title: str) -> None:
 def main(argv: list[str] | None = None) -> None:
     """The console script: run the app; a user's mistake is one line on stderr and exit status 2."""
     _invocation[:] = sys.argv[1:] if argv is None else list(argv)
+    _interrupt_reported.clear()
     try:
         code = app(args=argv, prog_name="gh-harvest", standalone_mode=False)
     except (UserError, ConfigError, LayoutError) as error:
@@ -310,9 +316,9 @@ def main(argv: list[str] | None = None) -> None:
         print("gh-harvest: interrupted", file=sys.stderr)
         sys.exit(130)
     except typer.Exit as error:
-        if isinstance(error.__cause__, KeyboardInterrupt):  # typer's translation of a Ctrl-C nothing caught
-            print("gh-harvest: interrupted", file=sys.stderr)
         sys.exit(error.exit_code)
+    if code == 130 and not any(_interrupt_reported):  # typer's answer to a Ctrl-C that nothing caught
+        print("gh-harvest: interrupted", file=sys.stderr)
     sys.exit(code if isinstance(code, int) else 0)
 
 

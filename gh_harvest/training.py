@@ -16,6 +16,8 @@ import json
 import os
 import pickle
 import shutil
+import signal
+import threading
 import time
 import zipfile
 from collections import deque
@@ -49,7 +51,7 @@ EPISODE_COLUMNS = ("episode", "return", "steps", "success", "collisions", "fruit
 CHECKPOINTS = "checkpoints"
 PROGRESS_FILE = "progress.json"
 REPLAY_BUFFER = "replay_buffer.pkl"
-LOCK_FILE = ".lock"  # held by the training in the directory, so that a second one is refused
+LOCK_FILE = ".gh-harvest-train.lock"  # held by the training in the directory, so that a second one is refused
 
 
 class EpisodicDQN(DQN):
@@ -92,7 +94,10 @@ _SHARED = (
 )
 SB3_ARGUMENT_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
     "dqn": {name: ARGUMENT_RANGES[name] for name in _SHARED}
-    | {"batch_size": (lambda v: v >= 1, "a positive number of transitions")},
+    | {
+        "batch_size": (lambda v: v >= 1, "a positive number of transitions"),
+        "exploration_fraction": (lambda v: 0 < v <= 1, "in (0, 1]: the share of training epsilon falls over"),
+    },
     "recurrent-ppo": {name: ARGUMENT_RANGES[name] for name in ("learning_rate", "gamma", "stats_window_size")}
     | {
         "n_steps": (lambda v: v >= 1, "a positive number of steps per env and rollout"),
@@ -161,6 +166,7 @@ class RunResult:
     seconds: float
     interrupted: bool
     evaluation: dict[str, EvaluationResult] | None
+    evaluated_only: bool = False  # a resume that wrote the evaluation of a run stopped during it, training nothing
 
 
 class EpisodeMonitor(BaseCallback):
@@ -341,14 +347,14 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
     """Hold ``run_dir`` (created if new) for one training: another ``gh-harvest train`` into it is refused meanwhile.
 
     The lock is an ``flock`` on a file in the directory, so it ends with the process however that ends; the
-    holder removes the file when it is done, so a run directory keeps only the run. A directory this call
-    created and that nothing was written into is removed again.
+    holder removes the file when it is done, so a run directory keeps only the run. Directories this call
+    created (the run directory and any parents) that nothing was written into are removed again.
     """
     lock = run_dir / LOCK_FILE
     try:
         if run_dir.exists() and not run_dir.is_dir():
             raise UserError(f"{run_dir} exists and is not a directory; choose another --run-dir")
-        created = not run_dir.exists()
+        created = [folder for folder in (run_dir, *run_dir.parents) if not folder.exists()]
         run_dir.mkdir(parents=True, exist_ok=True)
         handle = open(lock, "a")  # noqa: SIM115 (held open while the training runs)
     except OSError as error:
@@ -362,6 +368,10 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
             held = os.stat(lock).st_ino == os.fstat(handle.fileno()).st_ino
         except (BlockingIOError, FileNotFoundError):
             held = False
+        except OSError as error:  # a file system without locks
+            raise UserError(
+                f"cannot lock the run directory {run_dir}: {error.strerror}; choose another --run-dir"
+            ) from None
         if not held:
             raise UserError(
                 f"another gh-harvest train is running in {run_dir}; wait for it to end or choose another --run-dir"
@@ -372,9 +382,9 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
             lock.unlink(missing_ok=True)
     finally:
         handle.close()
-        if created and not any(run_dir.iterdir()):
+        for folder in created:  # the run directory first, then its parents; rmdir removes only an empty one
             with contextlib.suppress(OSError):
-                run_dir.rmdir()
+                folder.rmdir()
 
 
 def train(
@@ -394,8 +404,7 @@ def train(
     torch.set_num_threads(1)
     with run_dir_lock(run_dir):
         if resume and evaluation_pending(run_dir, config):
-            _record_resume(config, run_dir, command)
-            return finish_evaluation(config, run_dir, on_evaluation)
+            return finish_evaluation(config, run_dir, command, on_evaluation)
         return _train(config, run_dir, command, force, resume, on_progress, on_evaluation)
 
 
@@ -409,22 +418,59 @@ def evaluation_pending(run_dir: Path, config: dict[str, Any]) -> bool:
     """Whether the run in ``run_dir`` trained all its episodes and saved its model, but was stopped before its
     evaluation was written (Ctrl-C during the evaluation)."""
     progress = _read_progress(run_dir)
-    finished = progress is not None and progress["episodes"] >= config["episodes"]
-    return finished and (run_dir / "model.zip").is_file() and not (run_dir / "evaluation.json").is_file()
+    if progress is None or progress["episodes"] < config["episodes"] or (run_dir / "evaluation.json").is_file():
+        return False
+    # model.zip is the end of this stretch of training, not of an earlier one that a longer --episodes extended.
+    return saved_episodes(run_dir / "model.zip") == progress["episodes"]
+
+
+def saved_episodes(model_path: Path) -> int | None:
+    """The episode count a saved model was trained for (its ``_episode_num``), None if there is no readable one."""
+    try:
+        with zipfile.ZipFile(model_path) as archive:
+            return int(json.loads(archive.read("data"))["_episode_num"])
+    except (OSError, zipfile.BadZipFile, KeyError, ValueError, TypeError):
+        return None
 
 
 def finish_evaluation(
-    config: dict[str, Any], run_dir: Path, on_evaluation: Callable[[str, int], None] | None = None
+    config: dict[str, Any], run_dir: Path, command: str, on_evaluation: Callable[[str, int], None] | None = None
 ) -> RunResult:
     """Evaluate the finished run's ``model.zip`` and write its evaluation (what its Ctrl-C'd end did not)."""
     progress = _read_progress(run_dir)
     assert progress is not None
+    if config["episodes"] < progress["episodes"]:
+        raise UserError(
+            f"{run_dir} has trained {progress['episodes']} episodes, more than --episodes {config['episodes']}; "
+            "drop --episodes to write its evaluation, or pass a larger one to extend it"
+        )
     model = load_model(run_dir / "model.zip", device=config["device"])
+    _record_resume(config, run_dir, command)
     try:
         evaluation = evaluate_run(model, config, run_dir, on_evaluation)
     except KeyboardInterrupt:
         evaluation = None
-    return RunResult(run_dir, progress["episodes"], progress["timesteps"], 0.0, evaluation is None, evaluation)
+    episodes, timesteps = progress["episodes"], progress["timesteps"]
+    return RunResult(run_dir, episodes, timesteps, 0.0, evaluation is None, evaluation, evaluated_only=True)
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[list[int]]:
+    """Hold off Ctrl-C (SIGINT) until the block ends; the list it yields says whether one came meanwhile.
+
+    The end of a run writes files that a Ctrl-C halfway through would leave partial or missing (a model.zip
+    without curves, a checkpoint cut short). Outside the main thread, where signals cannot be handled, it does
+    nothing.
+    """
+    pressed: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield pressed
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pressed.append(signum))
+    try:
+        yield pressed
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _train(
@@ -475,26 +521,41 @@ def _train(
     if not interrupted:
         monitor.report()
     seconds = time.perf_counter() - started
-    # The checkpoint continues the run: its last weights, not the kept snapshot that model.zip holds.
-    with keep_best.last_weights() if keep_best is not None else contextlib.nullcontext():
-        save_checkpoint(model, run_dir, monitor.episodes)
-    model._episode_num = monitor.episodes
+    finished = monitor.episodes >= total  # every episode trained (a Ctrl-C at the very end too)
+    with interrupts_deferred() as pressed:
+        # The checkpoint continues the run: its last weights, not the kept snapshot that model.zip holds.
+        with keep_best.last_weights() if keep_best is not None else contextlib.nullcontext():
+            save_checkpoint(model, run_dir, monitor.episodes)
+        model._episode_num = monitor.episodes
+        if finished:
+            write_run_end(model, config, run_dir, keep_best)
+    interrupted = interrupted or bool(pressed)
     evaluation = None
-    if monitor.episodes >= total:  # every episode trained (a Ctrl-C at the very end too): the run's model is whole
-        model.save(run_dir / "model.zip")
-        if keep_best is not None:
-            kept = {"kept_episodes": keep_best.best_episodes or 0, "metric": keep_best.metric,
-                    "max_collisions": keep_best.max_collisions}  # fmt: skip
-            record = {**kept, "seed_start": VALIDATION_SEED_START, "checks": keep_best.history}
-            (run_dir / "validation.json").write_text(json.dumps(record, indent=2) + "\n")
-        title = f"{algo} on {config['env_id']}"
-        plot_curves(run_dir / "episodes.csv", run_dir / "curves.png", title, logs_accuracy=algo == "drqn")
+    if finished and not interrupted:
         try:
-            if not interrupted:
-                evaluation = evaluate_run(model, config, run_dir, on_evaluation)
+            evaluation = evaluate_run(model, config, run_dir, on_evaluation)
         except KeyboardInterrupt:  # the model is saved: --resume writes the evaluation (finish_evaluation)
             interrupted = True
     return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
+
+
+def write_run_end(
+    model: BaseAlgorithm, config: dict[str, Any], run_dir: Path, keep_best: KeepBestOnValidation | None
+) -> None:
+    """The finished run's validation record, curves and ``model.zip`` (written last and whole: it marks the end)."""
+    for stale in ("evaluation.json", "evaluation.md"):  # of the shorter run a longer --episodes extended
+        (run_dir / stale).unlink(missing_ok=True)
+    if keep_best is not None:
+        kept = {"kept_episodes": keep_best.best_episodes or 0, "metric": keep_best.metric,
+                "max_collisions": keep_best.max_collisions}  # fmt: skip
+        record = {**kept, "seed_start": VALIDATION_SEED_START, "checks": keep_best.history}
+        (run_dir / "validation.json").write_text(json.dumps(record, indent=2) + "\n")
+    algo = config["algo"]
+    title = f"{algo} on {config['env_id']}"
+    plot_curves(run_dir / "episodes.csv", run_dir / "curves.png", title, logs_accuracy=algo == "drqn")
+    partial = run_dir / "model.partial.zip"
+    model.save(partial)
+    partial.replace(run_dir / "model.zip")
 
 
 def _make_venv(config: dict[str, Any], seed: int, wrapping: dict[str, Any]) -> Any:
@@ -524,9 +585,21 @@ def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_lo
     if "learning_rate" in kwargs:
         kwargs["learning_rate"] = learning_rate(kwargs["learning_rate"])
     if isinstance(kwargs.get("train_freq"), list):  # YAML has no tuples: [4, episode] is SB3's (4, "episode")
-        kwargs["train_freq"] = tuple(kwargs["train_freq"])
-        if kwargs["train_freq"][1:] == ("episode",) and venv.num_envs > 1:  # SB3's DQN finds out only in learn
+        frequency = kwargs["train_freq"] = tuple(kwargs["train_freq"])
+        if len(frequency) != 2 or isinstance(frequency[0], bool) or not isinstance(frequency[0], int):
+            raise UserError(f"{algo}.train_freq must be a number of steps or [N, step] / [N, episode], got {frequency}")
+        if frequency[1] not in ("step", "episode"):
+            raise UserError(f"{algo}.train_freq counts step or episode, got {frequency[1]!r}")
+        if frequency[1] == "episode" and venv.num_envs > 1:  # SB3's DQN finds out only in learn
             raise UserError(f"{algo}.train_freq counts episodes, which needs n_envs 1; count it in steps instead")
+    if algo == "recurrent-ppo" and kwargs.get("normalize_advantage", True):
+        rollout, batch = kwargs.get("n_steps", 128) * venv.num_envs, kwargs.get("batch_size", 128)
+        if isinstance(rollout, int) and isinstance(batch, int) and batch > 0 and rollout % batch == 1:
+            # The rollout's last minibatch would hold one step, whose advantage normalises to NaN.
+            raise UserError(
+                f"recurrent-ppo: n_steps x n_envs = {rollout} leaves a last minibatch of one step for batch_size "
+                f"{batch} (its advantage normalises to NaN); choose a batch_size that divides it"
+            )
     if algo == "drqn" and config["previous_action_reward"]:
         # The wrapper's one-hot action and reward go to the LSTM directly, as in R2D2.
         policy_kwargs = dict(kwargs.get("policy_kwargs") or {})
@@ -580,10 +653,10 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
     if isinstance(model, OffPolicyAlgorithm) and buffer.is_file():
         try:
             _load_replay_buffer(model, buffer)
-        except (pickle.PickleError, EOFError, ValueError, AttributeError) as error:
+        except (pickle.PickleError, EOFError, ValueError, AttributeError, AssertionError) as error:
             raise UserError(
-                f"the replay buffer {buffer} is damaged ({type(error).__name__}); the run cannot be resumed from it: "
-                "start a new run (--force replaces this one)"
+                f"the replay buffer {buffer} is damaged ({type(error).__name__}); delete it to resume with an empty "
+                "one, or start a new run (--force replaces this one)"
             ) from None
     _truncate_episode_log(run_dir / "episodes.csv", episodes_done)
     return model, episodes_done

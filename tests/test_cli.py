@@ -16,7 +16,7 @@ from stable_baselines3.common.save_util import load_from_pkl
 
 from gh_harvest import DRQN
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
-from gh_harvest.training import load_model
+from gh_harvest.training import LOCK_FILE, load_model
 from gh_harvest.training import train as run_training
 
 TINY = ["--episodes", "8", "--n-envs", "2", "--eval-episodes", "3", "--checkpoint-every", "4", "--no-progress"]
@@ -298,6 +298,10 @@ def files(tmp_path_factory):
     (root / "ppo_batch_of_one.yaml").write_text("algo: recurrent-ppo\nrecurrent-ppo:\n  batch_size: 1\n")
     (root / "ppo_no_steps.yaml").write_text("algo: recurrent-ppo\nrecurrent-ppo:\n  n_steps: 0\n")
     (root / "dqn_discount_5.yaml").write_text("algo: dqn\ndqn:\n  gamma: 5\n")
+    (root / "dqn_no_exploration_time.yaml").write_text("algo: dqn\ndqn:\n  exploration_fraction: 0.0\n")
+    (root / "ppo_lone_step.yaml").write_text("algo: recurrent-ppo\nrecurrent-ppo:\n  n_steps: 3\n  batch_size: 2\n")
+    for name, value in (("short", "[4]"), ("long", "[4, step, 1]"), ("hourly", "[4, hour]")):
+        (root / f"train_freq_{name}.yaml").write_text(f"drqn:\n  train_freq: {value}\n")
     return root
 
 
@@ -346,6 +350,17 @@ BAD_INPUTS = {
     "RecurrentPPO batch of one": (["train", "--config", "{root}/ppo_batch_of_one.yaml"], "batch_size must be 2 or"),
     "RecurrentPPO without steps": (["train", "--config", "{root}/ppo_no_steps.yaml"], "n_steps must be a positive"),
     "DQN discount above 1": (["train", "--config", "{root}/dqn_discount_5.yaml"], "gamma must be a discount factor"),
+    "DQN epsilon falling over no time": (
+        ["train", "--config", "{root}/dqn_no_exploration_time.yaml"],
+        "exploration_fraction must be in (0, 1]",
+    ),
+    "RecurrentPPO minibatch of one step": (
+        ["train", "--config", "{root}/ppo_lone_step.yaml", "--n-envs", "1"],
+        "leaves a last minibatch of one step",
+    ),
+    "train_freq list too short": (["train", "--config", "{root}/train_freq_short.yaml"], "[N, step] / [N, episode]"),
+    "train_freq list too long": (["train", "--config", "{root}/train_freq_long.yaml"], "[N, step] / [N, episode]"),
+    "train_freq in hours": (["train", "--config", "{root}/train_freq_hourly.yaml"], "counts step or episode"),
     "unknown option": (["evaluate", "--bogus"], "--bogus"),
     "bad option value": (["train", "--n-envs", "many"], "--n-envs"),
 }
@@ -381,11 +396,11 @@ def test_a_second_training_into_a_live_run_directory_is_refused(capsys, tmp_path
 
     run = tmp_path / "run"
     assert run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)[0] == 0
-    assert not (run / ".lock").exists(), "a finished training leaves only its run"
-    with open(run / ".lock", "a") as held:  # as the live training holds it
+    assert not (run / LOCK_FILE).exists(), "a finished training leaves only its run"
+    with open(run / LOCK_FILE, "a") as held:  # as the live training holds it
         fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
         before = {path: path.read_bytes() for path in run.rglob("*") if path.is_file()}
-        for flags in (["--run-dir", run, "--force"], ["--resume", run, "--episodes", "9"]):
+        for flags in (["--run-dir", run, "--force", *TINY], ["--resume", run, "--episodes", "9"]):  # short if let in
             code, _, err = run_cli(capsys, "train", *flags, "--no-progress")
             assert code == 2 and err.strip() == f"gh-harvest: error: another gh-harvest train is running in {run}; " + (
                 "wait for it to end or choose another --run-dir"
@@ -393,12 +408,82 @@ def test_a_second_training_into_a_live_run_directory_is_refused(capsys, tmp_path
         assert {path: path.read_bytes() for path in run.rglob("*") if path.is_file()} == before
     # Released (the training ended, however), the directory is a run again like any other.
     assert run_cli(capsys, "train", "--resume", run, "--episodes", "9", "--no-progress")[0] == 0
-    assert not (run / ".lock").exists()
+    assert not (run / LOCK_FILE).exists()
     # A start refused before anything was written leaves no directory behind.
     code, _, err = run_cli(capsys, "train", "--run-dir", tmp_path / "new", "--config", tmp_path / "none.yaml")
     assert code == 2 and not (tmp_path / "new").exists()
     code, _, err = run_cli(capsys, "train", "--run-dir", tmp_path / "new", "--seed", "4294967296", *TINY)
     assert code == 2 and not (tmp_path / "new").exists(), err
+
+
+def test_a_users_lock_file_and_the_parents_of_a_refused_run_directory_are_left_alone(capsys, tmp_path, files):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / ".lock").write_text("my data")  # a name a user may have: the training's lock is named for gh-harvest
+    code, _, err = run_cli(capsys, "train", "--run-dir", mine, *TINY)
+    assert code == 2 and "holds files but no run" in err and (mine / ".lock").read_text() == "my data"
+    # Refused once the run directory was created (the config cannot be built): nothing of it stays, parents neither.
+    code, _, err = run_cli(
+        capsys, "train", "--run-dir", tmp_path / "p1/p2/run", "--config", files / "dqn_discount_5.yaml"
+    )
+    assert code == 2 and "gamma" in err and not (tmp_path / "p1").exists()
+
+
+def test_ctrl_c_while_a_run_writes_its_end_waits_for_its_files(capsys, tmp_path, monkeypatch):
+    import os
+    import signal
+
+    import gh_harvest.training
+
+    plot_curves = gh_harvest.training.plot_curves
+
+    def pressed_while_plotting(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C while the curves are drawn
+        plot_curves(*args, **kwargs)
+
+    monkeypatch.setattr(gh_harvest.training, "plot_curves", pressed_while_plotting)
+    run = tmp_path / "run"
+    code, _, err = run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)
+    assert code == 130 and "stopped before the evaluation was written" in " ".join(err.split())
+    assert (run / "curves.png").is_file() and (run / "model.zip").is_file() and not (run / "evaluation.json").exists()
+    assert not (run / "model.partial.zip").exists()
+    monkeypatch.undo()
+    code, out, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
+    assert code == 0 and "evaluated the model of" in " ".join(err.split()), err
+    assert (run / "evaluation.json").is_file()
+
+
+def test_ctrl_c_during_the_evaluation_of_an_extended_run_is_finished_by_resume(capsys, tmp_path, monkeypatch):
+    import gh_harvest.training
+
+    run = tmp_path / "run"
+    assert run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)[0] == 0
+    assert json.loads((run / "evaluation.json").read_text())["episodes"] == 3
+
+    def pressed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(gh_harvest.training, "evaluate_run", pressed)
+    assert run_cli(capsys, "train", "--resume", run, "--episodes", "10", "--no-progress")[0] == 130
+    assert not (run / "evaluation.json").exists(), "the 8-episode evaluation does not stand beside the 10-episode model"
+    monkeypatch.undo()
+    before = {path: path.read_bytes() for path in run.rglob("*") if path.is_file()}
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--episodes", "3", "--no-progress")
+    assert code == 2 and "has trained 10 episodes, more than --episodes 3" in err
+    assert {path: path.read_bytes() for path in run.rglob("*") if path.is_file()} == before
+    assert run_cli(capsys, "train", "--resume", run, "--no-progress")[0] == 0
+    assert len(episode_rows(run)) == 10 and (run / "evaluation.json").is_file()
+
+
+def test_a_ctrl_c_nothing_caught_says_so(capsys, monkeypatch):
+    import gh_harvest.evaluation
+
+    def pressed(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(gh_harvest.evaluation, "evaluate", pressed)
+    code, _, err = run_cli(capsys, "evaluate", "--baseline", "random", "--episodes", "2")
+    assert code == 130 and err.strip().endswith("gh-harvest: interrupted")
 
 
 def test_ctrl_c_during_the_final_evaluation_is_finished_by_resume(capsys, tmp_path, monkeypatch):
