@@ -45,10 +45,8 @@ def test_the_visits_preset_holds_the_settings_the_shipped_visits_model_was_train
     assert {check["episodes"] for check in selection["validation"]} == {preset["validation_episodes"]}
 
 
-def test_odometry_probe_runs_on_the_shipped_model():
-    import sys
-
-    sys.path.insert(0, str(MODELS.parent / "benchmarks"))
+def test_odometry_probe_runs_on_the_shipped_model(monkeypatch):
+    monkeypatch.syspath_prepend(str(MODELS.parent / "benchmarks"))
     from probe_odometry import probe
 
     result = probe(str(MODELS / "drqn-odometry.zip"), episodes=40)
@@ -59,10 +57,8 @@ def test_odometry_probe_runs_on_the_shipped_model():
     assert result["median_error_row"] < 1.0 and result["median_error_col"] < 1.0  # cells
 
 
-def test_failure_modes_count_the_same_failures_as_evaluate():
-    import sys
-
-    sys.path.insert(0, str(MODELS.parent / "benchmarks"))
+def test_failure_modes_count_the_same_failures_as_evaluate(monkeypatch):
+    monkeypatch.syspath_prepend(str(MODELS.parent / "benchmarks"))
     from failure_modes import failure_modes
 
     path = MODELS / "drqn-paper.zip"
@@ -78,10 +74,8 @@ class AlwaysUp:
         return np.zeros(len(observation), dtype=np.int64), state
 
 
-def test_failure_modes_of_an_agent_whose_failures_are_known():
-    import sys
-
-    sys.path.insert(0, str(MODELS.parent / "benchmarks"))
+def test_failure_modes_of_an_agent_whose_failures_are_known(monkeypatch):
+    monkeypatch.syspath_prepend(str(MODELS.parent / "benchmarks"))
     from failure_modes import count_failures
 
     from gh_harvest.evaluation import EVAL_SEED_START, episode_layouts
