@@ -272,7 +272,12 @@ class EpisodeMonitor(BaseCallback):
         """Save the model, the replay buffer and the counters; the newest checkpoint is the one ``--resume`` takes."""
         if self._csv is not None:
             self._csv.flush()
-        return save_checkpoint(self.model, self.run_dir, self.episodes)
+        # Written whole: a Ctrl-C meanwhile stops the run once the checkpoint is (it was lost inside the saving).
+        with interrupts_deferred() as pressed:
+            path = save_checkpoint(self.model, self.run_dir, self.episodes)
+        if pressed:
+            raise KeyboardInterrupt
+        return path
 
 
 def save_checkpoint(model: BaseAlgorithm, run_dir: Path, episodes: int) -> Path:
@@ -640,9 +645,14 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
         raise UserError(f"{run_dir} has no checkpoint to resume ({missing} is missing); start a new run instead")
     episodes_done = progress["episodes"]
     if episodes_done >= config["episodes"]:
+        if saved_episodes(run_dir / "model.zip") != episodes_done:  # killed (not Ctrl-C'd) before its model.zip
+            raise UserError(
+                f"{run_dir} trained all {episodes_done} of its episodes but stopped before it saved its model.zip "
+                f"(killed?); pass --episodes N with N > {episodes_done} to train on to a new end, or --force a new run"
+            )
         raise UserError(
             f"{run_dir} has trained all {episodes_done} of its episodes; pass --episodes N with N > "
-            f"{config['episodes']} to extend it"
+            f"{episodes_done} to extend it"
         )
     # Fresh layouts for the continuation (its env state was not saved), still far below the evaluation seeds.
     venv = _make_venv(config, config["seed"] + episodes_done, wrapping)

@@ -137,7 +137,7 @@ def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, al
     ):
         code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress", *flags)
         assert code == 2 and len(err.strip().splitlines()) == 1, err
-    assert "to extend it" in run_cli(capsys, "train", "--resume", run, "--no-progress")[2]
+    assert "N > 14 to extend it" in run_cli(capsys, "train", "--resume", run, "--no-progress", "--episodes", "10")[2]
     assert {path: path.read_bytes() for path in run.rglob("*") if path.is_file()} == before
 
 
@@ -451,6 +451,30 @@ def test_ctrl_c_while_a_run_writes_its_end_waits_for_its_files(capsys, tmp_path,
     code, out, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
     assert code == 0 and "evaluated the model of" in " ".join(err.split()), err
     assert (run / "evaluation.json").is_file()
+
+
+def test_ctrl_c_while_a_checkpoint_is_written_stops_the_run_after_it(capsys, tmp_path, monkeypatch):
+    import os
+    import signal
+
+    import gh_harvest.training
+
+    save_checkpoint = gh_harvest.training.save_checkpoint
+
+    def pressed_while_saving(model, run_dir, episodes):
+        if episodes == 4:  # the run's first checkpoint, mid-training
+            os.kill(os.getpid(), signal.SIGINT)
+        return save_checkpoint(model, run_dir, episodes)
+
+    monkeypatch.setattr(gh_harvest.training, "save_checkpoint", pressed_while_saving)
+    run = tmp_path / "run"
+    code, _, err = run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)
+    assert code == 130 and "stopped after 4 episodes" in " ".join(err.split())
+    assert json.loads((run / "checkpoints" / "progress.json").read_text())["episodes"] == 4
+    # Killed (no Ctrl-C) after its last checkpoint but before model.zip: the refusal says so, and how to go on.
+    (run / "checkpoints" / "progress.json").write_text(json.dumps({"episodes": 8, "timesteps": 1, "model": "x.zip"}))
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
+    assert code == 2 and "stopped before it saved its model.zip" in err and "N > 8" in err
 
 
 def test_ctrl_c_during_the_evaluation_of_an_extended_run_is_finished_by_resume(capsys, tmp_path, monkeypatch):
