@@ -129,12 +129,8 @@ def detect_algorithm(model_path: str | Path) -> str:
         raise UserError(f"cannot look up the model {path}: {error.strerror}; pass the model.zip of a run") from None
     if not found:
         raise UserError(f"no model file at {path}; pass the model.zip of a run (e.g. runs/NAME/model.zip)")
-    try:
-        with zipfile.ZipFile(path) as archive:
-            data = json.loads(archive.read("data"))
-    except (zipfile.BadZipFile, KeyError, ValueError, OSError):
-        data = None
-    if not isinstance(data, dict):
+    data = saved_model_data(path)
+    if data is None:
         raise UserError(f"{path} is not a Stable-Baselines3 model zip (corrupt or foreign); pass a run's model.zip")
     policy_module = str((data.get("policy_class") or {}).get("__module__", ""))
     if "seq_len" in data and "burn_in" in data:
@@ -144,6 +140,16 @@ def detect_algorithm(model_path: str | Path) -> str:
     if "exploration_schedule" in data and policy_module.startswith("stable_baselines3.dqn"):
         return "dqn"
     raise UserError(f"{path} holds a model of none of drqn, recurrent-ppo, dqn (policy from {policy_module!r})")
+
+
+def saved_model_data(model_path: str | Path) -> dict[str, Any] | None:
+    """The ``data`` record (SB3's JSON of the model's settings) of a model zip; None if there is no readable one."""
+    try:
+        with zipfile.ZipFile(model_path) as archive:
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError):
+        return None
+    return data if isinstance(data, dict) else None
 
 
 def load_model(model_path: str | Path, device: str = "cpu", env: Any = None) -> BaseAlgorithm:
@@ -308,11 +314,10 @@ def check_run_dir(run_dir: Path, force: bool) -> None:
     """Refuse a run directory that holds anything already, unless it holds a run and ``force`` replaces it.
 
     ``force`` never deletes a directory that is not a run (no ``config.yaml``) nor the working directory or
-    one above it: it replaces a run, not whatever a mistyped path points at.
+    one above it: it replaces a run, not whatever a mistyped path points at. Call it under ``run_dir_lock``,
+    which refuses a path that is not a directory and creates a new one.
     """
-    if run_dir.exists() and not run_dir.is_dir():
-        raise UserError(f"{run_dir} exists and is not a directory; choose another --run-dir")
-    if not run_dir.exists() or not _run_files(run_dir):
+    if not _run_files(run_dir):
         return
     is_run = (run_dir / "config.yaml").is_file()
     if not is_run:
@@ -432,9 +437,8 @@ def evaluation_pending(run_dir: Path, config: dict[str, Any]) -> bool:
 def saved_episodes(model_path: Path) -> int | None:
     """The episode count a saved model was trained for (its ``_episode_num``), None if there is no readable one."""
     try:
-        with zipfile.ZipFile(model_path) as archive:
-            return int(json.loads(archive.read("data"))["_episode_num"])
-    except (OSError, zipfile.BadZipFile, KeyError, ValueError, TypeError):
+        return int((saved_model_data(model_path) or {})["_episode_num"])
+    except (KeyError, ValueError, TypeError):
         return None
 
 
