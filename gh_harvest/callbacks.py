@@ -132,6 +132,28 @@ class KeepBestOnValidation(BaseCallback):
             print(f"validation at {self.episodes} episodes: {self.metric} {score:.1f} (best {self.best_score:.1f})")
         return score
 
+    def state_dict(self) -> dict[str, Any]:
+        """What a checkpoint keeps of the choice so far (the kept weights, the checks), for ``load_state_dict``."""
+        return {
+            "episodes": self.episodes,
+            "next_check": self.next_check,
+            "checked_at_timesteps": self._checked_at_timesteps,
+            "best_rank": list(self.best_rank),
+            "best_episodes": self.best_episodes,
+            "best_weights": self.best_weights,
+            "history": self.history,
+            "seconds": self.seconds,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Carry on a choice that ``state_dict`` saved: a resumed run still chooses among the snapshots before it."""
+        self.episodes, self.next_check = int(state["episodes"]), int(state["next_check"])
+        self._checked_at_timesteps = state["checked_at_timesteps"]
+        within, score = state["best_rank"]
+        self.best_rank, self.best_episodes = (bool(within), float(score)), state["best_episodes"]
+        self.best_weights, self.history = state["best_weights"], list(state["history"])
+        self.seconds = float(state["seconds"])
+
     @contextmanager
     def last_weights(self) -> Iterator[None]:
         """Within: the model holds the weights training ended with (to checkpoint or report them); after: the kept

@@ -120,7 +120,12 @@ def train(
     if result.interrupted:
         console.print(f"stopped after {result.episodes} episodes; continue with: gh-harvest train --resume {target}")
         raise typer.Exit(130)
-    if result.evaluated_only:
+    if result.ended_from_checkpoint:
+        console.print(
+            f"wrote the model of {target} from its last checkpoint ({result.episodes} episodes, trained before; "
+            "it had stopped before saving it) and evaluated it"
+        )
+    elif result.evaluated_only:
         console.print(f"evaluated the model of {target} ({result.episodes} episodes, trained before)")
     else:
         console.print(

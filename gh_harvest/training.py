@@ -51,6 +51,7 @@ EPISODE_COLUMNS = ("episode", "return", "steps", "success", "collisions", "fruit
 CHECKPOINTS = "checkpoints"
 PROGRESS_FILE = "progress.json"
 REPLAY_BUFFER = "replay_buffer.pkl"
+VALIDATION_STATE = "validation_{episodes}.pt"  # KeepBestOnValidation's choice so far, beside model_<episodes>.zip
 LOCK_FILE = ".gh-harvest-train.lock"  # held by the training in the directory, so that a second one is refused
 
 
@@ -173,6 +174,7 @@ class RunResult:
     interrupted: bool
     evaluation: dict[str, EvaluationResult] | None
     evaluated_only: bool = False  # a resume that wrote the evaluation of a run stopped during it, training nothing
+    ended_from_checkpoint: bool = False  # ... and, first, the end files of a run killed before it wrote them
 
 
 class EpisodeMonitor(BaseCallback):
@@ -191,8 +193,10 @@ class EpisodeMonitor(BaseCallback):
         run_dir: Path,
         checkpoint_every: int,
         on_progress: Callable[[dict[str, Any]], None] | None = None,
+        validation: KeepBestOnValidation | None = None,
     ):
         super().__init__()
+        self.validation = validation  # its choice so far is checkpointed with the model
         self.total_episodes = total_episodes
         self.episodes = episodes_done
         self.run_dir = run_dir
@@ -280,14 +284,17 @@ class EpisodeMonitor(BaseCallback):
             self._csv.flush()
         # Written whole: a Ctrl-C meanwhile stops the run once the checkpoint is (it was lost inside the saving).
         with interrupts_deferred() as pressed:
-            path = save_checkpoint(self.model, self.run_dir, self.episodes)
+            path = save_checkpoint(self.model, self.run_dir, self.episodes, self.validation)
         if pressed:
             raise KeyboardInterrupt
         return path
 
 
-def save_checkpoint(model: BaseAlgorithm, run_dir: Path, episodes: int) -> Path:
-    """Write ``checkpoints/model_<episodes>.zip``, the replay buffer and ``progress.json`` (atomically)."""
+def save_checkpoint(
+    model: BaseAlgorithm, run_dir: Path, episodes: int, validation: KeepBestOnValidation | None = None
+) -> Path:
+    """Write ``checkpoints/model_<episodes>.zip``, the replay buffer, the ``validation``'s choice so far (its kept
+    weights and checks: ``validation_<episodes>.pt``) and, last and atomically, ``progress.json``."""
     folder = run_dir / CHECKPOINTS
     folder.mkdir(exist_ok=True)
     counted = model._episode_num
@@ -304,6 +311,12 @@ def save_checkpoint(model: BaseAlgorithm, run_dir: Path, episodes: int) -> Path:
         model.save_replay_buffer(partial)
         partial.replace(buffer)
     progress = {"episodes": episodes, "timesteps": int(model.num_timesteps), "model": path.name}
+    if validation is not None:
+        state = folder / VALIDATION_STATE.format(episodes=episodes)
+        partial = folder / (state.name + ".partial")
+        torch.save(validation.state_dict(), partial)
+        partial.replace(state)
+        progress["validation"] = state.name
     partial = folder / (PROGRESS_FILE + ".partial")
     partial.write_text(json.dumps(progress, indent=2) + "\n")
     partial.replace(folder / PROGRESS_FILE)
@@ -413,8 +426,8 @@ def train(
     """
     torch.set_num_threads(1)
     with run_dir_lock(run_dir):
-        if resume and evaluation_pending(run_dir, config):
-            return finish_evaluation(config, run_dir, command, on_evaluation)
+        if resume and end_pending(run_dir, config):
+            return finish_run(config, run_dir, command, on_evaluation)
         return _train(config, run_dir, command, force, resume, on_progress, on_evaluation)
 
 
@@ -424,14 +437,15 @@ def _record_resume(config: dict[str, Any], run_dir: Path, command: str) -> None:
         file.write(command + "\n")
 
 
-def evaluation_pending(run_dir: Path, config: dict[str, Any]) -> bool:
-    """Whether the run in ``run_dir`` trained all its episodes and saved its model, but was stopped before its
-    evaluation was written (Ctrl-C during the evaluation)."""
+def end_pending(run_dir: Path, config: dict[str, Any]) -> bool:
+    """Whether the run in ``run_dir`` trained all its episodes but was stopped before its end was written: its
+    evaluation (a Ctrl-C during it), or its model.zip and the rest (killed after its last checkpoint)."""
     progress = _read_progress(run_dir)
-    if progress is None or progress["episodes"] < config["episodes"] or (run_dir / "evaluation.json").is_file():
+    if progress is None or progress["episodes"] < config["episodes"]:
         return False
     # model.zip is the end of this stretch of training, not of an earlier one that a longer --episodes extended.
-    return saved_episodes(run_dir / "model.zip") == progress["episodes"]
+    ended = saved_episodes(run_dir / "model.zip") == progress["episodes"]
+    return not ended or not (run_dir / "evaluation.json").is_file()
 
 
 def saved_episodes(model_path: Path) -> int | None:
@@ -442,10 +456,11 @@ def saved_episodes(model_path: Path) -> int | None:
         return None
 
 
-def finish_evaluation(
+def finish_run(
     config: dict[str, Any], run_dir: Path, command: str, on_evaluation: Callable[[str, int], None] | None = None
 ) -> RunResult:
-    """Evaluate the finished run's ``model.zip`` and write its evaluation (what its Ctrl-C'd end did not)."""
+    """Write what the end of a run that trained all its episodes did not (``end_pending``), training nothing: its
+    model.zip, curves and validation record from its last checkpoint if it had not saved them, then its evaluation."""
     progress = _read_progress(run_dir)
     assert progress is not None
     if config["episodes"] < progress["episodes"]:
@@ -453,14 +468,42 @@ def finish_evaluation(
             f"{run_dir} has trained {progress['episodes']} episodes, more than --episodes {config['episodes']}; "
             "drop --episodes to write its evaluation, or pass a larger one to extend it"
         )
-    model = load_model(run_dir / "model.zip", device=config["device"])
-    _record_resume(config, run_dir, command)
+    episodes, timesteps = progress["episodes"], progress["timesteps"]
+    ended_from_checkpoint = saved_episodes(run_dir / "model.zip") != episodes
+    if ended_from_checkpoint:
+        model, keep_best = _end_from_checkpoint(config, run_dir, progress)
+        _record_resume(config, run_dir, command)
+        with interrupts_deferred() as pressed:
+            write_run_end(model, config, run_dir, keep_best)
+        if pressed:
+            return RunResult(run_dir, episodes, timesteps, 0.0, True, None, True, ended_from_checkpoint)
+    else:
+        model = load_model(run_dir / "model.zip", device=config["device"])
+        _record_resume(config, run_dir, command)
     try:
         evaluation = evaluate_run(model, config, run_dir, on_evaluation)
     except KeyboardInterrupt:
         evaluation = None
-    episodes, timesteps = progress["episodes"], progress["timesteps"]
-    return RunResult(run_dir, episodes, timesteps, 0.0, evaluation is None, evaluation, evaluated_only=True)
+    return RunResult(run_dir, episodes, timesteps, 0.0, evaluation is None, evaluation, True, ended_from_checkpoint)
+
+
+def _end_from_checkpoint(
+    config: dict[str, Any], run_dir: Path, progress: dict[str, Any]
+) -> tuple[BaseAlgorithm, KeepBestOnValidation | None]:
+    """The model a run killed after its last checkpoint would have saved (the checkpoint's, with the weights its
+    validation kept) and that validation's record."""
+    keep_best = _load_validation(config, run_dir, progress)
+    if keep_best is not None and progress["validation"] is None:
+        raise UserError(
+            f"{run_dir} trained all {progress['episodes']} of its episodes but stopped before it saved its model.zip "
+            "(killed?), and its checkpoint is too old to hold the snapshot validation kept; pass --episodes N with "
+            f"N > {progress['episodes']} to train on to a new end, or --force a new run"
+        )
+    model = load_model(_checkpoint_model(run_dir, progress), device=config["device"])
+    if keep_best is not None and keep_best.best_weights is not None:
+        model.policy.load_state_dict(keep_best.best_weights)
+    model._episode_num = progress["episodes"]
+    return model, keep_best
 
 
 @contextlib.contextmanager
@@ -493,8 +536,11 @@ def _train(
 ) -> RunResult:
     algo, total = config["algo"], config["episodes"]
     wrapping = run_wrapping(config)
+    keep_best = None
     if resume:
-        model, episodes_done = _resume(config, run_dir, wrapping)
+        model, progress = _resume(config, run_dir, wrapping)
+        episodes_done = progress["episodes"]
+        keep_best = _load_validation(config, run_dir, progress)
         _record_resume(config, run_dir, command)
     else:
         check_run_dir(run_dir, force)
@@ -506,16 +552,13 @@ def _train(
         (run_dir / "command.txt").write_text(command + "\n")
         (run_dir / "episodes.csv").write_text(",".join(EPISODE_COLUMNS) + "\n")
         episodes_done = 0
+        keep_best = KeepBestOnValidation.from_run_config(config) if config["validate_every"] else None
     if algo == "dqn":
         model.total_episodes = total
 
-    monitor = EpisodeMonitor(total, episodes_done, run_dir, config["checkpoint_every"], on_progress)
-    callbacks: list[BaseCallback] = [monitor]
-    keep_best = None
-    if config["validate_every"]:
-        # A resumed run chooses among the snapshots still to come (the earlier ones' weights were not kept).
-        keep_best = KeepBestOnValidation.from_run_config(config, episodes_done)
-        callbacks.append(keep_best)
+    monitor = EpisodeMonitor(total, episodes_done, run_dir, config["checkpoint_every"], on_progress, keep_best)
+    # Validation first: a checkpoint due on the same step as a check then holds that check.
+    callbacks: list[BaseCallback] = [monitor] if keep_best is None else [keep_best, monitor]
     # A step cap that never binds first: every episode ends within max_steps, and when the budget's last one
     # ends each other env may be up to max_steps into an episode of its own. The monitor stops at the budget.
     step_cap = (total - episodes_done + config["n_envs"]) * config["env"].get("max_steps", 200)
@@ -534,7 +577,7 @@ def _train(
     with interrupts_deferred() as pressed:
         # The checkpoint continues the run: its last weights, not the kept snapshot that model.zip holds.
         with keep_best.last_weights() if keep_best is not None else contextlib.nullcontext():
-            save_checkpoint(model, run_dir, monitor.episodes)
+            save_checkpoint(model, run_dir, monitor.episodes, keep_best)
         model._episode_num = monitor.episodes
         if finished:
             write_run_end(model, config, run_dir, keep_best)
@@ -543,7 +586,7 @@ def _train(
     if finished and not interrupted:
         try:
             evaluation = evaluate_run(model, config, run_dir, on_evaluation)
-        except KeyboardInterrupt:  # the model is saved: --resume writes the evaluation (finish_evaluation)
+        except KeyboardInterrupt:  # the model is saved: --resume writes the evaluation (finish_run)
             interrupted = True
     return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
 
@@ -632,9 +675,10 @@ def _read_progress(run_dir: Path) -> dict[str, Any] | None:
         return None
     try:
         progress = json.loads(path.read_text())
+        validation = progress.get("validation")  # checkpoints before it was kept have none
         progress = {"episodes": int(progress["episodes"]), "timesteps": int(progress["timesteps"]),
-                    "model": str(progress["model"])}  # fmt: skip
-    except (ValueError, TypeError, KeyError, OSError) as error:
+                    "model": str(progress["model"]), "validation": validation and str(validation)}  # fmt: skip
+    except (ValueError, TypeError, KeyError, AttributeError, OSError) as error:
         raise UserError(
             f"the checkpoint record {path} is damaged ({type(error).__name__}); the run cannot be resumed from it: "
             "start a new run (--force replaces this one)"
@@ -642,25 +686,51 @@ def _read_progress(run_dir: Path) -> dict[str, Any] | None:
     return progress
 
 
-def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> tuple[BaseAlgorithm, int]:
+def _checkpoint_model(run_dir: Path, progress: dict[str, Any]) -> Path:
+    """The model file of the checkpoint ``progress`` records, which must be there."""
+    path = run_dir / CHECKPOINTS / progress["model"]
+    if not path.is_file():
+        raise UserError(
+            f"the checkpoint's model {path} is missing; the run cannot go on from it: start a new run "
+            "(--force replaces this one)"
+        )
+    return path
+
+
+def _load_validation(config: dict[str, Any], run_dir: Path, progress: dict[str, Any]) -> KeepBestOnValidation | None:
+    """The run's ``KeepBestOnValidation`` (None if it validates nothing), carrying on the choice its checkpoint kept."""
+    if not config["validate_every"]:
+        return None
+    keep_best = KeepBestOnValidation.from_run_config(config, progress["episodes"])
+    if progress["validation"] is None:  # an older checkpoint: the choice starts again among the snapshots to come
+        return keep_best
+    path = run_dir / CHECKPOINTS / progress["validation"]
+    try:
+        keep_best.load_state_dict(torch.load(path, map_location=config["device"], weights_only=True))
+    except (OSError, RuntimeError, pickle.UnpicklingError, EOFError, KeyError, TypeError, ValueError) as error:
+        raise UserError(
+            f"the validation record {path} is damaged ({type(error).__name__}); the run cannot be resumed from "
+            "it: start a new run (--force replaces this one)"
+        ) from None
+    return keep_best
+
+
+def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> tuple[BaseAlgorithm, dict[str, Any]]:
+    """The model of the run's newest checkpoint, with its replay data, on fresh training envs; and that checkpoint's
+    record (``progress.json``)."""
     progress = _read_progress(run_dir)
     if progress is None:
         missing = run_dir / CHECKPOINTS / PROGRESS_FILE
         raise UserError(f"{run_dir} has no checkpoint to resume ({missing} is missing); start a new run instead")
     episodes_done = progress["episodes"]
-    if episodes_done >= config["episodes"]:
-        if saved_episodes(run_dir / "model.zip") != episodes_done:  # killed (not Ctrl-C'd) before its model.zip
-            raise UserError(
-                f"{run_dir} trained all {episodes_done} of its episodes but stopped before it saved its model.zip "
-                f"(killed?); pass --episodes N with N > {episodes_done} to train on to a new end, or --force a new run"
-            )
+    if episodes_done >= config["episodes"]:  # and its end was written (``end_pending``)
         raise UserError(
             f"{run_dir} has trained all {episodes_done} of its episodes; pass --episodes N with N > "
             f"{episodes_done} to extend it"
         )
     # Fresh layouts for the continuation (its env state was not saved), still far below the evaluation seeds.
     venv = _make_venv(config, config["seed"] + episodes_done, wrapping)
-    model = load_model(run_dir / CHECKPOINTS / progress["model"], device=config["device"], env=venv)
+    model = load_model(_checkpoint_model(run_dir, progress), device=config["device"], env=venv)
     model.tensorboard_log = str(run_dir / "tb")
     model._episode_num = episodes_done
     buffer = run_dir / CHECKPOINTS / REPLAY_BUFFER
@@ -673,7 +743,7 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
                 "one, or start a new run (--force replaces this one)"
             ) from None
     _truncate_episode_log(run_dir / "episodes.csv", episodes_done)
-    return model, episodes_done
+    return model, progress
 
 
 def _load_replay_buffer(model: OffPolicyAlgorithm, path: Path) -> None:

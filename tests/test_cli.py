@@ -461,20 +461,16 @@ def test_ctrl_c_while_a_checkpoint_is_written_stops_the_run_after_it(capsys, tmp
 
     save_checkpoint = gh_harvest.training.save_checkpoint
 
-    def pressed_while_saving(model, run_dir, episodes):
+    def pressed_while_saving(model, run_dir, episodes, *args):
         if episodes == 4:  # the run's first checkpoint, mid-training
             os.kill(os.getpid(), signal.SIGINT)
-        return save_checkpoint(model, run_dir, episodes)
+        return save_checkpoint(model, run_dir, episodes, *args)
 
     monkeypatch.setattr(gh_harvest.training, "save_checkpoint", pressed_while_saving)
     run = tmp_path / "run"
     code, _, err = run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)
     assert code == 130 and "stopped after 4 episodes" in " ".join(err.split())
     assert json.loads((run / "checkpoints" / "progress.json").read_text())["episodes"] == 4
-    # Killed (no Ctrl-C) after its last checkpoint but before model.zip: the refusal says so, and how to go on.
-    (run / "checkpoints" / "progress.json").write_text(json.dumps({"episodes": 8, "timesteps": 1, "model": "x.zip"}))
-    code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
-    assert code == 2 and "stopped before it saved its model.zip" in err and "N > 8" in err
 
 
 def test_ctrl_c_during_the_evaluation_of_an_extended_run_is_finished_by_resume(capsys, tmp_path, monkeypatch):
@@ -666,3 +662,102 @@ def test_a_validated_runs_checkpoint_continues_from_its_last_weights(tmp_path, m
     kept = weights(tmp_path / "validated" / "model.zip")
     assert all(np.array_equal(last[name], checkpoint[name]) for name in last), "the checkpoint holds the last weights"
     assert not all(np.array_equal(last[name], kept[name]) for name in last), "model.zip holds the kept snapshot"
+
+
+def falling_validation_scores(monkeypatch) -> None:
+    """Validation scores that only fall, across every run of the test: the first snapshot validated is the best."""
+    import dataclasses
+
+    import gh_harvest.callbacks
+
+    scores = iter(range(0, -1000, -1))
+    real = gh_harvest.callbacks.evaluate
+
+    def falling(*args, **kwargs):
+        return dataclasses.replace(real(*args, **kwargs), mean_return=next(scores))
+
+    monkeypatch.setattr(gh_harvest.callbacks, "evaluate", falling)
+
+
+VALIDATED = {"episodes": 8, "n_envs": 2, "eval_episodes": 2, "checkpoint_every": 2, "validate_every": 2,
+             "validate_from": 2, "validation_episodes": 2,
+             "drqn": {"learning_starts": 50, "batch_size": 4}}  # fmt: skip
+
+
+def test_a_resumed_validated_run_still_chooses_among_the_snapshots_before_its_stop(capsys, tmp_path, monkeypatch):
+    from gh_harvest import run_config
+
+    falling_validation_scores(monkeypatch)
+    run = tmp_path / "run"
+
+    def stop_after_the_third_check(status):
+        if status["episodes"] >= 6:
+            raise KeyboardInterrupt
+
+    stopped = run_training(
+        run_config.resolve("paper", None, VALIDATED), run, "test", on_progress=stop_after_the_third_check
+    )
+    assert stopped.interrupted and 6 <= stopped.episodes < 8
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
+    assert code == 0, err
+    record = json.loads((run / "validation.json").read_text())
+    checked = [check["training_episodes"] for check in record["checks"]]
+    assert checked[:3] == [2, 4, 6] and checked[-1] >= 8, "the checks before the stop are in the run's record"
+    assert record["kept_episodes"] == 2, "the best snapshot, validated before the stop, is the one kept"
+    assert len(checked) == len(set(checked)), "no snapshot is validated twice"
+
+
+@pytest.mark.parametrize("validated", [True, False], ids=["validated", "plain"])
+def test_a_run_killed_after_its_last_checkpoint_is_finished_by_resume(capsys, tmp_path, monkeypatch, validated):
+    from gh_harvest import run_config
+
+    falling_validation_scores(monkeypatch)
+    run = tmp_path / "run"
+    flags = VALIDATED if validated else {**VALIDATED, "validate_every": 0}
+    assert run_training(run_config.resolve("paper", None, flags), run, "test").evaluation is not None
+    finished = {name: (run / name).read_bytes() for name in ("model.zip", "validation.json") if (run / name).exists()}
+    # Killed right after its last checkpoint: none of the run's end files were written.
+    for name in ("model.zip", "validation.json", "curves.png", "evaluation.json", "evaluation.md"):
+        (run / name).unlink(missing_ok=True)
+    code, out, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
+    assert code == 0 and "from its last checkpoint" in " ".join(err.split()), err
+    assert (run / "evaluation.json").is_file() and (run / "curves.png").is_file()
+    kept, again = load_model(run / "model.zip"), load_model(_saved(tmp_path, finished["model.zip"]))
+    assert kept._episode_num == again._episode_num == 8
+    for name, weight in again.policy.state_dict().items():
+        assert np.array_equal(weight, kept.policy.state_dict()[name]), f"model.zip holds the run's model ({name})"
+    if validated:
+        assert (run / "validation.json").read_bytes() == finished["validation.json"]
+    assert len(episode_rows(run)) == 8, "nothing was trained again"
+
+
+def _saved(folder: Path, data: bytes) -> Path:
+    path = folder / "finished.zip"
+    path.write_bytes(data)
+    return path
+
+
+def test_a_killed_run_whose_checkpoint_cannot_end_it_is_refused_saying_how_to_go_on(capsys, tmp_path, monkeypatch):
+    from gh_harvest import run_config
+
+    falling_validation_scores(monkeypatch)
+    run = tmp_path / "run"
+    assert run_training(run_config.resolve("paper", None, VALIDATED), run, "test").evaluation is not None
+    (run / "model.zip").unlink()  # killed after its last checkpoint
+    progress_file = run / "checkpoints" / "progress.json"
+    progress = json.loads(progress_file.read_text())
+    # A checkpoint from before the validation's choice was kept: the kept snapshot is not there to save.
+    progress_file.write_text(json.dumps({key: value for key, value in progress.items() if key != "validation"}))
+    before = {path: path.read_bytes() for path in run.rglob("*") if path.is_file()}
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
+    assert code == 2 and "stopped before it saved its model.zip" in err and "N > 8" in err, err
+    assert len(err.strip().splitlines()) == 1
+    # Its checkpoint's model file is gone: said so, not the advice for a user's model path.
+    (run / "checkpoints" / progress["model"]).unlink()
+    progress_file.write_text(json.dumps(progress))
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
+    assert code == 2 and "the checkpoint's model" in err and "is missing" in err, err
+    (run / "checkpoints" / progress["validation"]).write_bytes(b"not a torch file")
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
+    assert code == 2 and "validation record" in err and "is damaged" in err, err
+    assert {path for path in run.rglob("*") if path.is_file()} <= before.keys(), "the refusals wrote nothing"
