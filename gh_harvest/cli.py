@@ -9,14 +9,15 @@ import os
 import shlex
 import sys
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Self
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from gh_harvest.config import ConfigError, HarvestConfig
+from gh_harvest.console import console, say
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, METRICS, EvaluationResult, format_metric
 from gh_harvest.layout import Layout, LayoutError
@@ -26,7 +27,6 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
 )
-console = Console(stderr=True)
 BASELINES = ("random", "frontier", "oracle")
 _invocation: list[str] = []  # the arguments ``main`` was called with, recorded in a run's command.txt
 _interrupt_reported: list[bool] = []  # set by a command that said itself how it was stopped (Ctrl-C)
@@ -115,22 +115,20 @@ def train(
         )  # fmt: skip
     _interrupt_reported[:] = [result.interrupted]
     if result.interrupted and result.episodes >= resolved["episodes"]:
-        console.print(f"stopped before the evaluation was written; finish it with: gh-harvest train --resume {target}")
+        say(f"stopped before the evaluation was written; finish it with: gh-harvest train --resume {target}")
         raise typer.Exit(130)
     if result.interrupted:
-        console.print(f"stopped after {result.episodes} episodes; continue with: gh-harvest train --resume {target}")
+        say(f"stopped after {result.episodes} episodes; continue with: gh-harvest train --resume {target}")
         raise typer.Exit(130)
     if result.ended_from_checkpoint:
-        console.print(
+        say(
             f"wrote the model of {target} from its last checkpoint ({result.episodes} episodes, trained before; "
             "it had stopped before saving it) and evaluated it"
         )
     elif result.evaluated_only:
-        console.print(f"evaluated the model of {target} ({result.episodes} episodes, trained before)")
+        say(f"evaluated the model of {target} ({result.episodes} episodes, trained before)")
     else:
-        console.print(
-            f"trained {result.episodes} episodes ({result.timesteps:,} steps) in {result.seconds:.0f} s -> {target}"
-        )
+        say(f"trained {result.episodes} episodes ({result.timesteps:,} steps) in {result.seconds:.0f} s -> {target}")
     _print_table(result.evaluation, f"held-out layouts ({resolved['eval_episodes']} episodes)")
 
 
@@ -213,7 +211,7 @@ def evaluate(
                              command=command)  # fmt: skip
         except OSError as error:
             raise UserError(f"cannot write --json {json_path}: {error.strerror or error}") from None
-        console.print(f"figures written to {json_path}")
+        say(f"figures written to {json_path}")
     if gif is not None:
         from gh_harvest.animation import play_frames, write_gif
 
@@ -225,7 +223,7 @@ def evaluate(
         except OSError as error:
             raise UserError(f"cannot write --gif {gif}: {error.strerror or error}") from None
         outcome = "success" if info["is_success"] else "no success"
-        console.print(f"episode GIF ({len(frames) - 1} steps, {outcome}) written to {gif}")
+        say(f"episode GIF ({len(frames) - 1} steps, {outcome}) written to {gif}")
 
 
 def _check_output_file(option: str, path: Path, example: str, force: bool, inputs: dict[str, Path | None]) -> None:
@@ -268,8 +266,25 @@ def _register_tune() -> None:
 _register_tune()
 
 
+class _ShownProgress(Progress):
+    """rich's ``Progress``, on screen from its first visible task on: an error before one, or a run with
+    ``--no-progress``, leaves no empty line where the bar would have been drawn."""
+
+    def __enter__(self) -> Self:
+        return self  # started by add_task
+
+    def add_task(self, description: str, *args: Any, visible: bool = True, **kwargs: Any) -> TaskID:
+        if visible and not self.live.is_started:
+            self.start()
+        return super().add_task(description, *args, visible=visible, **kwargs)
+
+    def stop(self) -> None:
+        if self.live.is_started:  # rich's stop prints an empty line off a terminal even if never started
+            super().stop()
+
+
 def _progress() -> Progress:
-    return Progress(
+    return _ShownProgress(
         TextColumn("[bold]{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),

@@ -761,3 +761,29 @@ def test_a_killed_run_whose_checkpoint_cannot_end_it_is_refused_saying_how_to_go
     code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
     assert code == 2 and "validation record" in err and "is damaged" in err, err
     assert {path for path in run.rglob("*") if path.is_file()} <= before.keys(), "the refusals wrote nothing"
+
+
+@pytest.mark.parametrize("progress", ["--progress", "--no-progress"])
+def test_an_error_before_the_progress_bar_shows_is_its_one_line_alone(capsys, tmp_path, progress):
+    afile = tmp_path / "afile"
+    afile.touch()
+    code, _, err = run_cli(capsys, "train", "--run-dir", afile, "--episodes", "2", progress)
+    assert code == 2 and err == f"gh-harvest: error: {afile} exists and is not a directory; choose another --run-dir\n"
+
+
+def test_a_message_is_one_line_that_quotes_its_path_as_it_is(capsys, tmp_path, monkeypatch):
+    import os
+    import signal
+
+    import gh_harvest.training
+
+    save_checkpoint = gh_harvest.training.save_checkpoint
+
+    def pressed_while_saving(model, run_dir, episodes, *args):
+        os.kill(os.getpid(), signal.SIGINT)
+        return save_checkpoint(model, run_dir, episodes, *args)
+
+    monkeypatch.setattr(gh_harvest.training, "save_checkpoint", pressed_while_saving)
+    run = tmp_path / ("[bold]runs " + "x" * 90)  # longer than a terminal line, with what rich reads as markup
+    code, _, err = run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)
+    assert code == 130 and f"stopped after 4 episodes; continue with: gh-harvest train --resume {run}\n" in err, err

@@ -11,8 +11,8 @@ import typer
 import yaml
 from optuna.study import MaxTrialsCallback
 from optuna.trial import FrozenTrial, TrialState
-from rich.console import Console
 
+from gh_harvest.console import say
 from gh_harvest.drqn import DRQN, resolve_policy
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import VALIDATION_SEED_START
@@ -32,7 +32,6 @@ from tuning.storage import (
 )
 from tuning.study import create_or_join, make_pruner, make_sampler
 
-console = Console(stderr=True)
 FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
 # A trial raising one of these fails (its reason in its fail_reason attribute) and the study goes on; UserError
 # is a sampled config the algorithm refuses (build_algorithm's TypeError/ValueError), e.g. a bad categorical choice.
@@ -113,10 +112,10 @@ def run_study(
     done_before = len(study.get_trials(deepcopy=False, states=FINISHED))
     if max_trials is not None and done_before >= max_trials:
         write_results(study, out)
-        console.print(f"study {study_name} already has {done_before} finished trial(s) (--max-trials {max_trials})")
+        say(f"study {study_name} already has {done_before} finished trial(s) (--max-trials {max_trials})")
         return
-    console.print(
-        f"{'created' if created else 'joined'} study [bold]{study_name}[/] "
+    say(
+        f"{'created' if created else 'joined'} study {study_name} "
         f"({done_before} finished trial(s){f', retrying {retried}' if retried else ''}); "
         f"this worker runs {n_trials} trial(s) of {episodes} episodes x {seeds} seed(s)"
     )
@@ -138,14 +137,14 @@ def run_study(
             # Whatever stops this worker, the trials finished so far are reported.
             write_results(study, out)
     except KeyboardInterrupt:
-        console.print(
+        say(
             f"interrupted: finished trials are kept in the study and the interrupted one is queued again; "
             f"run the same command to resume. Results so far: {out / 'report.md'}"
         )
         raise typer.Exit(130) from None
     best = best_trial(study)
     summary = f"best: trial {best.number}, objective {best.value:.1f}" if best else "no complete trial yet"
-    console.print(f"{summary}; wrote {out / 'report.md'}" + (f" and {out / 'best.yaml'}" if best else ""))
+    say(f"{summary}; wrote {out / 'report.md'}" + (f" and {out / 'best.yaml'}" if best else ""))
 
 
 def _check_record(out: Path, study_name: str, storage: str | None) -> None:
@@ -176,7 +175,7 @@ def _print_trial(study: optuna.Study, trial: FrozenTrial) -> None:
         note = trial.user_attrs.get(PRUNED_REASON_ATTR, "pruned")
     else:
         note = trial.user_attrs.get(FAIL_REASON_ATTR, "failed")
-    console.print(f"trial {trial.number} {trial.state.name.lower()}: {note}")
+    say(f"trial {trial.number} {trial.state.name.lower()}: {note}")
 
 
 def _record(
