@@ -746,3 +746,22 @@ def test_a_relative_journal_path_gets_a_lock_that_points_at_the_journal(tmp_path
         assert Path(os.readlink(lock)).is_absolute() and lock.resolve() == tmp_path / "runs/tune/study.journal"
     finally:
         backend._lock.release()
+
+
+@pytest.mark.parametrize("target", ["runs/tune/study.journal", "/moved/away/study.journal"])
+def test_a_lock_that_points_nowhere_is_refused_with_the_command_that_removes_it(tmp_path, monkeypatch, target):
+    # Optuna waits for a lock to age 30 s before it takes it over, reading its age through the link: one that
+    # points nowhere (a relative one from an older gh-harvest, or a killed worker's after its study was moved)
+    # would keep every worker spinning for good.
+    from gh_harvest.errors import UserError
+    from tuning.storage import open_storage
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "study.journal").touch()
+    (out / "study.journal.lock").symlink_to(target)
+    with pytest.raises(UserError) as error:
+        open_storage(None, out)
+    message = _one_line(error)
+    assert f"rm {out / 'study.journal.lock'}" in message and "points to nothing" in message
+    assert os.readlink(out / "study.journal.lock") == target, "left as it is"

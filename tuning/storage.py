@@ -37,6 +37,7 @@ BASE_TRIAL_ATTR = "base_config"
 FAIL_REASON_ATTR = "fail_reason"
 # How every line of an Optuna journal begins (JournalStorage._write_log puts op_code first).
 JOURNAL_RECORD_START = b'{"op_code":'
+LOCK_FILE_SUFFIX = ".lock"  # JournalFileSymlinkLock's lock is <journal>.lock, a symlink to the journal
 
 
 def is_database_url(storage: str | None) -> bool:
@@ -63,10 +64,22 @@ def open_storage(storage: str | None, out: Path, heartbeat_interval: int = 60) -
             else:
                 check_journal(path, f"{path} (the journal of --out {out})", "move it away or choose another --out")
         path.parent.mkdir(parents=True, exist_ok=True)
+        _check_lock(Path(os.path.abspath(path) + LOCK_FILE_SUFFIX))
         # Absolute: Optuna's lock is a symlink to the journal, and one to a relative name points nowhere from the
         # lock's own folder, so a worker killed while holding it would leave the next one spinning on it for good.
         return JournalStorage(JournalFileBackend(os.path.abspath(path)))
     return _open_database(storage, heartbeat_interval)
+
+
+def _check_lock(lock: Path) -> None:
+    """Refuse a journal lock that points to nothing: Optuna takes a stale lock over once it is 30 s old, but reads
+    its age through the link, so one that dangles (relative, from a gh-harvest before locks were absolute, or a
+    killed worker's once its study folder was moved) would keep every worker waiting for good."""
+    if lock.is_symlink() and not lock.exists():
+        raise UserError(
+            f"the journal's lock {lock} points to nothing ({os.readlink(lock)}), so no worker can release it: "
+            f"if no gh-harvest tune older than this one is running on the study, rm {shlex.quote(str(lock))} and rerun"
+        )
 
 
 def check_journal(path: Path, label: str, other_file_remedy: str) -> None:
