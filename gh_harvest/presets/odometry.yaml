@@ -1,7 +1,7 @@
 # The paper's protocol (everything of `paper`) with two additions that let the LSTM find the way home.
 # The robot must return to a base it cannot see, so its state has to integrate the path since the base;
-# trained on the observation alone it does not learn to (a linear probe of its state explains about a
-# third of its displacement from the base). Here it is fed what R2D2 feeds its recurrent core, and is
+# trained on the observation alone it does not learn to (a linear probe of its state, fitted on other
+# episodes, predicts its displacement from the base no better than the mean). Here it is fed what R2D2 feeds its recurrent core, and is
 # asked to keep count of its own moves. See the README's "DRQN: measured" for what each changed.
 extends: paper
 previous_action_reward: true   # the one-hot previous action and the previous reward go to the LSTM
