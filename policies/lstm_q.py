@@ -17,7 +17,7 @@ LstmState = tuple[np.ndarray, np.ndarray]
 class LstmQNetwork(nn.Module):
     """Observation -> MLP encoder -> LSTM -> MLP -> one Q-value per action, over a whole sequence at once.
 
-    :param observation_space: any ``Box``; uint8 observations are scaled to [0, 1].
+    :param observation_space: any ``Box``; uint8 pixels (bounded 0-255) are scaled to [0, 1].
     :param n_actions: size of the ``Discrete`` action space.
     :param net_arch: hidden sizes of the encoder before the LSTM.
     :param lstm_hidden_size: units of each LSTM layer.
@@ -47,7 +47,12 @@ class LstmQNetwork(nn.Module):
     ):
         super().__init__()
         self.obs_shape = observation_space.shape
-        self.scale_uint8 = observation_space.dtype == np.uint8
+        # Pixels, as SB3 normalises images: uint8 bounded 0-255 (a uint8 count in 0-10 is not scaled).
+        self.scale_uint8 = bool(
+            observation_space.dtype == np.uint8
+            and np.all(observation_space.low == 0)
+            and np.all(observation_space.high == 255)
+        )
         self.lstm_only_inputs = lstm_only_inputs
         in_size = int(np.prod(self.obs_shape)) - lstm_only_inputs
         if in_size < 1 or lstm_only_inputs < 0:

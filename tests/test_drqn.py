@@ -396,3 +396,65 @@ def test_exploring_predict_advances_the_state_as_the_greedy_one_does():
     np.testing.assert_array_equal(explored_state[1], greedy_state[1])
     draws = [explored] + [model.predict(obs, deterministic=False)[0] for _ in range(9)]
     assert any(not np.array_equal(draw, greedy) for draw in draws), "epsilon 1 explores"
+
+
+def test_an_n_step_horizon_longer_than_the_window_stops_at_the_windows_end():
+    model = small_drqn(HarvestVecEnv(1, seed=0), gamma=0.5, reward_scale=1.0)
+    rewards = th.tensor([[1.0], [2.0], [4.0]])
+    no = th.zeros(3, 1, dtype=th.bool)
+    valid = th.ones(3, 1, dtype=th.bool)
+    data = SequenceSamples(None, None, rewards, no.float(), no, valid, valid.float(), None, None)  # type: ignore[arg-type]
+    next_values = th.tensor([[10.0], [20.0], [40.0]])
+    model.n_steps = 3  # the window's length: every return runs to the window's last step, then bootstraps
+    whole = model.n_step_targets(data, next_values)
+    assert whole[0].item() == pytest.approx(1 + 0.5 * 2 + 0.25 * 4 + 0.125 * 40)
+    for longer in (4, 7):
+        model.n_steps = longer
+        assert th.equal(model.n_step_targets(data, next_values), whole), longer
+
+
+@pytest.mark.parametrize("settings", [{"seq_len": 1, "burn_in": 0}, {"seq_len": 4, "burn_in": 0, "n_steps": 9}])
+def test_drqn_trains_with_a_horizon_longer_than_its_windows(settings):
+    model = small_drqn(HarvestVecEnv(2, seed=0), learning_starts=40, **settings)
+    model.learn(120)
+    assert model._n_updates > 0
+
+
+def test_a_new_drqn_acts_greedily_until_it_learns_as_sb3s_dqn():
+    model = small_drqn(HarvestVecEnv(2, seed=0), exploration_initial_eps=1.0, learning_starts=0)
+    assert model.exploration_rate == 0.0
+    obs = HarvestVecEnv(2, seed=3).reset()
+    greedy, _ = model.predict(obs, deterministic=True)
+    for _ in range(20):
+        assert np.array_equal(model.predict(obs)[0], greedy), "predict before learn does not explore"
+    model.learn(30, total_episodes=100)  # epsilon starts from exploration_initial_eps at a fresh learn
+    assert 0.0 < model.exploration_rate <= 1.0
+    model.exploration_rate = 0.0
+    model.learn(30, total_episodes=100)  # a second fresh learn starts its schedule again
+    assert model.exploration_rate > 0.9
+
+
+class DictObservations(gym.Env):
+    observation_space = spaces.Dict({"a": spaces.Box(0, 1, (2,))})
+    action_space = spaces.Discrete(2)
+
+
+def test_a_dict_observation_space_is_refused_clearly():
+    with pytest.raises(ValueError, match="needs a Box observation space.*Dict"):
+        DRQN("LstmQPolicy", DictObservations())
+
+
+def test_loading_another_algorithms_zip_is_refused_clearly(tmp_path):
+    from stable_baselines3 import DQN
+
+    DQN("MlpPolicy", "CartPole-v1", learning_starts=0, buffer_size=100).save(tmp_path / "dqn.zip")
+    with pytest.raises(ValueError, match="DQNPolicy is not a recurrent Q-policy"):
+        DRQN.load(tmp_path / "dqn.zip")
+
+
+def test_a_buffer_too_short_for_an_episode_says_so():
+    env = HarvestVecEnv(3, seed=0, height=5, width=5, min_fruits=2, max_fruits=4, min_obstacles=1, max_obstacles=3,
+                        max_steps=12)  # fmt: skip
+    model = small_drqn(env, buffer_size=30, episode_windows=True, learning_starts=20)  # 10 steps per env
+    with pytest.raises(RuntimeError, match="raise buffer_size"):
+        model.learn(600)

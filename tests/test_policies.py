@@ -130,3 +130,11 @@ def test_the_policy_alone_saves_and_loads(tmp_path):
     np.testing.assert_array_equal(loaded_q, q_values)
     np.testing.assert_array_equal(np.stack([loaded_h, loaded_c]), np.stack([h, c]))
     assert loaded.lstm_hidden_size == 8 and loaded.net_arch == [8]
+
+
+def test_only_uint8_pixels_in_0_255_are_scaled():
+    counts = spaces.Box(0, 10, (4,), np.uint8)
+    pixels = spaces.Box(0, 255, (4,), np.uint8)
+    schedule = lambda _: 1e-3  # noqa: E731
+    assert not LstmQPolicy(counts, spaces.Discrete(2), schedule).q_net.scale_uint8
+    assert LstmQPolicy(pixels, spaces.Discrete(2), schedule).q_net.scale_uint8

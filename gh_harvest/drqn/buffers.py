@@ -175,7 +175,7 @@ class SequenceReplayBuffer(BaseBuffer):
             # Logical positions of stored episode starts (an episode whose start was overwritten is never drawn).
             starts = np.flatnonzero(np.roll(self.episode_step[:count], -oldest, axis=0).ravel() == 0)
             if len(starts) == 0:
-                raise RuntimeError("the replay buffer holds no episode start yet; raise learning_starts")
+                raise self._no_episode_start()
             pick = starts[np.random.randint(0, len(starts), size=batch_size)]
             first, env = np.divmod(pick, self.n_envs)
             return env, first, first
@@ -191,6 +191,15 @@ class SequenceReplayBuffer(BaseBuffer):
         first = np.maximum.reduce([train_start - self.burn_in, train_start - steps_into_episode, np.zeros_like(env)])
         return env, first, train_start
 
+    def _no_episode_start(self) -> RuntimeError:
+        """The error for sampling whole episodes from a buffer that holds no episode's first step."""
+        if self.full:  # every start overwritten: an env's share of the buffer is shorter than its episodes
+            return RuntimeError(
+                f"the replay buffer keeps {self.buffer_size} steps per env, too few to hold an episode's start; "
+                "raise buffer_size"
+            )
+        return RuntimeError("the replay buffer holds no episode start yet; raise learning_starts")
+
     def _episode_spans(self, count: int, oldest: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every stored episode whose first step is still stored: its env, logical start and stored length."""
         steps = np.roll(self.episode_step[:count], -oldest, axis=0)
@@ -205,7 +214,7 @@ class SequenceReplayBuffer(BaseBuffer):
             starts.append(first)
             lengths.append(last - first + 1)
         if not sum(len(x) for x in starts):
-            raise RuntimeError("the replay buffer holds no episode start yet; raise learning_starts")
+            raise self._no_episode_start()
         return np.concatenate(envs), np.concatenate(starts), np.concatenate(lengths)
 
     def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> SequenceSamples:  # type: ignore[override]

@@ -304,7 +304,7 @@ class DRQN(OffPolicyAlgorithm):
         self.auxiliary_loss = auxiliary_loss
         self.auxiliary_targets = auxiliary_targets
         self.n_torch_threads = n_torch_threads
-        self.exploration_rate = exploration_initial_eps
+        self.exploration_rate = 0.0  # greedy until learn starts the schedule, as SB3's DQN
         self._n_calls = 0
         self._total_episodes: int | None = None
         self._episodes_at_learn_start = 0
@@ -323,6 +323,8 @@ class DRQN(OffPolicyAlgorithm):
             th.set_num_threads(self.n_torch_threads)
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
+        if not isinstance(self.observation_space, spaces.Box):  # the sequence buffer stores arrays
+            raise ValueError(f"DRQN needs a Box observation space, got {type(self.observation_space).__name__}")
         if self.replay_buffer is None:
             self.replay_buffer = SequenceReplayBuffer(
                 self.buffer_size,
@@ -337,6 +339,12 @@ class DRQN(OffPolicyAlgorithm):
             self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
         )
         self.policy = self.policy.to(self.device)
+        if not (hasattr(self.policy, "initial_state") and hasattr(self.policy, "q_net")):
+            # e.g. DRQN.load of another algorithm's zip, whose policy class it names
+            raise ValueError(
+                f"{type(self.policy).__name__} is not a recurrent Q-policy (DRQN needs one like LstmQPolicy, with "
+                "q_net and initial_state); a model of another algorithm loads with that algorithm's class"
+            )
         self._convert_train_freq()
         if self.n_envs > 1 and self.train_freq.unit.value != "step":  # as SB3, which finds out only in learn
             raise ValueError("train_freq in episodes needs a single env; count it in steps with several envs")
@@ -559,7 +567,8 @@ class DRQN(OffPolicyAlgorithm):
         stop = (data.episode_end | ~valid_next).float()
 
         def ahead(x: th.Tensor, k: int, fill: float) -> th.Tensor:
-            return th.cat([x[k:], th.full((k, batch), fill, device=self.device)]) if k else x
+            # k may pass the window's end (n_steps longer than the window): every row is fill then.
+            return th.cat([x[k:], th.full((min(k, window), batch), fill, device=self.device)]) if k else x
 
         targets = th.zeros_like(rewards)
         running = th.ones_like(rewards)
@@ -649,6 +658,8 @@ class DRQN(OffPolicyAlgorithm):
             self.replay_buffer.truncate_last_steps()
             self._reset_rollout_state()
         self._episodes_at_learn_start = 0 if reset_num_timesteps else self._episode_num
+        if reset_num_timesteps:  # a fresh schedule; a continued learn keeps the rate it reached
+            self.exploration_rate = self.exploration_initial_eps
         return super().learn(
             total_timesteps=total_timesteps,
             callback=callback,
