@@ -266,6 +266,14 @@ class LstmQPolicy(BasePolicy):
             q_values, state = self.q_net.step(th.as_tensor(observation, device=state[0].device), state)
         return q_values.argmax(dim=1).cpu().numpy(), state
 
+    def forward(
+        self, obs: th.Tensor, state: tuple[th.Tensor, th.Tensor], episode_start: th.Tensor
+    ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        """Greedy actions and the next ``(h, c)`` of one step, tensors in and out (what an export traces), as
+        sb3-contrib's recurrent policies take the state and episode starts beside the observation."""
+        q_values, state = self.step_q_values(obs, state, episode_start)
+        return q_values.argmax(dim=1), state
+
     def _predict(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
         # Memoryless call (zero state), for SB3 code paths that ignore the state.
         state = self.initial_state(observation.shape[0])

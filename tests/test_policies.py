@@ -138,3 +138,16 @@ def test_only_uint8_pixels_in_0_255_are_scaled():
     schedule = lambda _: 1e-3  # noqa: E731
     assert not LstmQPolicy(counts, spaces.Discrete(2), schedule).q_net.scale_uint8
     assert LstmQPolicy(pixels, spaces.Discrete(2), schedule).q_net.scale_uint8
+
+
+def test_calling_the_policy_steps_it_as_predict_does():
+    model = DRQN("LstmQPolicy", HarvestVecEnv(2, seed=0), policy_kwargs={"net_arch": [8], "lstm_hidden_size": 8})
+    obs = HarvestVecEnv(2, seed=4).reset()
+    actions, state = model.predict(obs, deterministic=True)
+    again, state = model.predict(obs, state=state, episode_start=np.zeros(2), deterministic=True)
+    with th.no_grad():
+        zero = tuple(th.as_tensor(s) for s in model.policy.initial_state(2))
+        first, tensor_state = model.policy(th.as_tensor(obs), zero, th.ones(2))
+        second, tensor_state = model.policy(th.as_tensor(obs), tensor_state, th.zeros(2))
+    assert np.array_equal(first.numpy(), actions) and np.array_equal(second.numpy(), again)
+    assert all(np.allclose(t.numpy(), s) for t, s in zip(tensor_state, state, strict=True))
