@@ -22,6 +22,7 @@ from typing import Any, Self
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from gh_harvest.config import HarvestConfig
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
 
 # The ``EvaluationResult`` figures where higher is better and that every validation has (never None).
@@ -37,12 +38,29 @@ def validation_rank(summary: dict[str, Any], metric: str, max_collisions: float 
     return within, float(summary[metric])
 
 
+def training_env_kwargs(venv: Any) -> dict[str, Any] | None:
+    """The ``HarvestConfig`` settings of a training env: a ``HarvestVecEnv`` under any ``VecEnvWrapper`` s, or a
+    vec env of ``HarvestEnv`` s (read from its first env); None for any other env."""
+    if venv is None:
+        return None
+    base = venv.unwrapped
+    config = getattr(base, "config", None)
+    if not isinstance(config, HarvestConfig):
+        try:
+            config = base.get_attr("config", indices=[0])[0]
+        except AttributeError:  # no env of it has one: not a greenhouse
+            return None
+    return config.to_dict() if isinstance(config, HarvestConfig) else None
+
+
 class KeepBestOnValidation(BaseCallback):
     """Validate every ``every`` episodes from ``start`` on; restore the best weights at the end of training.
 
     :param every: training episodes between validations.
     :param n_episodes: validation layouts per check.
-    :param env_kwargs: the training env's ``HarvestConfig`` settings.
+    :param env_kwargs: the ``HarvestConfig`` settings to validate on: the training env's. None: those of the
+        training env, read when training starts from its ``HarvestVecEnv`` (under any SB3 wrappers) or the
+        ``HarvestEnv`` s of a ``DummyVecEnv``; the default greenhouse if it is neither (and before training).
     :param start: validate from this episode count on, at ``start`` and every ``every`` episodes after it (at
         ``every`` if ``start`` is smaller); earlier weights are rarely the best.
     :param metric: ``EvaluationResult`` field to maximise; ``mean_return`` weighs success, speed and collisions.
@@ -73,6 +91,7 @@ class KeepBestOnValidation(BaseCallback):
         self.every, self.n_episodes, self.metric = every, n_episodes, metric
         self.max_collisions = max_collisions
         self.env_kwargs = dict(env_kwargs or {})
+        self._env_kwargs_given = env_kwargs is not None
         self.first_check = max(start, every)
         self.episodes = episodes_done
         self.next_check = self._due_after(episodes_done)
@@ -96,6 +115,12 @@ class KeepBestOnValidation(BaseCallback):
             max_collisions=config["validation_max_collisions"],
             episodes_done=episodes_done,
         )
+
+    def _init_callback(self) -> None:
+        if not self._env_kwargs_given:
+            # The observation spaces of most settings match, so validating on the default greenhouse would run
+            # without complaint and choose the snapshot that plays another greenhouse best.
+            self.env_kwargs = training_env_kwargs(self.training_env) or {}
 
     def _due_after(self, episodes: int) -> int:
         """The first check count above ``episodes``: ``first_check``, then every ``every`` episodes after it."""

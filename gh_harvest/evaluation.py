@@ -195,16 +195,32 @@ def check_action_space(agent: Any, config: HarvestConfig) -> None:
     variants = [
         env_id for env_id, kwargs in registered.items() if len(action_names(HarvestConfig.from_kwargs(**kwargs))) == n
     ]
+    # Read from the library (env_kwargs) and from the command line (--env-id) alike: name both.
     if len(variants) == 1:
-        hint = f"--env-id {variants[0]}"
+        hint = f"the env settings of {variants[0]} ({_env_kwargs_of(variants[0])}; --env-id {variants[0]})"
     elif variants:
-        hint = f"the --env-id of its variant, one of {', '.join(variants)}"
+        default = f", none for {DEFAULT_ENV_ID}" if DEFAULT_ENV_ID in variants else ""
+        hint = (
+            f"the env settings of its variant, one of {', '.join(variants)} "
+            f"(env_kwargs=gh_harvest.VARIANTS[<id>]{default}; --env-id <id>)"
+        )
     else:
-        hint = "the --env-id and env settings it was trained with"
+        hint = "the env settings it was trained with (env_kwargs; its run's env, or --env-id)"
     raise UserError(
         f"the model acts in {space}, but this greenhouse's action space is {env_space} ({', '.join(names)}): "
         f"it was trained on another variant or other env settings; evaluate it with {hint}"
     )
+
+
+def _env_kwargs_of(env_id: str) -> str:
+    """How the library spells a registered env's settings, for error messages."""
+    return "no env_kwargs" if env_id == DEFAULT_ENV_ID else f"env_kwargs=gh_harvest.VARIANTS[{env_id!r}]"
+
+
+def _check_count(what: str, value: Any) -> None:
+    """A ``UserError`` unless ``value`` is a positive int (a bool is none)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise UserError(f"{what} must be a positive integer, got {value!r}")
 
 
 def evaluate(
@@ -219,12 +235,13 @@ def evaluate(
     """Play ``n_episodes`` held-out episodes with ``agent`` and summarise them.
 
     ``agent`` is anything with ``predict(observation, state, episode_start, deterministic)``: an SB3
-    model (recurrent ones carry their state), a ``Planner``. ``env_kwargs`` are ``HarvestConfig``
+    model (recurrent ones carry their state), a ``Planner`` (bound to each batch's env: a ``FrontierPlanner``
+    built without a config plays by its rules, one built for others is refused). ``env_kwargs`` are ``HarvestConfig``
     fields (a ``layout`` in them plays that one map every episode). ``on_episodes(n)`` is called as
-    ``n`` more episodes finish (for progress bars).
+    ``n`` more episodes finish (for progress bars). ``batch_size``: how many episodes play at once, at most.
     """
-    if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
-        raise UserError(f"the number of evaluation episodes must be a positive integer, got {n_episodes!r}")
+    _check_count("the number of evaluation episodes", n_episodes)
+    _check_count("the evaluation batch_size (episodes played at once)", batch_size)
     env_kwargs = dict(env_kwargs or {})
     config = HarvestConfig.from_kwargs(**env_kwargs)
     wrapping = observation_wrapping(agent, config)

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from gh_harvest.config import HarvestConfig
+from gh_harvest.errors import UserError
 from gh_harvest.world import FRUIT, GRAY, GREEN, MOVES, OBSTACLE, PICK, RED, ROBOT_FULL_COLOR, WHITE
 
 # What the frontier planner believes of a cell it has seen.
@@ -51,7 +52,8 @@ class Planner:
     """A scripted agent for a batch of greenhouses, with the ``predict`` signature of SB3 recurrent policies."""
 
     def bind(self, env: Any) -> None:
-        """Called by ``evaluate`` with the (unwrapped) environment before playing; only the oracle reads it."""
+        """Called by ``evaluate`` with the (unwrapped) environment before playing: the oracle reads its hidden map,
+        the frontier planner its rules (``FrontierPlanner.bind``)."""
 
     def initial_memory(self, i: int) -> Any:
         """A fresh memory for greenhouse ``i`` at the start of an episode."""
@@ -69,8 +71,17 @@ class Planner:
         deterministic: bool = True,
         active: np.ndarray | None = None,
     ) -> tuple[np.ndarray, list[Any]]:
-        """Actions for a batch of observations ``(n, side, side, 3)``; ``active`` (bool, n) skips finished envs."""
+        """Actions for a batch of observations ``(n, side, side, 3)``; ``active`` (bool, n) skips finished envs.
+
+        As SB3's ``predict``, one greenhouse's unbatched ``(side, side, 3)`` window gets one unbatched action (a
+        0-d array); its ``state`` is still a list of one memory, and ``episode_start``/``active`` may be scalars.
+        """
         observation = np.asarray(observation)
+        single = observation.ndim == 3
+        if single:
+            observation = observation[None]
+            episode_start = None if episode_start is None else np.atleast_1d(episode_start)
+            active = None if active is None else np.atleast_1d(active)
         n = len(observation)
         if state is None:
             state = [None] * n
@@ -85,7 +96,7 @@ class Planner:
             if episode_start[i] or state[i] is None:
                 state[i] = self.initial_memory(i)
             actions[i] = self.act(i, observation[i], state[i])
-        return actions, state
+        return (actions.squeeze(axis=0) if single else actions), state
 
 
 class RandomPlanner(Planner):
@@ -113,13 +124,42 @@ class FrontierPlanner(Planner):
     It acts only from its observations and the memory of its own moves. It starts at the base, moves
     only into cells it has seen to be passable (so every move succeeds and dead reckoning is exact) and
     counts the fruits it picks; a full-load robot pixel in the window confirms the count.
+
+    It plays by the greenhouse's ``capacity``, ``view_radius`` and ``pick_action``. Built without a ``config``, it
+    takes them from the environment ``bind`` gives it (``evaluate`` does; Table I's until then); built for a
+    ``config``, ``bind`` refuses a greenhouse whose rules differ (as ``evaluate`` refuses a model of another one).
     """
 
     def __init__(self, config: HarvestConfig | None = None):
-        config = config or HarvestConfig()
+        self.config_given = config is not None
+        self._play_by(config or HarvestConfig())
+
+    def _play_by(self, config: HarvestConfig) -> None:
         self.capacity = config.capacity
         self.radius = config.view_radius
         self.pick_action = config.pick_action
+
+    def bind(self, env: Any) -> None:
+        """Play by ``env.config``'s rules (``HarvestEnv``, ``HarvestVecEnv``); a ``UserError`` if built for others."""
+        config = getattr(env, "config", None)
+        if not isinstance(config, HarvestConfig):
+            return  # an env that does not say: the rules it was built with
+        if not self.config_given:
+            self._play_by(config)
+            return
+        # Planning for another window size or load misreads every window: it drives into obstacles or never
+        # goes home. The other settings (rewards, sizes, ripening) change nothing it does.
+        built = {"capacity": self.capacity, "view_radius": self.radius, "pick_action": self.pick_action}
+        wrong = [
+            f"{key} {value} (the greenhouse's: {getattr(config, key)})"
+            for key, value in built.items()
+            if getattr(config, key) != value
+        ]
+        if wrong:
+            raise UserError(
+                f"this FrontierPlanner was built for another greenhouse: {', '.join(wrong)}; build it with that "
+                "greenhouse's HarvestConfig, or with none to take the settings of the env it plays"
+            )
 
     def initial_memory(self, i: int) -> FrontierMemory:
         return FrontierMemory()

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch as th
 
-from gh_harvest import DRQN, HarvestVecEnv
-from gh_harvest.callbacks import KeepBestOnValidation
+from gh_harvest import DRQN, HarvestConfig, HarvestVecEnv
+from gh_harvest.callbacks import KeepBestOnValidation, training_env_kwargs
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
 
 SMALL = {
@@ -149,3 +149,37 @@ def test_a_metric_that_cannot_rank_snapshots_is_refused(metric):
     # steps_per_success is None when nothing succeeds, and both are lower-is-better: maximising them is wrong.
     with pytest.raises(ValueError, match="higher is better"):
         KeepBestOnValidation(every=1, metric=metric)
+
+
+def test_without_env_kwargs_validation_plays_the_training_envs_greenhouse(monkeypatch):
+    # The 5x5 and the default 10x10 greenhouse give the same observation space: nothing else would tell.
+    played = []
+
+    def recording(*args, **kwargs):
+        played.append(HarvestConfig.from_kwargs(**kwargs["env_kwargs"]))
+        return evaluate(*args, **kwargs)
+
+    monkeypatch.setattr("gh_harvest.callbacks.evaluate", recording)
+    model = tiny_drqn()
+    keep = KeepBestOnValidation(every=5, n_episodes=3)
+    model.learn(2000, total_episodes=10, callback=keep)
+    assert len(played) >= 2 and set(played) == {HarvestConfig.from_kwargs(**SMALL)}
+    # Given settings are kept as given, the default greenhouse's ({}) too.
+    explicit = KeepBestOnValidation(every=5, env_kwargs={})
+    explicit.init_callback(model)
+    assert explicit.env_kwargs == {}
+
+
+def test_the_settings_are_read_through_wrappers_and_from_a_dummy_vec_env_of_harvest_envs():
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
+
+    from gh_harvest import HarvestEnv
+    from gh_harvest.make import make_vec_env
+
+    small = HarvestConfig.from_kwargs(**SMALL).to_dict()
+    assert training_env_kwargs(make_vec_env(2, seed=0, env_kwargs=SMALL, frame_stack=2)) == small
+    wide = SMALL | {"view_radius": 2}  # a 5x5x3 window, which SB3 transposes (a 3x3x3 one reads as channels first)
+    transposed = VecTransposeImage(HarvestVecEnv(2, seed=0, **wide))
+    assert training_env_kwargs(transposed) == HarvestConfig.from_kwargs(**wide).to_dict()
+    assert training_env_kwargs(DummyVecEnv([lambda: HarvestEnv(**SMALL)])) == small
+    assert training_env_kwargs(None) is None

@@ -155,3 +155,50 @@ def test_a_replay_is_the_evaluated_episode(variant):
         )
         assert len(frames) - 1 == played.steps[0] and info["is_success"] == played.successes[0]
         assert info["collisions"] == played.collisions[0]
+
+
+@pytest.mark.parametrize(("env_kwargs", "episodes"), [({"view_radius": 2}, 10), ({"capacity": 3, "min_fruits": 3}, 20)])
+def test_a_frontier_planner_built_without_a_config_plays_by_the_evaluated_greenhouse(env_kwargs, episodes):
+    matched = evaluate(FrontierPlanner(HarvestConfig.from_kwargs(**env_kwargs)), episodes, env_kwargs=env_kwargs)
+    planner = FrontierPlanner()
+    played = evaluate(planner, episodes, env_kwargs=env_kwargs)
+    assert played.returns == matched.returns and played.success_rate == matched.success_rate >= 0.9
+    # Bound to each greenhouse in turn, it plays by each one's rules: the default one's again after.
+    assert evaluate(planner, 5).returns == evaluate(FrontierPlanner(HarvestConfig()), 5).returns
+
+
+def test_a_frontier_planner_built_for_another_greenhouse_is_refused():
+    with pytest.raises(UserError, match=r"view_radius 1 \(the greenhouse's: 2\)"):
+        evaluate(FrontierPlanner(HarvestConfig()), 2, env_kwargs={"view_radius": 2})
+    with pytest.raises(UserError, match=r"capacity 2 \(the greenhouse's: 3\)"):
+        evaluate(FrontierPlanner(HarvestConfig()), 2, env_kwargs={"capacity": 3, "min_fruits": 3})
+    # Settings it does not play by (the rewards) are no mismatch.
+    rewards = {"reward_move": -1.0}
+    assert evaluate(FrontierPlanner(HarvestConfig()), 3, env_kwargs=rewards).successes == (
+        evaluate(FrontierPlanner(HarvestConfig.from_kwargs(**rewards)), 3, env_kwargs=rewards).successes
+    )
+
+
+@pytest.mark.parametrize("bad", [0, -1, 2.5, True])
+def test_batch_size_must_be_a_positive_integer(bad):
+    with pytest.raises(UserError, match=f"batch_size .*must be a positive integer, got {bad!r}"):
+        evaluate(OraclePlanner(), 3, batch_size=bad)
+
+
+def test_another_action_space_is_refused_in_terms_of_the_library_and_the_cli():
+    from types import SimpleNamespace
+
+    from gymnasium import spaces
+
+    from gh_harvest.env import VARIANTS
+
+    multi_fruit = "GreenhouseHarvest-MultiFruit-v0"
+    with pytest.raises(UserError) as refused:
+        evaluate(SimpleNamespace(action_space=spaces.Discrete(5)), 2)  # a model with a pick action, on v0
+    message = str(refused.value)
+    assert f"env_kwargs=gh_harvest.VARIANTS[{multi_fruit!r}]" in message and f"--env-id {multi_fruit}" in message
+    with pytest.raises(UserError) as refused:
+        evaluate(SimpleNamespace(action_space=spaces.Discrete(4)), 2, env_kwargs=VARIANTS[multi_fruit])
+    message = str(refused.value)  # a 4-action model may be of several variants, v0's settings being none
+    assert "env_kwargs=gh_harvest.VARIANTS[<id>], none for GreenhouseHarvest-v0; --env-id <id>" in message
+    assert "one of GreenhouseHarvest-v0, GreenhouseHarvest-Static-v0" in message

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gh_harvest import HarvestEnv
-from gh_harvest.evaluation import evaluate
+from gh_harvest.evaluation import EVAL_SEED_START, evaluate
 from gh_harvest.planners import FrontierPlanner, OraclePlanner, RandomPlanner, make_planner
 
 
@@ -92,3 +92,23 @@ def test_oracle_needs_the_env():
     obs, _ = env.reset(seed=0)
     with pytest.raises(RuntimeError, match="bind"):
         OraclePlanner().predict(obs[None])
+
+
+@pytest.mark.parametrize("name", ["random", "frontier", "oracle"])
+def test_an_unbatched_observation_gets_an_unbatched_action_as_in_sb3(name):
+    # SB3's predict takes one env's observation without the batch axis and answers one action without it.
+    env = HarvestEnv()
+    batched, single = make_planner(name, seed=0), make_planner(name, seed=0)
+    batched.bind(env)
+    single.bind(env)
+    obs, _ = env.reset(seed=EVAL_SEED_START)
+    state_b = state_s = None
+    for step in range(40):
+        start = np.array([step == 0])
+        action_b, state_b = batched.predict(obs[None], state_b, start)
+        action_s, state_s = single.predict(obs, state_s, bool(step == 0))
+        assert action_b.shape == (1,) and action_s.shape == () and int(action_s) == int(action_b[0])
+        assert len(state_s) == 1
+        obs, _, terminated, truncated, _ = env.step(action_s)
+        if terminated or truncated:
+            break
