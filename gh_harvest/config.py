@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -12,6 +13,12 @@ from typing import Any
 from gh_harvest.layout import NAMED_LAYOUTS, Layout, LayoutError, as_layout, read_map_file, rows_free_cells
 
 LAYOUT_KINDS = ("random", "rows")
+
+# Keyword arguments of other APIs that users reach for, and the setting that does their job here.
+SETTING_HINTS = {
+    "max_episode_steps": "to limit the episode length use max_steps (max_episode_steps is gymnasium.make's "
+    "TimeLimit wrapper, not a setting of the greenhouse)",
+}
 
 
 class ConfigError(ValueError):
@@ -67,6 +74,7 @@ class HarvestConfig:
     ripen_prob: float = 0.1
 
     def __post_init__(self) -> None:
+        self._plain_numbers()
         for name in ("height", "width", "min_fruits", "max_fruits", "min_obstacles", "max_obstacles"):
             _check_int(name, getattr(self, name), low=0)
         _check_int("height", self.height, low=2, high=256)
@@ -115,6 +123,21 @@ class HarvestConfig:
             raise ConfigError(f"ripen_prob must be a probability between 0 and 1, got {prob!r}")
         if self.layout is not None:
             object.__setattr__(self, "layout", self._check_layout(self.layout))
+
+    def _plain_numbers(self) -> None:
+        """Store numpy numbers (``np.int64(6)``, ``np.float32(5.0)``) as Python ones, before the checks.
+
+        So a config built from numpy values (a sweep's grid, a tuner's sample) is accepted and stays
+        YAML/JSON-serialisable. Only whole numbers become ints; a bool stays a bool (refused by the checks).
+        """
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if type(value) in (int, float, bool) or not isinstance(value, numbers.Real):
+                continue  # plain already, or not a number: the checks below judge it
+            if f.type == "int" and isinstance(value, numbers.Integral):
+                object.__setattr__(self, f.name, int(value))
+            elif f.type == "float":
+                object.__setattr__(self, f.name, int(value) if isinstance(value, numbers.Integral) else float(value))
 
     def _check_layout(self, spec: Any) -> str:
         """The map text ``spec`` names, checked to be playable under this config."""
@@ -188,7 +211,10 @@ class HarvestConfig:
         valid = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(kwargs) - valid)
         if unknown:
-            raise ConfigError(f"unknown setting(s) {', '.join(unknown)}; valid settings: {', '.join(sorted(valid))}")
+            hints = "".join(f"; {SETTING_HINTS[key]}" for key in unknown if key in SETTING_HINTS)
+            raise ConfigError(
+                f"unknown setting(s) {', '.join(unknown)}; valid settings: {', '.join(sorted(valid))}{hints}"
+            )
         return cls(**kwargs)
 
     def to_dict(self) -> dict[str, Any]:

@@ -7,11 +7,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from gh_harvest.config import HarvestConfig
 from gh_harvest.layout import Layout
 from gh_harvest.render import render_ansi, render_rgb
-from gh_harvest.world import World, action_names, check_actions
+from gh_harvest.world import World, action_names, describe_actions
 
 # The paper's future work (Section IV) as registered variants of ``GreenhouseHarvest-v0``: each is the
 # same environment under these keyword arguments, so ``gym.spec(env_id).kwargs`` builds any of them,
@@ -51,6 +52,33 @@ def observation_space(config: HarvestConfig) -> spaces.Box:
     return spaces.Box(0, 255, (side, side, 3), np.uint8)
 
 
+def as_action(action: Any, names: tuple[str, ...]) -> np.ndarray:
+    """One action of the single env as the int64 batch of one the world steps, or a ``ValueError``.
+
+    Takes a Python int, a numpy integer (SB3's ``DummyVecEnv`` passes ``np.int64`` scalars) or an
+    integer array holding one action, of shape ``()`` or ``(1,)`` (as a policy's batch of one gives).
+    Anything else is refused rather than converted: ``int(2.5)``, ``int("1")`` or ``int(True)`` would
+    play an action nobody chose. A bool is refused although Python counts it an int.
+    """
+    if isinstance(action, (int, np.integer)) and not isinstance(action, bool):
+        # Checked before the conversion: an int beyond int64 is out of range, not an OverflowError.
+        if not 0 <= action < len(names):
+            raise ValueError(f"action {action} is out of range: {describe_actions(names)}")
+        return np.array([action], dtype=np.int64)
+    if isinstance(action, np.ndarray):
+        if action.shape not in ((), (1,)):
+            raise ValueError(
+                f"expected one action, an integer (or an integer array of shape () or (1,)), "
+                f"got an array of shape {action.shape}"
+            )
+        if action.dtype.kind in "iu":
+            return as_action(action.reshape(())[()], names)
+        raise ValueError(
+            f"action {action.item()!r} is not an integer (a {action.dtype.name} array): {describe_actions(names)}"
+        )
+    raise ValueError(f"action {action!r} is a {type(action).__name__}, not an integer: {describe_actions(names)}")
+
+
 class HarvestEnv(gym.Env):
     """A robot collects fruit on a greenhouse grid it sees only around itself, and brings it home.
 
@@ -76,6 +104,9 @@ class HarvestEnv(gym.Env):
         self.action_space = spaces.Discrete(len(self._action_names))
         self._fixed_layout = Layout.from_string(self.config.layout) if self.config.layout else None
         self.world = World(self.config, 1)
+        # As gymnasium's OrderEnforcing, for the env used without gym.make: before the first reset
+        # the world holds no episode (it would step an unseeded field, and render nothing).
+        self._has_reset = False
 
     @property
     def layout(self) -> Layout:
@@ -92,16 +123,20 @@ class HarvestEnv(gym.Env):
         if not self.world.continues(0, fresh) and shape != (self.world.height, self.world.width):
             self.world = World(self.config, 1, *shape)
         self.world.new_episode(0, self.np_random, layout, fresh)
+        self._has_reset = True
         return self.world.observe()[0], self.world.info(0, success=False)
 
     def step(self, action):
-        actions = np.array([action], dtype=np.int64)
-        check_actions(actions, self._action_names)
+        if not self._has_reset:
+            raise ResetNeeded("call reset() before step(): the greenhouse has no episode yet")
+        actions = as_action(action, self._action_names)
         reward, terminated, truncated, _, _ = self.world.step(actions)
         info = self.world.info(0, success=bool(terminated[0]))
         return self.world.observe()[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
     def render(self):
+        if not self._has_reset:
+            raise ResetNeeded("call reset() before render(): the greenhouse has no episode yet")
         if self.render_mode == "rgb_array":
             return render_rgb(self.world, 0)
         if self.render_mode == "ansi":

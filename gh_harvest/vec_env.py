@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Sequence
 from typing import Any
 
@@ -15,7 +16,7 @@ from gh_harvest.config import HarvestConfig
 from gh_harvest.env import observation_space
 from gh_harvest.layout import Layout
 from gh_harvest.render import render_rgb
-from gh_harvest.world import World, action_names, check_actions
+from gh_harvest.world import World, action_names, check_actions, describe_actions
 
 
 class HarvestVecEnv(VecEnv):
@@ -30,7 +31,10 @@ class HarvestVecEnv(VecEnv):
 
     ``set_options([{"layout": ...}, ...])`` plays those maps at the next ``reset()`` only (checked as
     the ``layout`` setting is); they must all be of the env's shape (``height`` x ``width``, or the
-    ``layout`` setting's). Actions outside the action space raise a ``ValueError``.
+    ``layout`` setting's). Actions outside the action space raise a ``ValueError``: ``n_envs`` integers
+    (any integer dtype, any shape of that size), none converted from floats, bools or strings.
+    ``seed([s_0, s_1, ...])`` seeds env ``i``'s next reset with ``s_i`` (``None``: it goes on with its
+    generator), as gymnasium's ``SyncVectorEnv.reset(seed=[...])`` does.
     """
 
     def __init__(
@@ -40,8 +44,9 @@ class HarvestVecEnv(VecEnv):
         render_mode: str | None = None,
         **env_kwargs: Any,
     ):
-        if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+        if isinstance(n_envs, bool) or not isinstance(n_envs, numbers.Integral) or n_envs < 1:
             raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
+        n_envs = int(n_envs)  # a numpy integer too, as a plain int for SB3 and the records
         if render_mode not in (None, "rgb_array"):
             raise ValueError(
                 f"HarvestVecEnv renders rgb_array frames only (render_mode None or 'rgb_array'), got {render_mode!r}"
@@ -51,14 +56,17 @@ class HarvestVecEnv(VecEnv):
         self._fixed_layout = Layout.from_string(self.config.layout) if self.config.layout else None
         shape = self._fixed_layout.shape if self._fixed_layout else (self.config.height, self.config.width)
         self.world = World(self.config, n_envs, *shape)
-        self._rngs = [seeding.np_random(None if seed is None else seed + i)[0] for i in range(n_envs)]
+        rngs = [seeding.np_random(None if seed is None else seed + i) for i in range(n_envs)]
+        self._rngs = [rng for rng, _ in rngs]
+        # The seed of each env's generator (drawn when unseeded): gymnasium's ``np_random_seed``.
+        self.rng_seeds = [rng_seed for _, rng_seed in rngs]
         self._actions = np.zeros(n_envs, dtype=np.int64)
         self._action_names = action_names(self.config)
         super().__init__(n_envs, observation_space(self.config), spaces.Discrete(len(self._action_names)))
 
     def _new_episode(self, i: int, seed: int | None = None, layout: Layout | None = None) -> None:
         if seed is not None:
-            self._rngs[i] = seeding.np_random(seed)[0]
+            self._rngs[i], self.rng_seeds[i] = seeding.np_random(seed)
         fresh = seed is not None or layout is not None
         self.world.new_episode(i, self._rngs[i], self._fixed_layout if layout is None else layout, fresh=fresh)
 
@@ -74,6 +82,20 @@ class HarvestVecEnv(VecEnv):
                 f"greenhouses of one shape, {self.world.height}x{self.world.width}; give every env a map of it"
             )
         return layout
+
+    def seed(self, seed: int | Sequence[int | None] | None = None) -> Sequence[int | None]:
+        """Seed the next reset: env ``i`` with ``seed + i``, or with ``seed[i]`` given one seed per env.
+
+        ``None`` draws a random base seed (as SB3's ``VecEnv.seed``); a ``None`` in a list leaves that
+        env's generator as it is (as gymnasium's ``SyncVectorEnv``). Returns the seeds of the envs.
+        """
+        if seed is None or isinstance(seed, numbers.Integral):
+            return super().seed(seed)
+        seeds = list(seed)
+        if len(seeds) != self.num_envs:
+            raise ValueError(f"expected one seed per env, {self.num_envs}, got {len(seeds)}: {seeds!r}")
+        self._seeds = seeds
+        return seeds
 
     def reset(self) -> np.ndarray:
         """Start a new episode in every env, with the seeds and options set since the last reset.
@@ -92,9 +114,25 @@ class HarvestVecEnv(VecEnv):
         return self.world.observe()
 
     def step_async(self, actions: np.ndarray) -> None:
-        actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
+        actions = np.asarray(actions)
+        # One dtype and size check, cheap on every step: a float, bool or str action is refused
+        # rather than truncated into an action nobody chose.
+        if actions.dtype.kind not in "iu" or actions.size != self.num_envs:
+            raise ValueError(self._bad_actions(actions))
+        actions = actions.astype(np.int64, copy=False).reshape(self.num_envs)
         check_actions(actions, self._action_names)
         self._actions = actions
+
+    def _bad_actions(self, actions: np.ndarray) -> str:
+        """What is wrong with a batch of actions of the wrong size or a non-integer dtype."""
+        n = self.num_envs
+        if actions.size != n:
+            return f"expected {n} action(s), one per env (shape ({n},)), got an array of shape {actions.shape}"
+        first = actions.ravel()[0]
+        first = first.item() if isinstance(first, np.generic) else first  # 0.7, not np.float64(0.7)
+        env = " (env 0)" if n > 1 else ""
+        what = f"a {actions.dtype.name} array"
+        return f"action {first!r}{env} is not an integer ({what}): {describe_actions(self._action_names)}"
 
     def step_wait(self) -> VecEnvStepReturn:
         reward, terminated, truncated, _, _ = self.world.step(self._actions)

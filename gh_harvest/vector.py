@@ -13,26 +13,48 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from gh_harvest.render import render_ansi
 from gh_harvest.vec_env import HarvestVecEnv
 
 INFO_KEYS = ("fruits_collected", "fruits_total", "load", "collisions", "steps")
 
 
 class HarvestVectorEnv(VectorEnv):
-    """``num_envs`` greenhouses stepped together; ``reset(seed=s)`` seeds env i with ``s + i``."""
+    """``num_envs`` greenhouses stepped together.
 
-    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.SAME_STEP}
+    As gymnasium's ``SyncVectorEnv``: ``reset(seed=s)`` seeds env i with ``s + i`` and
+    ``reset(seed=[s_0, s_1, ...])`` with ``s_i`` (``None``: env i goes on with its generator);
+    ``np_random_seed`` and ``np_random`` are tuples, one entry per env; ``render()`` returns a
+    tuple of one frame (``rgb_array``) or text (``ansi``) per env.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "ansi"], "autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(self, num_envs: int, render_mode: str | None = None, **env_kwargs: Any):
-        self.batch = HarvestVecEnv(num_envs, render_mode=render_mode, **env_kwargs)
-        self.num_envs = num_envs
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        # The batch renders rgb_array frames; ansi text is drawn here from its world.
+        self.batch = HarvestVecEnv(
+            num_envs, render_mode="rgb_array" if render_mode == "rgb_array" else None, **env_kwargs
+        )
+        self.num_envs = self.batch.num_envs
         self.render_mode = render_mode
         self.single_observation_space = self.batch.observation_space
         self.single_action_space = self.batch.action_space
-        self.observation_space = batch_space(self.single_observation_space, num_envs)
-        self.action_space = batch_space(self.single_action_space, num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    @property
+    def np_random_seed(self) -> tuple[int, ...]:
+        """The seed of each env's generator, as ``SyncVectorEnv`` reports its envs' ``np_random_seed``."""
+        return tuple(self.batch.rng_seeds)
+
+    @property
+    def np_random(self) -> tuple[np.random.Generator, ...]:
+        """Each env's random generator, as ``SyncVectorEnv`` reports its envs' ``np_random``."""
+        return tuple(self.batch._rngs)
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         # This reset's seed and options only, as in gymnasium (HarvestVecEnv.reset leaves none pending).
         if seed is not None:
             self.batch.seed(seed)
@@ -68,4 +90,6 @@ class HarvestVectorEnv(VectorEnv):
         return infos
 
     def render(self):
+        if self.render_mode == "ansi":
+            return tuple(render_ansi(self.batch.world, i) for i in range(self.num_envs))
         return tuple(self.batch.get_images())

@@ -52,10 +52,13 @@ def check_actions(actions: np.ndarray, names: tuple[str, ...]) -> None:
         flat = actions.ravel()
         where = np.flatnonzero((flat < 0) | (flat >= len(names)))
         env = f" (env {where[0]})" if flat.size > 1 else ""
-        valid = ", ".join(f"{i} {name}" for i, name in enumerate(names))
-        raise ValueError(
-            f"action {flat[where[0]]}{env} is out of range: the actions are 0 to {len(names) - 1} ({valid})"
-        )
+        raise ValueError(f"action {flat[where[0]]}{env} is out of range: {describe_actions(names)}")
+
+
+def describe_actions(names: tuple[str, ...]) -> str:
+    """The valid actions, for error messages: ``the actions are 0 to 3 (0 up, 1 down, 2 left, 3 right)``."""
+    valid = ", ".join(f"{i} {name}" for i, name in enumerate(names))
+    return f"the actions are 0 to {len(names) - 1} ({valid})"
 
 
 def fruit_colours(levels: int, per_plant: int) -> np.ndarray:

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import copy
+import pickle
+
+import gymnasium as gym
 import numpy as np
 import pytest
 from conftest import DOWN, LEFT, RIGHT, UP, robot_cell
+from gymnasium.error import ResetNeeded
 
 import gh_harvest
 
@@ -190,6 +195,69 @@ def test_the_pick_action_is_in_range_only_with_pick_action():
     env.step(4)
     with pytest.raises(ValueError, match=r"action 5 is out of range: the actions are 0 to 4"):
         env.step(5)
+
+
+@pytest.mark.parametrize(
+    ("action", "what"),
+    [
+        (2.5, "a float"),
+        ("1", "a str"),
+        (True, "a bool"),
+        (np.bool_(True), "a bool"),
+        (np.float64(1.0), "a float64"),
+        (np.array([2.0]), r"not an integer \(a float64 array\)"),
+        ([1], "a list"),
+    ],
+)
+def test_a_non_integer_action_is_refused_not_converted(action, what):
+    env = gh_harvest.HarvestEnv()
+    env.reset(seed=0, options={"layout": OPEN})
+    with pytest.raises(ValueError, match=rf"action .* is {what}.*: the actions are 0 to 3 \(0 up, .* 3 right\)"):
+        env.step(action)
+    assert robot_cell(env) == (1, 1) and env.world.steps[0] == 0
+
+
+@pytest.mark.parametrize("action", [np.int64(RIGHT), np.uint8(RIGHT), np.array(RIGHT), np.array([RIGHT])])
+def test_an_integer_action_may_be_a_numpy_integer_or_an_array_of_one(action):
+    env = gh_harvest.HarvestEnv()
+    env.reset(seed=0, options={"layout": OPEN})
+    reference = gh_harvest.HarvestEnv()
+    reference.reset(seed=0, options={"layout": OPEN})
+    obs, reward, *_ = env.step(action)
+    expected_obs, expected_reward, *_ = reference.step(RIGHT)
+    np.testing.assert_array_equal(obs, expected_obs)
+    assert reward == expected_reward and robot_cell(env) == (1, 2)
+
+
+def test_several_actions_or_a_huge_one_are_a_clear_error():
+    env = gh_harvest.HarvestEnv()
+    env.reset(seed=0, options={"layout": OPEN})
+    with pytest.raises(ValueError, match=r"expected one action.*got an array of shape \(2,\)"):
+        env.step(np.array([RIGHT, LEFT]))
+    with pytest.raises(ValueError, match=rf"action {2**70} is out of range"):
+        env.step(2**70)
+    assert robot_cell(env) == (1, 1)
+
+
+@pytest.mark.parametrize("render_mode", [None, "rgb_array", "ansi"])
+def test_step_or_render_before_reset_is_a_clear_error(render_mode):
+    env = gh_harvest.HarvestEnv(render_mode=render_mode)
+    with pytest.raises(ResetNeeded, match=r"call reset\(\) before step\(\)"):
+        env.step(0)
+    with pytest.raises(ResetNeeded, match=r"call reset\(\) before render\(\)"):
+        env.render()
+    copied = pickle.loads(pickle.dumps(env))  # a copy of an env never reset needs a reset too
+    with pytest.raises(ResetNeeded):
+        copied.step(0)
+    env.reset(seed=0, options={"layout": OPEN})
+    env.step(RIGHT)
+    for twin in (copy.deepcopy(env), pickle.loads(pickle.dumps(env))):
+        np.testing.assert_array_equal(twin.step(DOWN)[0], copy.deepcopy(env).step(DOWN)[0])
+    assert (env.render() is None) == (render_mode is None)
+    made = gym.make("GreenhouseHarvest-v0", render_mode=render_mode)
+    made.reset(seed=0)
+    made.step(0)
+    assert (made.render() is None) == (render_mode is None)
 
 
 @pytest.mark.parametrize(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -133,3 +135,30 @@ def test_the_defaults_are_table_i():
         -300,
         -10,
     )
+
+
+def test_numpy_numbers_are_taken_and_stored_as_plain_numbers():
+    given = {
+        "height": np.int64(6),
+        "capacity": np.int32(3),
+        "reward_goal": np.float32(5.0),
+        "ripen_prob": np.float64(0.5),
+    }
+    config = HarvestConfig(**given, min_fruits=3)
+    assert config == HarvestConfig(height=6, capacity=3, reward_goal=5.0, ripen_prob=0.5, min_fruits=3)
+    assert [type(getattr(config, name)) for name in given] == [int, int, float, float]
+    assert json.loads(json.dumps(config.to_dict())) == config.to_dict()  # serialisable, as run records need
+    assert gym.make("GreenhouseHarvest-v0", width=np.uint8(7)).unwrapped.config.width == 7
+    assert config.replace(max_steps=np.int16(50)).max_steps == 50
+    for kwargs, message in (
+        ({"height": np.float64(6.0)}, "height must be an integer"),
+        ({"height": np.bool_(True)}, "height must be an integer"),
+        ({"reward_move": np.float32("nan")}, "reward_move must be a number"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            HarvestConfig(**kwargs)
+
+
+def test_max_episode_steps_is_pointed_to_max_steps():
+    with pytest.raises(ConfigError, match=r"unknown setting\(s\) max_episode_steps; .*use max_steps"):
+        HarvestConfig.from_kwargs(max_episode_steps=5)

@@ -195,6 +195,61 @@ def test_an_action_outside_the_action_space_is_a_clear_error():
         picking.step(np.array([5, 0]))
 
 
+@pytest.mark.parametrize(
+    ("actions", "message"),
+    [
+        (np.array([0.7, 1.9, 2.2]), r"action 0.7 \(env 0\) is not an integer \(a float64 array\)"),
+        (np.array([True, False, True]), r"action True \(env 0\) is not an integer \(a bool array\)"),
+        (["0", "1", "2"], r"action '0' \(env 0\) is not an integer \(a str32 array\)"),
+    ],
+)
+def test_non_integer_actions_are_refused_not_truncated(actions, message):
+    vec = HarvestVecEnv(3, seed=0)
+    vec.reset()
+    positions = vec.world.position.copy()
+    with pytest.raises(ValueError, match=rf"{message}: the actions are 0 to 3 \(0 up, .* 3 right\)"):
+        vec.step(actions)
+    np.testing.assert_array_equal(vec.world.position, positions)
+
+
+def test_the_wrong_number_of_actions_is_refused_naming_the_shape():
+    vec = HarvestVecEnv(3, seed=0)
+    vec.reset()
+    for actions in (np.array([0, 1]), np.array(0), np.zeros((2, 3), dtype=np.int64)):
+        with pytest.raises(ValueError, match=r"expected 3 action\(s\), one per env \(shape \(3,\)\), got an array"):
+            vec.step(actions)
+    # Any integer dtype and any shape holding one action per env play as the int64 row they hold.
+    twin = HarvestVecEnv(3, seed=0)
+    twin.reset()
+    for actions in ([1, 2, 3], np.array([[3], [0], [1]], dtype=np.uint8)):
+        expected = twin.step(np.asarray(actions, dtype=np.int64).ravel())
+        for got, want in zip(vec.step(actions)[:3], expected[:3], strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_a_numpy_integer_number_of_envs_is_a_plain_int():
+    vec = HarvestVecEnv(np.int64(2), seed=0)
+    assert vec.num_envs == 2 and type(vec.num_envs) is int
+    assert vec.reset().shape == (2, 3, 3, 3)
+
+
+def test_one_seed_per_env_seeds_each_env_and_none_keeps_its_generator():
+    vec = HarvestVecEnv(2)
+    singles = [gh_harvest.HarvestEnv() for _ in range(2)]
+    assert vec.seed([11, 4]) == [11, 4]
+    obs = vec.reset()
+    for i, (env, seed) in enumerate(zip(singles, (11, 4), strict=True)):
+        np.testing.assert_array_equal(obs[i], env.reset(seed=seed)[0])
+    assert vec.rng_seeds == [11, 4]
+    vec.seed([None, 8])  # env 0 goes on with its generator, as SyncVectorEnv's reset(seed=None)
+    obs = vec.reset()
+    np.testing.assert_array_equal(obs[0], singles[0].reset()[0])
+    np.testing.assert_array_equal(obs[1], singles[1].reset(seed=8)[0])
+    assert vec.rng_seeds == [11, 8]
+    with pytest.raises(ValueError, match=r"expected one seed per env, 2, got 3"):
+        vec.seed([1, 2, 3])
+
+
 def test_layout_options_are_checked_before_any_env_resets():
     vec = HarvestVecEnv(2, seed=0)
     vec.reset()

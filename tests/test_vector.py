@@ -8,6 +8,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import gh_harvest  # noqa: F401  (registers the environments)
+from gh_harvest import ConfigError
 from gh_harvest.layout import NAMED_LAYOUTS
 from gh_harvest.vector import HarvestVectorEnv
 
@@ -96,3 +97,48 @@ def test_an_action_outside_the_action_space_is_a_clear_error():
     batched.reset(seed=0)
     with pytest.raises(ValueError, match=r"action -1 \(env 1\) is out of range: the actions are 0 to 3"):
         batched.step(np.array([0, -1]))
+
+
+def test_the_wrong_number_of_actions_is_a_clear_error():
+    batched = gym.make_vec("GreenhouseHarvest-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    batched.reset(seed=0)
+    with pytest.raises(ValueError, match=r"expected 2 action\(s\), one per env \(shape \(2,\)\), got .* \(1,\)"):
+        batched.step(np.array([1]))
+    with pytest.raises(ValueError, match=r"action 0.7 \(env 0\) is not an integer"):
+        batched.step(np.array([0.7, 1.2]))
+
+
+def test_one_seed_per_env_and_np_random_seed_as_in_sync_vector_env():
+    batched = gym.make_vec("GreenhouseHarvest-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    sync = sync_vector_env(2)
+    for seed in ([1, 2], 3, [7, None], None):
+        a, _ = batched.reset(seed=seed)
+        b, _ = sync.reset(seed=seed)
+        np.testing.assert_array_equal(a, b)
+        assert batched.np_random_seed == sync.np_random_seed
+        for x, y in zip(batched.np_random, sync.np_random, strict=True):
+            assert x.bit_generator.state == y.bit_generator.state
+        actions = np.array([1, 3])
+        np.testing.assert_array_equal(batched.step(actions)[0], sync.step(actions)[0])
+    assert batched.np_random_seed == (7, 4)
+    with pytest.raises(ValueError, match="expected one seed per env, 2, got 1"):
+        batched.reset(seed=[1])
+
+
+def test_max_episode_steps_points_to_max_steps():
+    with pytest.raises(ConfigError, match="unknown setting.*max_episode_steps.*use max_steps"):
+        gym.make_vec("GreenhouseHarvest-v0", num_envs=2, max_episode_steps=5)
+
+
+def test_ansi_renders_each_env_as_the_single_env_does():
+    batched = gym.make_vec("GreenhouseHarvest-v0", num_envs=2, render_mode="ansi")
+    sync = sync_vector_env(2, render_mode="ansi")
+    batched.reset(seed=4)
+    sync.reset(seed=4)
+    batched.step(np.array([1, 3]))
+    sync.step(np.array([1, 3]))
+    texts = batched.render()
+    assert isinstance(texts, tuple) and all(isinstance(text, str) for text in texts)
+    assert texts == sync.render()
+    with pytest.raises(ValueError, match=r"render_mode must be one of \['rgb_array', 'ansi'\] or None, got 'human'"):
+        gym.make_vec("GreenhouseHarvest-v0", num_envs=2, render_mode="human")
