@@ -458,3 +458,10 @@ def test_a_buffer_too_short_for_an_episode_says_so():
     model = small_drqn(env, buffer_size=30, episode_windows=True, learning_starts=20)  # 10 steps per env
     with pytest.raises(RuntimeError, match="raise buffer_size"):
         model.learn(600)
+
+
+def test_a_buffer_of_another_number_of_envs_is_refused_when_loaded(tmp_path):
+    small_drqn(HarvestVecEnv(2, seed=0)).save_replay_buffer(tmp_path / "buffer.pkl")
+    model = small_drqn(HarvestVecEnv(4, seed=0))
+    with pytest.raises(ValueError, match="steps of 2 envs; this model collects from 4"):
+        model.load_replay_buffer(tmp_path / "buffer.pkl")

@@ -678,6 +678,8 @@ class DRQN(OffPolicyAlgorithm):
         buffer = load_from_pkl(path, self.verbose)
         if not isinstance(buffer, SequenceReplayBuffer):
             raise TypeError(f"DRQN needs a SequenceReplayBuffer, {path} holds a {type(buffer).__name__}")
+        if buffer.n_envs != self.n_envs:  # its windows are per env: it would fail at the first sample
+            raise ValueError(f"{path} holds the steps of {buffer.n_envs} envs; this model collects from {self.n_envs}")
         buffer.device = self.device
         if truncate_last_traj:
             buffer.truncate_last_steps()
