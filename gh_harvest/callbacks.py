@@ -160,8 +160,6 @@ class KeepBestOnValidation(BaseCallback):
     def state_dict(self) -> dict[str, Any]:
         """What a checkpoint keeps of the choice so far (the kept weights, the checks), for ``load_state_dict``."""
         return {
-            "episodes": self.episodes,
-            "next_check": self.next_check,
             "checked_at_timesteps": self._checked_at_timesteps,
             "best_rank": list(self.best_rank),
             "best_episodes": self.best_episodes,
@@ -171,13 +169,31 @@ class KeepBestOnValidation(BaseCallback):
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Carry on a choice that ``state_dict`` saved: a resumed run still chooses among the snapshots before it."""
-        self.episodes, self.next_check = int(state["episodes"]), int(state["next_check"])
+        """Carry on a choice that ``state_dict`` saved: a resumed run still chooses among the snapshots before it.
+
+        The episode count stays the one this callback was built with (the checkpoint's: this callback counts a
+        whole step's episodes before a checkpoint inside that step is written). The next check is the first
+        one after the last made, so a check that a Ctrl-C stopped is made as the resumed training starts.
+        """
         self._checked_at_timesteps = state["checked_at_timesteps"]
         within, score = state["best_rank"]
         self.best_rank, self.best_episodes = (bool(within), float(score)), state["best_episodes"]
         self.best_weights, self.history = state["best_weights"], list(state["history"])
         self.seconds = float(state["seconds"])
+        self.next_check = self._due_after(self.history[-1]["training_episodes"]) if self.history else self.first_check
+
+    def _on_training_start(self) -> None:
+        if self.episodes >= self.next_check:  # due before this learn began (a resumed run's stopped check)
+            self.next_check = self._due_after(self.episodes)
+            self.num_timesteps = self.model.num_timesteps
+            self.validate()
+
+    def end_stopped_training(self, model: Any, timesteps: int) -> None:
+        """End a training that stopped before this callback's end (a run killed after its last checkpoint, whose
+        ``model`` holds the final weights, at ``timesteps``): the final check unless it was made, then the kept
+        weights into ``model``, as at the end of ``learn``."""
+        self.model, self.num_timesteps = model, timesteps
+        self._on_training_end()
 
     @contextmanager
     def last_weights(self) -> Iterator[None]:

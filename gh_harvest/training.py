@@ -31,10 +31,9 @@ import torch
 from sb3_contrib import RecurrentPPO
 from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
-from stable_baselines3.common.save_util import load_from_pkl
+from stable_baselines3.common.utils import get_device
 
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.config import HarvestConfig
@@ -500,8 +499,8 @@ def _end_from_checkpoint(
             f"N > {progress['episodes']} to train on to a new end, or --force a new run"
         )
     model = load_model(_checkpoint_model(run_dir, progress), device=config["device"])
-    if keep_best is not None and keep_best.best_weights is not None:
-        model.policy.load_state_dict(keep_best.best_weights)
+    if keep_best is not None:
+        keep_best.end_stopped_training(model, progress["timesteps"])
     model._episode_num = progress["episodes"]
     return model, keep_best
 
@@ -706,7 +705,8 @@ def _load_validation(config: dict[str, Any], run_dir: Path, progress: dict[str, 
         return keep_best
     path = run_dir / CHECKPOINTS / progress["validation"]
     try:
-        keep_best.load_state_dict(torch.load(path, map_location=config["device"], weights_only=True))
+        state = torch.load(path, map_location=get_device(config["device"]), weights_only=True)  # "auto" too
+        keep_best.load_state_dict(state)
     except (OSError, RuntimeError, pickle.UnpicklingError, EOFError, KeyError, TypeError, ValueError) as error:
         raise UserError(
             f"the validation record {path} is damaged ({type(error).__name__}); the run cannot be resumed from "
@@ -736,7 +736,9 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
     buffer = run_dir / CHECKPOINTS / REPLAY_BUFFER
     if isinstance(model, OffPolicyAlgorithm) and buffer.is_file():
         try:
-            _load_replay_buffer(model, buffer)
+            model.load_replay_buffer(buffer)  # SB3's, or DRQN's for its sequence buffer
+        except TypeError as error:  # DRQN's: a buffer of another kind
+            raise UserError(f"{error}; delete it to resume with an empty one") from None
         except (pickle.PickleError, EOFError, ValueError, AttributeError, AssertionError) as error:
             raise UserError(
                 f"the replay buffer {buffer} is damaged ({type(error).__name__}); delete it to resume with an empty "
@@ -744,20 +746,6 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
             ) from None
     _truncate_episode_log(run_dir / "episodes.csv", episodes_done)
     return model, progress
-
-
-def _load_replay_buffer(model: OffPolicyAlgorithm, path: Path) -> None:
-    """SB3's ``load_replay_buffer``, also for buffers (DRQN's sequence buffer) that are not SB3 ``ReplayBuffer``s."""
-    if isinstance(model.replay_buffer, ReplayBuffer):
-        model.load_replay_buffer(path)
-        return
-    buffer = load_from_pkl(path)
-    if type(buffer) is not type(model.replay_buffer):
-        raise UserError(
-            f"{path} holds a {type(buffer).__name__}, not this model's {type(model.replay_buffer).__name__}"
-        )
-    buffer.device = model.device
-    model.replay_buffer = buffer
 
 
 def _truncate_episode_log(path: Path, episodes: int) -> None:

@@ -183,3 +183,19 @@ def test_the_settings_are_read_through_wrappers_and_from_a_dummy_vec_env_of_harv
     assert training_env_kwargs(transposed) == HarvestConfig.from_kwargs(**wide).to_dict()
     assert training_env_kwargs(DummyVecEnv([lambda: HarvestEnv(**SMALL)])) == small
     assert training_env_kwargs(None) is None
+
+
+def test_a_restored_choice_counts_from_the_checkpoint_and_checks_after_the_last_check_made(monkeypatch):
+    keep = scripted_keep(monkeypatch, 3, [1.0, 2.0])
+    keep.locals, keep.num_timesteps = {"dones": np.ones(4, dtype=bool)}, 4  # 4 envs end together: checked at 4
+    keep._on_step()
+    # A checkpoint written inside that step, at 2 episodes, holds this choice; the run resumes from there.
+    resumed = scripted_keep(monkeypatch, 3, [5.0], episodes_done=2)
+    resumed.load_state_dict(keep.state_dict())
+    assert resumed.episodes == 2 and resumed.next_check == 6 and resumed.best_episodes == 4
+    # A check that never finished (Ctrl-C during the one due at 6): made as soon as the resumed training starts.
+    stopped = scripted_keep(monkeypatch, 3, [5.0], episodes_done=6)
+    stopped.load_state_dict(keep.state_dict())
+    stopped.model = SimpleNamespace(num_timesteps=40, policy=keep.model.policy)
+    stopped._on_training_start()
+    assert [check["training_episodes"] for check in stopped.history] == [4, 6] and stopped.next_check == 9

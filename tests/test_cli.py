@@ -787,3 +787,71 @@ def test_a_message_is_one_line_that_quotes_its_path_as_it_is(capsys, tmp_path, m
     run = tmp_path / ("[bold]runs " + "x" * 90)  # longer than a terminal line, with what rich reads as markup
     code, _, err = run_cli(capsys, "train", "--algo", "dqn", "--run-dir", run, *TINY)
     assert code == 130 and f"stopped after 4 episodes; continue with: gh-harvest train --resume {run}\n" in err, err
+
+
+class Killed(BaseException):
+    """A stand-in for SIGKILL: nothing in the run catches it, so it ends there, whatever it was doing."""
+
+
+def validation_that_fails_at(monkeypatch, call: int, error: type[BaseException]) -> None:
+    """The run's ``call``-th validation (1-based) raises ``error``; the others play as usual."""
+    import gh_harvest.callbacks
+
+    real, calls = gh_harvest.callbacks.evaluate, []
+
+    def failing(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == call:
+            raise error
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(gh_harvest.callbacks, "evaluate", failing)
+
+
+ONE_ENV = {**VALIDATED, "n_envs": 1, "episodes": 7, "validate_every": 3, "validate_from": 3}
+
+
+def test_a_check_stopped_by_ctrl_c_is_made_when_the_run_resumes(capsys, tmp_path, monkeypatch):
+    from gh_harvest import run_config
+
+    validation_that_fails_at(monkeypatch, 2, KeyboardInterrupt)  # Ctrl-C during the check at 6 episodes
+    run = tmp_path / "run"
+    assert run_training(run_config.resolve("paper", None, ONE_ENV), run, "test").interrupted
+    monkeypatch.undo()
+    assert run_cli(capsys, "train", "--resume", run, "--no-progress")[0] == 0
+    record = json.loads((run / "validation.json").read_text())
+    assert [check["training_episodes"] for check in record["checks"]] == [3, 6, 7]
+
+
+def test_a_run_killed_during_its_final_check_is_ended_as_it_would_have_been(capsys, tmp_path, monkeypatch):
+    from gh_harvest import run_config
+
+    flags = {**ONE_ENV, "checkpoint_every": 7}  # checkpointed at its last episode, before the final check
+    whole = tmp_path / "whole"
+    assert run_training(run_config.resolve("paper", None, flags), whole, "test").evaluation is not None
+    validation_that_fails_at(monkeypatch, 3, Killed)  # the checks at 3 and 6, then the final one at 7
+    run = tmp_path / "run"
+    with pytest.raises(Killed):
+        run_training(run_config.resolve("paper", None, flags), run, "test")
+    monkeypatch.undo()
+    assert not (run / "model.zip").exists()
+    assert run_cli(capsys, "train", "--resume", run, "--no-progress")[0] == 0
+    record, expected = (json.loads((path / "validation.json").read_text()) for path in (run, whole))
+    assert record["checks"] == expected["checks"] and record["kept_episodes"] == expected["kept_episodes"]
+    kept, again = load_model(run / "model.zip").policy.state_dict(), load_model(whole / "model.zip").policy.state_dict()
+    assert all(np.array_equal(kept[name], again[name]) for name in kept)
+
+
+def test_a_validated_run_on_device_auto_resumes(capsys, tmp_path):
+    from gh_harvest import run_config
+
+    run = tmp_path / "run"
+
+    def stop(status):
+        if status["episodes"] >= 4:
+            raise KeyboardInterrupt
+
+    config = run_config.resolve("paper", None, {**VALIDATED, "device": "auto"})
+    assert run_training(config, run, "test", on_progress=stop).interrupted
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
+    assert code == 0, err
