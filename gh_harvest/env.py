@@ -73,9 +73,8 @@ def as_action(action: Any, names: tuple[str, ...]) -> np.ndarray:
             )
         if action.dtype.kind in "iu":
             return as_action(action.reshape(())[()], names)
-        raise ValueError(
-            f"action {action.item()!r} is not an integer (a {action.dtype.name} array): {describe_actions(names)}"
-        )
+        kind = f"{'an' if action.dtype.name[0] in 'aeiou' else 'a'} {action.dtype.name} array"
+        raise ValueError(f"action {action.item()!r} is not an integer ({kind}): {describe_actions(names)}")
     raise ValueError(f"action {action!r} is a {type(action).__name__}, not an integer: {describe_actions(names)}")
 
 

@@ -9,6 +9,7 @@ batches through ``HarvestVecEnv`` (env ``i`` of a batch plays exactly one episod
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
@@ -219,7 +220,7 @@ def _env_kwargs_of(env_id: str) -> str:
 
 def _check_count(what: str, value: Any) -> None:
     """A ``UserError`` unless ``value`` is a positive int (a bool is none)."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         raise UserError(f"{what} must be a positive integer, got {value!r}")
 
 

@@ -141,7 +141,8 @@ class FrontierPlanner(Planner):
 
     def bind(self, env: Any) -> None:
         """Play by ``env.config``'s rules (``HarvestEnv``, ``HarvestVecEnv``); a ``UserError`` if built for others."""
-        config = getattr(env, "config", None)
+        # gymnasium's wrappers (gym.make's) do not pass attributes through; SB3's VecEnvWrappers have unwrapped too.
+        config = getattr(getattr(env, "unwrapped", env), "config", None)
         if not isinstance(config, HarvestConfig):
             return  # an env that does not say: the rules it was built with
         if not self.config_given:

@@ -19,6 +19,11 @@ from gh_harvest.render import render_rgb
 from gh_harvest.world import World, action_names, check_actions, describe_actions
 
 
+def _plain_seed(seed: Any) -> Any:
+    """A numpy integer seed as a Python int, which gymnasium's seeding requires; anything else as it is."""
+    return int(seed) if isinstance(seed, numbers.Integral) and not isinstance(seed, bool) else seed
+
+
 class HarvestVecEnv(VecEnv):
     """``n_envs`` copies of ``GreenhouseHarvest-v0`` in one batched world, with SB3's same-step autoreset.
 
@@ -56,6 +61,7 @@ class HarvestVecEnv(VecEnv):
         self._fixed_layout = Layout.from_string(self.config.layout) if self.config.layout else None
         shape = self._fixed_layout.shape if self._fixed_layout else (self.config.height, self.config.width)
         self.world = World(self.config, n_envs, *shape)
+        seed = _plain_seed(seed)
         rngs = [seeding.np_random(None if seed is None else seed + i) for i in range(n_envs)]
         self._rngs = [rng for rng, _ in rngs]
         # The seed of each env's generator (drawn when unseeded): gymnasium's ``np_random_seed``.
@@ -66,7 +72,7 @@ class HarvestVecEnv(VecEnv):
 
     def _new_episode(self, i: int, seed: int | None = None, layout: Layout | None = None) -> None:
         if seed is not None:
-            self._rngs[i], self.rng_seeds[i] = seeding.np_random(seed)
+            self._rngs[i], self.rng_seeds[i] = seeding.np_random(_plain_seed(seed))
         fresh = seed is not None or layout is not None
         self.world.new_episode(i, self._rngs[i], self._fixed_layout if layout is None else layout, fresh=fresh)
 
@@ -131,7 +137,7 @@ class HarvestVecEnv(VecEnv):
         first = actions.ravel()[0]
         first = first.item() if isinstance(first, np.generic) else first  # 0.7, not np.float64(0.7)
         env = " (env 0)" if n > 1 else ""
-        what = f"a {actions.dtype.name} array"
+        what = f"{'an' if actions.dtype.name[0] in 'aeiou' else 'a'} {actions.dtype.name} array"
         return f"action {first!r}{env} is not an integer ({what}): {describe_actions(self._action_names)}"
 
     def step_wait(self) -> VecEnvStepReturn:

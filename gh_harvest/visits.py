@@ -69,6 +69,7 @@ class VecVisitTargets(VecEnvWrapper):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(actions)  # first: the env refuses bad actions before they move the dead reckoning
         actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
         here = self._position
         stood = self._visited[self._rows[:, None], here[:, None] + self._target_offsets]
@@ -84,7 +85,6 @@ class VecVisitTargets(VecEnvWrapper):
         ]
         blocked = np.all(heading == RED, axis=-1)
         self._position = np.where(blocked, here, here + self._step_offsets[actions])
-        self.venv.step_async(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()

@@ -81,8 +81,8 @@ class VecPreviousActionReward(VecEnvWrapper):
         return augment(np.asarray(obs), none, np.zeros(self.num_envs), self.n_actions, self.reward_scale)
 
     def step_async(self, actions: np.ndarray) -> None:
+        self.venv.step_async(actions)  # first: the env refuses bad actions (floats, the wrong count) in its words
         self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
-        self.venv.step_async(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()

@@ -202,3 +202,9 @@ def test_another_action_space_is_refused_in_terms_of_the_library_and_the_cli():
     message = str(refused.value)  # a 4-action model may be of several variants, v0's settings being none
     assert "env_kwargs=gh_harvest.VARIANTS[<id>], none for GreenhouseHarvest-v0; --env-id <id>" in message
     assert "one of GreenhouseHarvest-v0, GreenhouseHarvest-Static-v0" in message
+
+
+def test_a_numpy_integer_batch_size_is_taken():
+    from gh_harvest.planners import RandomPlanner
+
+    assert evaluate(RandomPlanner(), 4, batch_size=np.int64(2)).episodes == 4

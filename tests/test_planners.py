@@ -112,3 +112,13 @@ def test_an_unbatched_observation_gets_an_unbatched_action_as_in_sb3(name):
         obs, _, terminated, truncated, _ = env.step(action_s)
         if terminated or truncated:
             break
+
+
+def test_a_frontier_planner_bound_to_a_gym_make_env_plays_by_its_rules():
+    import gymnasium as gym
+
+    planner = FrontierPlanner()
+    env = gym.make("GreenhouseHarvest-MultiFruit-v0")  # behind gymnasium's wrappers, which hide .config
+    planner.bind(env)
+    config = env.unwrapped.config
+    assert (planner.capacity, planner.pick_action) == (config.capacity, config.pick_action) != (2, False)

@@ -765,3 +765,23 @@ def test_a_lock_that_points_nowhere_is_refused_with_the_command_that_removes_it(
     message = _one_line(error)
     assert f"rm {out / 'study.journal.lock'}" in message and "points to nothing" in message
     assert os.readlink(out / "study.journal.lock") == target, "left as it is"
+
+
+def test_a_lock_that_points_nowhere_is_refused_before_the_journal_check_would_wait_on_it(tmp_path, monkeypatch):
+    # A worker killed while writing leaves both: its lock, and a last record without its newline, which makes
+    # check_journal wait for the lock (for good, when the lock points nowhere).
+    from optuna.storages.journal import JournalFileSymlinkLock
+
+    from gh_harvest.errors import UserError
+    from tuning.storage import open_storage
+
+    def would_wait(self):
+        raise AssertionError("waited on a lock that nothing can release")
+
+    monkeypatch.setattr(JournalFileSymlinkLock, "acquire", would_wait)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "study.journal").write_bytes(b'{"op_code": 0, "worker_id": "w", "study_na')
+    (out / "study.journal.lock").symlink_to("/moved/away/study.journal")
+    with pytest.raises(UserError, match="points to nothing"):
+        open_storage(None, out)

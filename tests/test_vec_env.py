@@ -278,3 +278,11 @@ def test_what_a_batched_env_cannot_do_is_a_clear_error():
     with pytest.raises(ValueError, match="indices=None"):
         vec.set_attr("label", "one", indices=[0])
     assert vec.get_attr("label", indices=[1]) == ["all"]
+
+
+def test_numpy_integer_seeds_seed_as_python_ones():
+    expected = HarvestVecEnv(2, seed=3).reset()
+    assert np.array_equal(HarvestVecEnv(np.int64(2), seed=np.int64(3)).reset(), expected)
+    venv = HarvestVecEnv(2)
+    venv.seed(np.int64(3))
+    assert np.array_equal(venv.reset(), expected)

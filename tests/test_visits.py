@@ -103,3 +103,23 @@ def test_make_vec_env_tracks_the_raw_windows_under_the_previous_action_and_rewar
     _, _, _, infos = venv.step(np.array([UP, DOWN]))
     assert all(info["auxiliary_target"].shape == (VISIT_TARGETS,) for info in infos)
     assert "auxiliary_target" not in make_vec_env(2, seed=0).step(np.array([UP, DOWN]))[3][0]
+
+
+@pytest.mark.parametrize("actions", [np.array([0.7, 3.9]), np.array([-1, 2])], ids=["floats", "out of range"])
+def test_refused_actions_leave_the_dead_reckoning_where_it_was(actions):
+    targets = VecVisitTargets(HarvestVecEnv(2, seed=0), (10, 10))
+    targets.reset()
+    before = targets._position.copy()
+    with pytest.raises(ValueError, match="action"):
+        targets.step_async(actions)
+    assert np.array_equal(targets._position, before)
+
+
+def test_the_wrong_number_of_actions_is_refused_in_the_envs_words_under_the_wrappers():
+    for venv in (
+        VecPreviousActionReward(HarvestVecEnv(2, seed=0)),
+        VecVisitTargets(HarvestVecEnv(2, seed=0), (10, 10)),
+    ):
+        venv.reset()
+        with pytest.raises(ValueError, match=r"expected 2 action\(s\), one per env"):
+            venv.step_async(np.array([1]))
