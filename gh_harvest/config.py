@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from gh_harvest.layout import NAMED_LAYOUTS, Layout, LayoutError, as_layout, read_map_file, rows_free_cells
 
 LAYOUT_KINDS = ("random", "rows")
@@ -125,13 +127,16 @@ class HarvestConfig:
             object.__setattr__(self, "layout", self._check_layout(self.layout))
 
     def _plain_numbers(self) -> None:
-        """Store numpy numbers (``np.int64(6)``, ``np.float32(5.0)``) as Python ones, before the checks.
+        """Store numpy numbers (``np.int64(6)``, ``np.float32(5.0)``, ``np.True_``) as Python ones, before the checks.
 
         So a config built from numpy values (a sweep's grid, a tuner's sample) is accepted and stays
-        YAML/JSON-serialisable. Only whole numbers become ints; a bool stays a bool (refused by the checks).
+        YAML/JSON-serialisable. Only whole numbers become ints; a bool stays a bool (refused by the number checks).
         """
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if f.type == "bool" and isinstance(value, np.bool_):
+                object.__setattr__(self, f.name, bool(value))
+                continue
             if type(value) in (int, float, bool) or not isinstance(value, numbers.Real):
                 continue  # plain already, or not a number: the checks below judge it
             if f.type == "int" and isinstance(value, numbers.Integral):

@@ -150,6 +150,8 @@ def test_numpy_numbers_are_taken_and_stored_as_plain_numbers():
     assert json.loads(json.dumps(config.to_dict())) == config.to_dict()  # serialisable, as run records need
     assert gym.make("GreenhouseHarvest-v0", width=np.uint8(7)).unwrapped.config.width == 7
     assert config.replace(max_steps=np.int16(50)).max_steps == 50
+    flagged = HarvestConfig(persistent=np.True_, regrow_steps=5, pick_action=np.bool_(False))
+    assert (flagged.persistent, flagged.pick_action) == (True, False) and type(flagged.persistent) is bool
     for kwargs, message in (
         ({"height": np.float64(6.0)}, "height must be an integer"),
         ({"height": np.bool_(True)}, "height must be an integer"),
