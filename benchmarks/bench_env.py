@@ -11,13 +11,17 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
+from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
+from script_args import header_line, positive_float, user_errors_exit_2
 
 import gh_harvest
 from gh_harvest import HarvestVecEnv
+from gh_harvest.run_config import check_env_id
 
 
 def steps_per_second(step, n_envs: int, n_actions: int, seconds: float) -> float:
@@ -55,12 +59,24 @@ def rate_single(seconds: float, env_id: str) -> float:
     return steps_per_second(step, 1, env.action_space.n, seconds)
 
 
-def main() -> None:
+def greenhouse_env_ids() -> list[str]:
+    """The greenhouse env ids (gh_harvest's registered ones), for ``--help``; ``check_env_id`` is what refuses."""
+    return sorted(name for name, spec in gym.registry.items() if str(spec.entry_point).startswith("gh_harvest."))
+
+
+@user_errors_exit_2
+def main(argv: Sequence[str] | None = None) -> int:
+    """Measure and print the table; 2 on a bad option."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=3.0, help="time per measurement")
-    parser.add_argument("--env-id", default="GreenhouseHarvest-v0")
-    args = parser.parse_args()
+    parser.add_argument("--seconds", type=positive_float, default=3.0, help="time per measurement (> 0)")
+    parser.add_argument(
+        "--env-id", default="GreenhouseHarvest-v0", help=f"a greenhouse env: {', '.join(greenhouse_env_ids())}"
+    )
+    args = parser.parse_args(argv)
+    # Only a greenhouse: HarvestVecEnv plays the greenhouse whatever the id, and the rows are labelled so.
+    check_env_id(args.env_id, "--env-id")
     env_kwargs = gym.spec(args.env_id).kwargs
+    print(header_line(__file__, argv), flush=True)
     load = os.getloadavg()[0]
     print(f"gh-harvest {gh_harvest.__version__}, {args.env_id}, load average {load:.2f} on {os.cpu_count()} cores")
     single = rate_single(args.seconds, args.env_id)
@@ -71,7 +87,8 @@ def main() -> None:
     print(f"{'env':34s} {'steps/s':>12s} {'x single':>9s}")
     for name, rate in rows:
         print(f"{name:34s} {rate:12,.0f} {rate / single:9.1f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -15,14 +15,25 @@ RecurrentPPO is optional (``--recurrent-ppo``): at its defaults it trains 55-60x
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
 import torch as th
-from bench_algorithms import ALGORITHMS, DRQN_ROW, PPO_ROW, parse_variant, variant_label, variant_maker
+from bench_algorithms import (
+    ALGORITHMS,
+    DRQN_ROW,
+    PPO_ROW,
+    build_variant,
+    parse_variant,
+    variant_label,
+    variant_maker,
+)
+from script_args import header_line, non_negative_int, positive_int, user_errors_exit_2
 from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
@@ -80,16 +91,18 @@ def run(make: Maker, frame_stack: int, args: argparse.Namespace, seed: int) -> t
     return float(mean_return), rate
 
 
-def main() -> None:
+@user_errors_exit_2
+def main(argv: Sequence[str] | None = None) -> int:
+    """Train, evaluate and print the table; 2 on a bad option."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=300_000, help="training env steps per run")
-    parser.add_argument("--n-envs", type=int, default=8)
-    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--eval-episodes", type=int, default=20)
+    parser.add_argument("--steps", type=positive_int, default=300_000, help="training env steps per run")
+    parser.add_argument("--n-envs", type=positive_int, default=8)
+    parser.add_argument("--seeds", type=non_negative_int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--eval-episodes", type=positive_int, default=20)
     parser.add_argument("--recurrent-ppo", action="store_true", help="also train sb3-contrib RecurrentPPO (slow)")
     parser.add_argument("--drqn-variant", action="append", default=[], metavar="KEY=VALUE",
                         help="also train DRQN with these kwargs")  # fmt: skip
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     th.set_num_threads(1)
 
     rows: dict[str, tuple[Maker, int]] = {
@@ -102,10 +115,13 @@ def main() -> None:
     }
     variant = parse_variant(args.drqn_variant)
     if variant:
+        # Built now, on the env it will train on: a bad variant fails here, not after the other rows trained.
+        build_variant(variant, masked_cartpole(args.n_envs, args.seeds[0]), args.seeds[0])
         rows[variant_label(variant)] = (variant_maker(variant), 1)
     if args.recurrent_ppo:
         rows[PPO_ROW] = (ALGORITHMS[PPO_ROW], 1)
 
+    print(header_line(__file__, argv), flush=True)
     print(f"masked CartPole-v1 (position and angle only), {args.n_envs} envs, {args.steps:,} training steps, "
           f"greedy return over {args.eval_episodes} episodes, seeds {args.seeds}")  # fmt: skip
     width = max(len(name) for name in rows)
@@ -116,7 +132,9 @@ def main() -> None:
         per_seed = ", ".join(f"{value:.1f}" for value in returns)
         rate = statistics.median(rate for _, rate in results)
         print(f"{name:<{width}} {statistics.median(returns):>14.1f} {per_seed:>28} {rate:>12,.0f}", flush=True)
+    print(f"load average (1 min) after {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

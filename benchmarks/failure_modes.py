@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections import Counter
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import torch as th
+from script_args import positive_int, provenance, user_errors_exit_2
 
 from gh_harvest import HarvestConfig
 from gh_harvest.episode import GreedyEpisode
@@ -59,16 +62,22 @@ def count_failures(agent: Any, env_kwargs: dict[str, Any], episodes: int, tail: 
     }
 
 
-def main() -> None:
+@user_errors_exit_2
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the counts as JSON with the command and commit that made them; 2 on a bad option."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("model", help="a model.zip (any of the three algorithms)")
-    parser.add_argument("--episodes", type=int, default=1000)
-    parser.add_argument("--tail", type=int, default=50, help="last steps of a failed episode to count cells in")
+    parser.add_argument("--episodes", type=positive_int, default=1000)
+    parser.add_argument(
+        "--tail", type=positive_int, default=50, help="last steps of a failed episode to count cells in"
+    )
     parser.add_argument("--env-id", help="the env to play (default: the model's run config, else GreenhouseHarvest-v0)")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     th.set_num_threads(1)
-    print(json.dumps(failure_modes(args.model, args.episodes, args.tail, args.env_id), indent=2))
+    result = failure_modes(args.model, args.episodes, args.tail, args.env_id)
+    print(json.dumps({**provenance(__file__, argv), "seed_start": EVAL_SEED_START, **result}, indent=2))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

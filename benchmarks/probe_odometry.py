@@ -13,19 +13,26 @@ a state that explains little of it cannot steer the robot back.
 from __future__ import annotations
 
 import argparse
+import sys
+from collections.abc import Sequence
 
 import numpy as np
 import torch as th
+from script_args import at_least, provenance, user_errors_exit_2
 
 from gh_harvest import HarvestConfig
 from gh_harvest.episode import GreedyEpisode
+from gh_harvest.errors import UserError
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluation_layouts, observation_wrapping
 from gh_harvest.run_config import model_env
-from gh_harvest.training import load_model
+from gh_harvest.training import detect_algorithm, load_model
 
 
 def probe(model_path: str, episodes: int, env_id: str | None = None) -> dict[str, float]:
     """R^2 and median error (cells) of the row and column offsets from the base, linear in the LSTM state."""
+    algo = detect_algorithm(model_path)
+    if algo != "drqn":  # a DQN has no state to probe, and the probe is made for (and checked on) DRQN's
+        raise UserError(f"the probe reads a recurrent (DRQN) model's LSTM state; {model_path} is a {algo} model")
     model = load_model(model_path)
     _, env_kwargs = model_env(model_path, env_id)
     wrapped = observation_wrapping(model, HarvestConfig.from_kwargs(**env_kwargs))["previous_action_reward"]
@@ -55,15 +62,21 @@ def probe(model_path: str, episodes: int, env_id: str | None = None) -> dict[str
             "median_error_row": float(median[0]), "median_error_col": float(median[1])}  # fmt: skip
 
 
-def main() -> None:
+@user_errors_exit_2
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the probe's figures with the command and commit that made them; 2 on a bad option."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("model", help="a DRQN model.zip")
-    parser.add_argument("--episodes", type=int, default=300)
+    parser.add_argument(
+        "--episodes", type=at_least(2), default=300, help="episodes played (>= 2: half to fit on, half to test on)"
+    )
     parser.add_argument("--env-id", help="the env to play (default: the model's run config, else GreenhouseHarvest-v0)")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     th.set_num_threads(1)
-    print(probe(args.model, args.episodes, args.env_id))
+    result = probe(args.model, args.episodes, args.env_id)
+    print({**provenance(__file__, argv), "seed_start": VALIDATION_SEED_START, **result})
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

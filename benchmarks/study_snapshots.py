@@ -24,14 +24,20 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import torch as th
+from script_args import non_negative_float, positive_int, provenance, user_errors_exit_2
 
 from gh_harvest import DRQN
 from gh_harvest.callbacks import validation_rank
+from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, EvaluationResult, evaluate
+
+# What train_paper.py writes for one --out: a run named by any of them is that --out.
+SUFFIXES = (".zip", ".json", ".snapshots.pt")
 
 
 def average(state_dicts: list[dict[str, th.Tensor]]) -> dict[str, th.Tensor]:
@@ -48,22 +54,51 @@ def figures(result: EvaluationResult, prefix: str) -> dict[str, float]:
     }
 
 
-def main() -> int:
+def run_files(run: str) -> tuple[str, list[dict[str, Any]], dict[str, Any]]:
+    """The run's ``--out`` (``RUN`` or one of its files named), its snapshots and its record; one line if missing."""
+    if not Path(f"{run}.snapshots.pt").is_file():  # else RUN is the --out as given, whatever it ends in
+        for suffix in SUFFIXES:
+            run = run.removesuffix(suffix)
+    snapshots_path, record_path, model_path = (Path(f"{run}{suffix}") for suffix in (".snapshots.pt", ".json", ".zip"))
+    if not snapshots_path.is_file():
+        raise UserError(f"no {snapshots_path}; train it with train_paper.py --save-snapshots")
+    for path in (record_path, model_path):
+        if not path.is_file():
+            raise UserError(f"no {path} beside {snapshots_path}; pass the --out of a train_paper.py run")
+    return run, th.load(snapshots_path), json.loads(record_path.read_text())
+
+
+@user_errors_exit_2
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print one JSON line of provenance, then one per study row; 2 on a bad option."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("run", help="the --out of train_paper.py (without suffix)")
-    parser.add_argument("--average", type=int, nargs="+", metavar="K", help="average the last K snapshots")
-    parser.add_argument("--reselect", type=int, metavar="N", help="choose again on N validation layouts")
-    parser.add_argument("--max-collisions", type=float, metavar="C", help="choose again, preferring <= C collisions")
-    parser.add_argument("--validation-episodes", type=int, default=200, help="for --average")
-    parser.add_argument("--eval-episodes", type=int, default=1000)
-    args = parser.parse_args()
-    if not args.average and not args.reselect and args.max_collisions is None:
+    parser.add_argument("run", help="the --out of train_paper.py (without suffix; a .zip is stripped)")
+    parser.add_argument(
+        "--average", type=positive_int, nargs="+", metavar="K", help="average the last K snapshots (1 to their number)"
+    )
+    parser.add_argument("--reselect", type=positive_int, metavar="N", help="choose again on N validation layouts")
+    parser.add_argument(
+        "--max-collisions", type=non_negative_float, metavar="C", help="choose again, preferring <= C collisions"
+    )
+    parser.add_argument("--validation-episodes", type=positive_int, default=200, help="for --average")
+    parser.add_argument("--eval-episodes", type=positive_int, default=1000)
+    args = parser.parse_args(argv)
+    if not args.average and args.reselect is None and args.max_collisions is None:
         parser.error("give --average K ..., --reselect N or --max-collisions C")
     th.set_num_threads(1)
-    snapshots: list[dict[str, Any]] = th.load(f"{args.run}.snapshots.pt")
-    record = json.loads(Path(f"{args.run}.json").read_text())
+    run, snapshots, record = run_files(args.run)
+    too_many = [k for k in args.average or [] if k > len(snapshots)]
+    if too_many:
+        raise UserError(f"--average {too_many[0]}: {run} has only {len(snapshots)} snapshots")
+    if args.reselect is None and args.max_collisions is not None:
+        # The run's own validation figures choose: they must be those of the snapshots.
+        validations = record["selection"]["validation"]
+        if [v["training_episodes"] for v in validations] != [s["training_episodes"] for s in snapshots]:
+            raise UserError(f"{run}.json's validation history does not match its snapshots")
     env_kwargs = record["env"]
-    model = DRQN.load(f"{args.run}.zip", device="cpu")
+    model = DRQN.load(f"{run}.zip", device="cpu")
+    seeds = {"validation_seed_start": VALIDATION_SEED_START, "eval_seed_start": EVAL_SEED_START}
+    print(json.dumps(provenance(__file__, argv) | seeds), flush=True)
 
     def play(weights: dict[str, th.Tensor], episodes: int, seed: int) -> EvaluationResult:
         model.policy.load_state_dict(weights)
@@ -76,17 +111,15 @@ def main() -> int:
         row |= figures(play(weights, args.validation_episodes, VALIDATION_SEED_START), "validation")
         row |= figures(play(weights, args.eval_episodes, EVAL_SEED_START), "held_out")
         print(json.dumps(row), flush=True)
-    if args.reselect or args.max_collisions is not None:
-        if args.reselect:
+    if args.reselect is not None or args.max_collisions is not None:
+        if args.reselect is not None:
             validations = []
             for snapshot in snapshots:
                 validations.append(play(snapshot["state_dict"], args.reselect, VALIDATION_SEED_START).summary())
                 row = {"episode": snapshot["training_episodes"]}
                 print(json.dumps(row | {f"validation_{args.reselect}": validations[-1]}), flush=True)
-        else:  # the run's own validation figures
+        else:  # the run's own validation figures (checked above)
             validations = record["selection"]["validation"]
-            if [v["training_episodes"] for v in validations] != [s["training_episodes"] for s in snapshots]:
-                raise SystemExit(f"error: {args.run}.json's validation history does not match its snapshots")
         ranks = [validation_rank(v, "mean_return", args.max_collisions) for v in validations]
         best = max(range(len(ranks)), key=ranks.__getitem__)  # the first of equals, as KeepBestOnValidation
         row = {"validation_episodes": validations[best]["episodes"], "max_collisions": args.max_collisions}

@@ -19,18 +19,19 @@ from __future__ import annotations
 
 import argparse
 import copy
+import io
 import json
 import os
 import platform
-import shlex
-import subprocess
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import torch as th
 import yaml
+from script_args import command_line, git_commit, non_negative_int, positive_int, user_errors_exit_2
 from stable_baselines3.common.callbacks import BaseCallback
 
 from gh_harvest import DRQN, HarvestConfig
@@ -43,6 +44,7 @@ from gh_harvest.training import build_algorithm, run_wrapping
 from tuning.space import set_path
 
 GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}
+HELD_OUT_CHECK_EPISODES = 200  # each --eval-every check's held-out episodes
 
 
 class ProgressPrinter(BaseCallback):
@@ -98,21 +100,54 @@ class KeepBestKeepingAll(KeepBestOnValidation):
         return score
 
 
-def git_commit() -> str:
-    """The current commit, with ``-dirty`` if tracked files changed."""
-    root = Path(__file__).resolve().parents[1]
-    run = lambda *cmd: subprocess.run(cmd, cwd=root, capture_output=True, text=True).stdout.strip()  # noqa: E731
-    commit = run("git", "rev-parse", "HEAD") or "unknown"
-    return commit + ("-dirty" if run("git", "status", "--porcelain", "--untracked-files=no") else "")
+def write_outputs(out: Path, contents: dict[str, bytes]) -> Path:
+    """Write ``OUT + suffix`` for each suffix of ``contents``, each file created exclusively; the OUT written to.
+
+    ``OUT``'s files are checked at the start, but a run takes minutes: if one appeared since, none of them is
+    replaced (those of ours already written are taken back, so a model never sits beside another run's record) and
+    all go to the first free ``OUT.new-N`` instead.
+    """
+    for base in (out, *(Path(f"{out}.new-{n}") for n in range(1, 1000))):
+        written: list[Path] = []
+        try:
+            for suffix, data in contents.items():
+                path = Path(f"{base}{suffix}")
+                with open(path, "xb") as file:  # "x": never replaces a file, whoever made it
+                    written.append(path)
+                    file.write(data)
+            return base
+        except FileExistsError:
+            for path in written:
+                path.unlink()
+    raise UserError(f"{out}.new-1 to .new-999 are all taken; this run's outputs are lost")
 
 
-def main() -> int:
+def serialized(save: Callable[[io.BytesIO], object]) -> bytes:
+    """What ``save(file)`` writes to a file, as bytes."""
+    buffer = io.BytesIO()
+    save(buffer)
+    return buffer.getvalue()
+
+
+def output_directory(out: Path) -> None:
+    """Create ``--out``'s directory now: a path that cannot be written must fail before training, not after."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:  # a parent that is a file, or no permission
+        raise UserError(f"--out {out}: cannot create the directory {out.parent}: {error.strerror}") from None
+    if not os.access(out.parent, os.W_OK | os.X_OK):
+        raise UserError(f"--out {out}: the directory {out.parent} is not writable; choose another --out")
+
+
+@user_errors_exit_2
+def main(argv: Sequence[str] | None = None) -> int:
+    """Train, evaluate and write the model and its record; 2 on a bad option or a clash with another file."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, help="output path without suffix: writes OUT.zip and OUT.json")
     parser.add_argument("--preset", default="paper", help="a preset of gh_harvest/presets: paper, odometry or visits")
-    parser.add_argument("--seed", type=int, default=None, help="default: the preset's")
-    parser.add_argument("--episodes", type=int, default=None, help="default: the preset's (20000)")
-    parser.add_argument("--n-envs", type=int, default=None, help="default: the preset's")
+    parser.add_argument("--seed", type=non_negative_int, default=None, help="default: the preset's")
+    parser.add_argument("--episodes", type=positive_int, default=None, help="default: the preset's (20000)")
+    parser.add_argument("--n-envs", type=positive_int, default=None, help="default: the preset's")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a drqn kwarg")
     parser.add_argument(
         "--previous-action-reward",
@@ -132,7 +167,7 @@ def main() -> int:
         default=None,
         help="add the base's direction to the visit targets (default: the preset's, off)",
     )
-    parser.add_argument("--eval-episodes", type=int, default=1000)
+    parser.add_argument("--eval-episodes", type=positive_int, default=1000, help="held-out layouts played at the end")
     parser.add_argument(
         "--validate-every",
         type=int,
@@ -147,33 +182,37 @@ def main() -> int:
         default=None,
         help="keep snapshots with at most this many collisions per validation episode first (default: the preset's)",
     )
-    parser.add_argument("--eval-every", type=int, default=0, help="episodes between held-out checks (0: none)")
-    parser.add_argument("--print-every", type=int, default=1000)
+    parser.add_argument(
+        "--eval-every",
+        type=non_negative_int,
+        default=0,
+        help=f"episodes between held-out checks of {HELD_OUT_CHECK_EPISODES} held-out episodes each, "
+        "not counted as training time (0: none)",
+    )
+    parser.add_argument("--print-every", type=positive_int, default=1000, help="episodes between progress lines")
     parser.add_argument(
         "--save-snapshots", action="store_true", help="also write every validated snapshot to OUT.snapshots.pt"
     )
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
 
     out = Path(args.out)
     # OUT plus a suffix, never with_suffix: "--out runs/eps0.5" must not write runs/eps0.zip.
     model_path, record_path, snapshots_path = Path(f"{out}.zip"), Path(f"{out}.json"), Path(f"{out}.snapshots.pt")
     for path in (model_path, record_path, *([snapshots_path] if args.save_snapshots else [])):
         if path.exists():
-            print(f"error: {path} exists; choose another --out or move it away", file=sys.stderr)
-            return 2
+            raise UserError(f"{path} exists; choose another --out or move it away")
+    output_directory(out)
     commit = git_commit()  # the code that trains, before anyone edits the tree during a 20-minute run
     preset = load_preset(args.preset)
     kwargs = copy.deepcopy(preset["drqn"])
     for item in args.set:
         key, sep, value = item.partition("=")
         if not sep:
-            print(f"error: --set takes KEY=VALUE, got {item!r}", file=sys.stderr)
-            return 2
+            raise UserError(f"--set takes KEY=VALUE, got {item!r}")
         try:
             set_path(kwargs, key, yaml.safe_load(value))
         except (AttributeError, TypeError):
-            print(f"error: --set {key}: {key.rpartition('.')[0]} is not a mapping of settings", file=sys.stderr)
-            return 2
+            raise UserError(f"--set {key}: {key.rpartition('.')[0]} is not a mapping of settings") from None
     seed = preset["seed"] if args.seed is None else args.seed
     episodes = preset["episodes"] if args.episodes is None else args.episodes
     n_envs = preset["n_envs"] if args.n_envs is None else args.n_envs
@@ -190,15 +229,13 @@ def main() -> int:
     config = {**preset, "algo": "drqn", "drqn": kwargs, "env": env_kwargs} | {
         key: value for key, value in flags.items() if value is not None
     }
-    try:
-        validate(config)  # the rules gh-harvest train applies (a collision limit >= 0, home targets on visit targets)
-    except UserError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
+    # The run's own counts too, so validate judges what trains (a seed above numpy's range, say).
+    config |= {"seed": seed, "episodes": episodes, "n_envs": n_envs}
+    validate(config)  # the rules gh-harvest train applies (a collision limit >= 0, home targets on visit targets)
     env = make_vec_env(n_envs, seed=seed, env_kwargs=env_kwargs, **run_wrapping(config))
     model: DRQN = build_algorithm(config, env, seed)  # type: ignore[assignment]
     policy = kwargs.pop("policy")
-    progress = ProgressPrinter(args.print_every, args.eval_every, 200, env_kwargs)
+    progress = ProgressPrinter(args.print_every, args.eval_every, HELD_OUT_CHECK_EPISODES, env_kwargs)
     callbacks: list[BaseCallback] = [progress]
     keep_best = None
     if config["validate_every"]:
@@ -219,11 +256,11 @@ def main() -> int:
     print(f"trained {model._episode_num} episodes, {model.num_timesteps:,} steps in {train_seconds:.0f}s", flush=True)
 
     result = evaluate(model, args.eval_episodes, seed=EVAL_SEED_START, env_kwargs=env_kwargs)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    model.save(model_path)  # now, before any weights are swapped in for reporting below
+    # Saved now, before any weights are swapped in for reporting below; written with the record at the end.
+    outputs: dict[str, bytes] = {".zip": serialized(model.save)}
     selection: dict[str, Any] = {"kept": "last weights"}
     if isinstance(keep_best, KeepBestKeepingAll):
-        th.save(keep_best.snapshots, snapshots_path)
+        outputs[".snapshots.pt"] = serialized(lambda file: th.save(keep_best.snapshots, file))
     if keep_best is not None:
         # Reported, never chosen on: the held-out figures of the last weights beside the kept ones.
         with keep_best.last_weights():
@@ -245,7 +282,7 @@ def main() -> int:
         "train_minutes": metrics["train_minutes"] <= GOALS["train_minutes"],
     }
     record = {
-        "command": shlex.join([Path(sys.executable).name, *sys.argv]),
+        "command": command_line(__file__, argv),
         "git_commit": commit,
         "seed": seed,
         "episodes": episodes,
@@ -273,8 +310,14 @@ def main() -> int:
             "torch": th.__version__,
         },  # fmt: skip
     }
-    record_path.write_text(json.dumps(record, indent=2) + "\n")
+    outputs[".json"] = (json.dumps(record, indent=2) + "\n").encode()
+    written = write_outputs(out, outputs)
     print(json.dumps({"metrics": metrics, "goals_met": met}, indent=2))
+    if written != out:
+        taken = ", ".join(f"{out}{suffix}" for suffix in outputs if Path(f"{out}{suffix}").exists())
+        ours = ", ".join(f"{written}{suffix}" for suffix in outputs)
+        print(f"error: {taken} appeared during the run and is kept; this run's outputs are {ours}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -33,9 +33,10 @@ def script(name: str) -> ModuleType:
 
 def run_script(monkeypatch, capsys, name: str, *args: str) -> tuple[int, str, str]:
     """``python benchmarks/NAME.py ARGS`` in this process (so the test can script its validations)."""
-    main = script(name).main
     capsys.readouterr()
     with monkeypatch.context() as patch:
+        patch.syspath_prepend(str(BENCHMARKS))  # the scripts import their shared script_args, as when run
+        main = script(name).main
         patch.setattr(sys, "argv", [name, *map(str, args)])
         code = main()
     out, err = capsys.readouterr()
@@ -91,7 +92,8 @@ def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path, monkeypa
     args_study = [str(out), "--reselect", "5", "--eval-episodes", "20", "--average", "1", "--validation-episodes", "5"]
     code, stdout, err = run_script(monkeypatch, capsys, "study_snapshots", *args_study)
     assert code == 0, err
-    rows = [json.loads(line) for line in stdout.splitlines()]
+    header, *rows = [json.loads(line) for line in stdout.splitlines()]
+    assert header["command"].endswith(" ".join(args_study)) and header["git_commit"]
     assert rows[0]["from_episode"] == 60 and rows[0]["held_out_return"] == last_held_out["mean_return"]
     assert [row["validation_5"] for row in rows[1:-1]] == [result.summary() for result in played]
     best = max(range(len(played)), key=lambda k: played[k].mean_return)  # the first of equals

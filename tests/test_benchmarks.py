@@ -1,0 +1,354 @@
+"""benchmarks/*.py: bad input is one line on stderr and exit status 2, refused before any long work; outputs name
+the command and commit that made them; no record is overwritten.
+
+The scripts run in this process through ``main()`` with ``sys.argv`` set, as ``python benchmarks/NAME.py ARGS``
+would; where a refusal must come before the long work, that work is replaced by a stub that fails the test.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+import json
+import re
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+import torch as th
+
+from gh_harvest import DRQN, HarvestVecEnv
+
+ROOT = Path(__file__).resolve().parents[1]
+MODELS = ROOT / "models"
+TINY_DRQN = ["--set", "learning_starts=100", "--set", "batch_size=4", "--set", "policy_kwargs.lstm_hidden_size=8"]
+
+
+@pytest.fixture
+def bench(monkeypatch):
+    """``bench(NAME)``: the module of ``benchmarks/NAME.py``, importable as the scripts import each other."""
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    return importlib.import_module
+
+
+def run(monkeypatch, capsys, module: ModuleType, *args: str) -> tuple[int, str, str]:
+    """``python benchmarks/NAME.py ARGS`` in this process: its exit status, stdout and stderr."""
+    capsys.readouterr()
+    with monkeypatch.context() as patch:
+        patch.setattr(sys, "argv", [f"{module.__name__}.py", *map(str, args)])
+        try:
+            code = module.main()
+        except SystemExit as exit_:  # argparse's refusals and --help
+            code = exit_.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def never(what: str):
+    """A stand-in for long work that fails the test if it is reached."""
+
+    def fail(*args, **kwargs):
+        raise AssertionError(f"{what} started before the bad input was refused")
+
+    return fail
+
+
+def assert_one_line_error(code: int, err: str, *phrases: str) -> None:
+    """Exit status 2, and stderr one ``error: ...`` line (no traceback) holding ``phrases``."""
+    lines = err.strip().splitlines()
+    assert code == 2, err
+    assert len(lines) == 1 and lines[0].startswith("error: "), err
+    for phrase in phrases:
+        assert phrase in lines[0]
+
+
+def assert_usage_error(code: int, err: str, option: str) -> None:
+    """argparse's refusal of ``option``: exit status 2, its usage and one error line naming the option."""
+    assert code == 2, err
+    assert "Traceback" not in err and f"error: argument {option}" in err.strip().splitlines()[-1], err
+
+
+# bench_env.py
+
+
+@pytest.mark.parametrize("seconds", ["0", "-5"])
+def test_bench_env_refuses_a_measurement_time_that_is_not_positive(bench, monkeypatch, capsys, seconds):
+    bench_env = bench("bench_env")
+    monkeypatch.setattr(bench_env, "steps_per_second", never("timing"))
+    code, _, err = run(monkeypatch, capsys, bench_env, "--seconds", seconds)
+    assert_usage_error(code, err, "--seconds")
+
+
+@pytest.mark.parametrize("env_id", ["Nope-v0", "CartPole-v1"])
+def test_bench_env_refuses_ids_other_than_greenhouse_ones_naming_the_valid_ones(bench, monkeypatch, capsys, env_id):
+    bench_env = bench("bench_env")
+    monkeypatch.setattr(bench_env, "steps_per_second", never("timing"))
+    code, _, err = run(monkeypatch, capsys, bench_env, "--env-id", env_id)
+    assert_one_line_error(code, err, env_id, "GreenhouseHarvest-v0", "GreenhouseHarvest-Rows-v0")
+
+
+def test_bench_env_help_lists_the_valid_env_ids(bench, monkeypatch, capsys):
+    code, out, _ = run(monkeypatch, capsys, bench("bench_env"), "--help")
+    assert code == 0 and "GreenhouseHarvest-Rows-v0" in out and "GreenhouseHarvest-Static-v0" in out
+
+
+# bench_algorithms.py
+
+
+@pytest.mark.parametrize("script, long_work", [("bench_algorithms", "steps_per_second"), ("bench_pomdp", "run")])
+@pytest.mark.parametrize("variant", ["bogus_key=1", "train_freq=abc", "train_freq=-3"])
+def test_a_bad_drqn_variant_is_refused_before_anything_is_timed_or_trained(
+    bench, monkeypatch, capsys, script, long_work, variant
+):
+    module = bench(script)
+    monkeypatch.setattr(module, long_work, never(long_work))
+    code, _, err = run(monkeypatch, capsys, module, "--n-envs", "1", "--drqn-variant", variant)
+    assert_one_line_error(code, err, f"--drqn-variant {variant}")
+
+
+@pytest.mark.parametrize("option, value", [("--steps", "0"), ("--steps", "-5"), ("--repeats", "0"), ("--n-envs", "0")])
+def test_bench_algorithms_refuses_counts_below_one(bench, monkeypatch, capsys, option, value):
+    bench_algorithms = bench("bench_algorithms")
+    monkeypatch.setattr(bench_algorithms, "steps_per_second", never("timing"))
+    code, _, err = run(monkeypatch, capsys, bench_algorithms, "--n-envs", "1", option, value)
+    assert_usage_error(code, err, option)
+
+
+def test_bench_algorithms_refuses_a_warmup_below_the_largest_learning_starts(bench, monkeypatch, capsys):
+    bench_algorithms = bench("bench_algorithms")
+    monkeypatch.setattr(bench_algorithms, "steps_per_second", never("timing"))
+    drqn_starts = inspect.signature(DRQN).parameters["learning_starts"].default
+    code, _, err = run(monkeypatch, capsys, bench_algorithms, "--n-envs", "1", "--warmup", str(drqn_starts - 1))
+    assert_one_line_error(code, err, f"learning_starts {drqn_starts}", "random-action")
+    # A variant's own learning_starts counts too.
+    args = ["--n-envs", "1", "--warmup", str(drqn_starts), "--drqn-variant", f"learning_starts={drqn_starts + 500}"]
+    code, _, err = run(monkeypatch, capsys, bench_algorithms, *args)
+    assert_one_line_error(code, err, f"learning_starts {drqn_starts + 500}", "DRQN learning_starts=")
+
+
+def test_bench_algorithms_output_names_its_command_commit_seed_and_warmup(bench, monkeypatch, capsys):
+    bench_algorithms = bench("bench_algorithms")
+    monkeypatch.setattr(bench_algorithms, "steps_per_second", lambda *args: 1000.0)
+    args = ["--n-envs", "1", "--repeats", "1", "--warmup", "1000", "--seed", "3"]
+    code, out, err = run(monkeypatch, capsys, bench_algorithms, *args)
+    assert code == 0, err
+    header, *table = out.splitlines()
+    assert header.startswith("# command: ") and "bench_algorithms.py --n-envs 1 --repeats 1" in header
+    assert re.search(r"commit: [0-9a-f]{40}(-dirty)?;", header) and "seed: 3" in header
+    assert "warm up: 1000 env steps" in header and "load average" in header
+    assert table[0].startswith("HarvestVecEnv(1), ") and table[-1].startswith("goal: DRQN >= DQN (met)")
+
+
+def test_bench_algorithms_help_describes_every_option(bench, monkeypatch, capsys):
+    code, out, _ = run(monkeypatch, capsys, bench("bench_algorithms"), "--help")
+    assert code == 0
+    for option in ("--n-envs N_ENVS", "--repeats REPEATS", "--seed SEED"):
+        assert re.search(rf"{option} +\w", out), option
+
+
+# bench_pomdp.py
+
+
+@pytest.mark.parametrize(
+    "option, value", [("--steps", "0"), ("--steps", "-5"), ("--eval-episodes", "0"), ("--n-envs", "0")]
+)
+def test_bench_pomdp_refuses_counts_below_one(bench, monkeypatch, capsys, option, value):
+    bench_pomdp = bench("bench_pomdp")
+    monkeypatch.setattr(bench_pomdp, "run", never("training"))
+    code, _, err = run(monkeypatch, capsys, bench_pomdp, option, value)
+    assert_usage_error(code, err, option)
+
+
+def test_bench_pomdp_output_names_its_command_commit_and_load(bench, monkeypatch, capsys):
+    bench_pomdp = bench("bench_pomdp")
+    monkeypatch.setattr(bench_pomdp, "run", lambda *args: (500.0, 1000.0))
+    code, out, err = run(monkeypatch, capsys, bench_pomdp, "--n-envs", "1", "--seeds", "0")
+    assert code == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith("# command: ") and "bench_pomdp.py --n-envs 1 --seeds 0" in lines[0]
+    assert re.search(r"commit: [0-9a-f]{40}", lines[0]) and "load average" in lines[0]
+    assert lines[1].startswith("masked CartPole-v1") and lines[-1].startswith("load average (1 min) after")
+
+
+# train_paper.py
+
+
+@pytest.mark.parametrize(
+    "option, value",
+    [("--eval-episodes", "0"), ("--eval-episodes", "-5"), ("--eval-every", "-1"), ("--print-every", "0"),
+     ("--episodes", "0"), ("--episodes", "-5"), ("--n-envs", "0"), ("--seed", "-1")],
+)  # fmt: skip
+def test_train_paper_refuses_bad_counts_before_training(bench, monkeypatch, capsys, tmp_path, option, value):
+    train_paper = bench("train_paper")
+    monkeypatch.setattr(train_paper, "make_vec_env", never("training"))
+    code, _, err = run(monkeypatch, capsys, train_paper, "--out", tmp_path / "run", option, value)
+    assert_usage_error(code, err, option)
+
+
+def test_train_paper_refuses_an_unknown_preset_in_one_line(bench, monkeypatch, capsys, tmp_path):
+    train_paper = bench("train_paper")
+    monkeypatch.setattr(train_paper, "make_vec_env", never("training"))
+    code, _, err = run(monkeypatch, capsys, train_paper, "--out", tmp_path / "run", "--preset", "nope")
+    assert_one_line_error(code, err, "unknown preset 'nope'")
+
+
+def test_train_paper_refuses_an_unknown_policy_setting_in_one_line(bench, monkeypatch, capsys, tmp_path):
+    train_paper = bench("train_paper")
+    monkeypatch.setattr(DRQN, "learn", never("training"))
+    args = ["--out", tmp_path / "run", "--episodes", "2", "--n-envs", "2", "--set", "policy_kwargs.bogus=1"]
+    code, _, err = run(monkeypatch, capsys, train_paper, *args)
+    assert_one_line_error(code, err, "bogus")
+
+
+def test_train_paper_refuses_an_output_path_it_cannot_create_before_training(bench, monkeypatch, capsys, tmp_path):
+    train_paper = bench("train_paper")
+    monkeypatch.setattr(train_paper, "make_vec_env", never("training"))
+    (tmp_path / "a-file").write_text("")
+    code, _, err = run(monkeypatch, capsys, train_paper, "--out", tmp_path / "a-file" / "run", "--episodes", "2")
+    assert_one_line_error(code, err, "cannot create the directory")
+
+
+def test_train_paper_help_says_how_long_a_held_out_check_is(bench, monkeypatch, capsys):
+    code, out, _ = run(monkeypatch, capsys, bench("train_paper"), "--help")
+    assert code == 0 and "200 held-out episodes" in " ".join(out.split())
+
+
+def test_train_paper_never_overwrites_a_record_made_during_the_run(bench, monkeypatch, capsys, tmp_path):
+    train_paper = bench("train_paper")
+    out = tmp_path / "run"
+    theirs = '{"someone": "else"}\n'
+    real = train_paper.evaluate
+
+    def evaluate_while_another_writes(*args, **kwargs):
+        if not Path(f"{out}.json").exists():  # after training, before the outputs are written
+            Path(f"{out}.json").write_text(theirs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(train_paper, "evaluate", evaluate_while_another_writes)
+    args = ["--out", out, "--episodes", "2", "--n-envs", "2", "--eval-episodes", "2", *TINY_DRQN]
+    code, _, err = run(monkeypatch, capsys, train_paper, *args)
+    assert_one_line_error(code, err, f"{out}.json appeared during the run", f"{out}.new-1.zip", f"{out}.new-1.json")
+    assert Path(f"{out}.json").read_text() == theirs
+    assert not Path(f"{out}.zip").exists(), "no model of this run beside another run's record"
+    record = json.loads(Path(f"{out}.new-1.json").read_text())
+    assert record["episodes"] == 2 and len(record["per_episode"]["returns"]) == 2
+    DRQN.load(f"{out}.new-1.zip", device="cpu")
+
+
+# study_snapshots.py
+
+
+@pytest.fixture
+def fake_run(tmp_path) -> Path:
+    """A run's three files, of which only the snapshots' count and episodes are real: nothing may play them."""
+    run = tmp_path / "run"
+    episodes = [15, 30, 45]
+    th.save([{"training_episodes": e, "score": 0.0, "state_dict": {"w": th.zeros(1)}} for e in episodes],
+            f"{run}.snapshots.pt")  # fmt: skip
+    validation = [{"training_episodes": e, "episodes": 5, "mean_return": 0.0, "collisions_per_episode": 0.0}
+                  for e in episodes]  # fmt: skip
+    Path(f"{run}.json").write_text(json.dumps({"env": {}, "selection": {"validation": validation}}))
+    Path(f"{run}.zip").write_bytes(b"not a model")
+    return run
+
+
+def test_study_snapshots_says_how_to_make_the_snapshots_it_needs(bench, monkeypatch, capsys, tmp_path, fake_run):
+    study = bench("study_snapshots")
+    code, _, err = run(monkeypatch, capsys, study, tmp_path / "nope", "--average", "1")
+    assert_one_line_error(
+        code, err, f"no {tmp_path / 'nope'}.snapshots.pt; train it with train_paper.py --save-snapshots"
+    )
+    Path(f"{fake_run}.snapshots.pt").unlink()  # a run trained without --save-snapshots
+    code, _, err = run(monkeypatch, capsys, study, fake_run, "--average", "1")
+    assert_one_line_error(code, err, f"no {fake_run}.snapshots.pt; train it")
+
+
+def test_study_snapshots_takes_the_run_named_by_its_zip(bench, monkeypatch, capsys, fake_run):
+    code, _, err = run(monkeypatch, capsys, bench("study_snapshots"), f"{fake_run}.zip", "--average", "50")
+    assert_one_line_error(code, err, f"{fake_run} has only 3 snapshots")
+
+
+def test_study_snapshots_refuses_to_average_more_snapshots_than_there_are(bench, monkeypatch, capsys, fake_run):
+    code, _, err = run(monkeypatch, capsys, bench("study_snapshots"), fake_run, "--average", "1", "50")
+    assert_one_line_error(code, err, "--average 50", "only 3 snapshots")
+
+
+@pytest.mark.parametrize(
+    "args, option",
+    [(["--average", "0"], "--average"), (["--average", "-1"], "--average"), (["--reselect", "0"], "--reselect"),
+     (["--reselect", "-3"], "--reselect"), (["--average", "1", "--eval-episodes", "0"], "--eval-episodes"),
+     (["--max-collisions", "-1"], "--max-collisions")],
+)  # fmt: skip
+def test_study_snapshots_refuses_out_of_range_options(bench, monkeypatch, capsys, fake_run, args, option):
+    code, _, err = run(monkeypatch, capsys, bench("study_snapshots"), fake_run, *args)
+    assert_usage_error(code, err, option)
+
+
+def test_study_snapshots_output_names_its_command_and_commit(bench, monkeypatch, capsys, tmp_path):
+    run_path = tmp_path / "run"
+    model = DRQN("LstmQPolicy", HarvestVecEnv(1, seed=0), seed=0, policy_kwargs={"lstm_hidden_size": 8})
+    model.save(f"{run_path}.zip")
+    th.save([{"training_episodes": 10, "score": 0.0, "state_dict": model.policy.state_dict()}],
+            f"{run_path}.snapshots.pt")  # fmt: skip
+    Path(f"{run_path}.json").write_text(json.dumps({"env": {}, "selection": {"validation": []}}))
+    args = [run_path, "--average", "1", "--validation-episodes", "1", "--eval-episodes", "1"]
+    code, out, err = run(monkeypatch, capsys, bench("study_snapshots"), *args)
+    assert code == 0, err
+    header, row = (json.loads(line) for line in out.splitlines())
+    assert "study_snapshots.py" in header["command"] and re.fullmatch(r"[0-9a-f]{40}(-dirty)?", header["git_commit"])
+    assert header["eval_seed_start"] == 1_000_000 and row["average_of_last"] == 1
+
+
+# probe_odometry.py and failure_modes.py
+
+
+@pytest.mark.parametrize("script", ["probe_odometry", "failure_modes"])
+def test_model_scripts_print_a_users_mistake_in_one_line(bench, monkeypatch, capsys, tmp_path, script):
+    module = bench(script)
+    (tmp_path / "notes.zip").write_text("not a model")
+    cases = [
+        ([tmp_path / "missing.zip"], "no model file"),
+        ([tmp_path / "notes.zip"], "is not a Stable-Baselines3 model zip"),
+        ([MODELS / "drqn-odometry.zip", "--env-id", "Nope-v0"], "'Nope-v0' is not a registered greenhouse env"),
+        ([MODELS / "drqn-odometry.zip", "--env-id", "GreenhouseHarvest-MultiFruit-v0", "--episodes", "2"], "Discrete"),
+    ]
+    for args, phrase in cases:
+        code, _, err = run(monkeypatch, capsys, module, *args)
+        assert_one_line_error(code, err, phrase)
+
+
+@pytest.mark.parametrize("episodes", ["1", "0", "-5"])
+def test_probe_odometry_needs_two_episodes_to_fit_on_one_and_test_on_another(bench, monkeypatch, capsys, episodes):
+    probe = bench("probe_odometry")
+    code, _, err = run(monkeypatch, capsys, probe, MODELS / "drqn-odometry.zip", "--episodes", episodes)
+    assert_usage_error(code, err, "--episodes")
+
+
+def test_probe_odometry_says_it_needs_a_recurrent_model(bench, monkeypatch, capsys, tmp_path):
+    from stable_baselines3 import DQN
+
+    DQN("MlpPolicy", HarvestVecEnv(1, seed=0), buffer_size=10).save(tmp_path / "dqn.zip")
+    code, _, err = run(monkeypatch, capsys, bench("probe_odometry"), tmp_path / "dqn.zip", "--episodes", "2")
+    assert_one_line_error(code, err, "recurrent (DRQN)", "dqn model")
+
+
+@pytest.mark.parametrize("args", [["--episodes", "0"], ["--episodes", "-5"], ["--tail", "0"], ["--tail", "-5"]])
+def test_failure_modes_refuses_counts_below_one(bench, monkeypatch, capsys, args):
+    module = bench("failure_modes")
+    code, _, err = run(monkeypatch, capsys, module, MODELS / "drqn-paper.zip", "--episodes", "2", *args)
+    assert_usage_error(code, err, args[0])
+
+
+def test_probe_and_failure_modes_outputs_name_their_command_and_commit(bench, monkeypatch, capsys):
+    code, out, err = run(monkeypatch, capsys, bench("probe_odometry"), MODELS / "drqn-odometry.zip", "--episodes", "2")
+    assert code == 0, err
+    probed = ast.literal_eval(out)
+    assert "probe_odometry.py" in probed["command"] and re.fullmatch(r"[0-9a-f]{40}(-dirty)?", probed["git_commit"])
+    assert probed["seed_start"] == 2_000_000 and "r2_row" in probed
+    code, out, err = run(monkeypatch, capsys, bench("failure_modes"), MODELS / "drqn-paper.zip", "--episodes", "2")
+    assert code == 0, err
+    counted = json.loads(out)
+    assert "failure_modes.py" in counted["command"] and re.fullmatch(r"[0-9a-f]{40}(-dirty)?", counted["git_commit"])
+    assert counted["seed_start"] == 1_000_000 and counted["episodes"] == 2
