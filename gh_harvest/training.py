@@ -535,7 +535,6 @@ def _train(
 ) -> RunResult:
     algo, total = config["algo"], config["episodes"]
     wrapping = run_wrapping(config)
-    keep_best = None
     if resume:
         model, progress = _resume(config, run_dir, wrapping)
         episodes_done = progress["episodes"]
