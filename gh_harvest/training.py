@@ -730,6 +730,9 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
     # Fresh layouts for the continuation (its env state was not saved), still far below the evaluation seeds.
     venv = _make_venv(config, config["seed"] + episodes_done, wrapping)
     model = load_model(_checkpoint_model(run_dir, progress), device=config["device"], env=venv)
+    # SB3's load reseeds the env (and torch's and numpy's generators) with the run's seed, which would replay the
+    # run's first layouts and exploration draws: the continuation takes its own seed instead.
+    model.set_random_seed(config["seed"] + episodes_done)
     model.tensorboard_log = str(run_dir / "tb")
     model._episode_num = episodes_done
     buffer = run_dir / CHECKPOINTS / REPLAY_BUFFER

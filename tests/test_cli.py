@@ -14,7 +14,7 @@ from cli_helpers import run_cli
 from PIL import Image
 from stable_baselines3.common.save_util import load_from_pkl
 
-from gh_harvest import DRQN
+from gh_harvest import DRQN, HarvestVecEnv
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
 from gh_harvest.training import LOCK_FILE, load_model
 from gh_harvest.training import train as run_training
@@ -855,3 +855,25 @@ def test_a_validated_run_on_device_auto_resumes(capsys, tmp_path):
     assert run_training(config, run, "test", on_progress=stop).interrupted
     code, _, err = run_cli(capsys, "train", "--resume", run, "--no-progress")
     assert code == 0, err
+
+
+@pytest.mark.parametrize("algo", ["drqn", "dqn", "recurrent-ppo"])
+def test_a_resumed_run_plays_fresh_layouts_not_the_first_ones_again(tmp_path, algo):
+    from gh_harvest import run_config
+    from gh_harvest.render import render_rgb
+    from gh_harvest.training import _resume, run_wrapping
+
+    flags = {"algo": algo, "episodes": 4, "n_envs": 2, "eval_episodes": 2, "checkpoint_every": 2, **FAST_PPO}
+    config = run_config.resolve("paper", None, flags)
+    run_training(config, tmp_path / "run", "test")
+    config = {**config, "episodes": 6}
+    model, progress = _resume(config, tmp_path / "run", run_wrapping(config))
+    model.get_env().reset()
+    played = model.get_env().unwrapped
+    fresh = HarvestVecEnv(2, seed=config["seed"] + progress["episodes"])  # the continuation's seeds
+    fresh.reset()
+    first = HarvestVecEnv(2, seed=config["seed"])
+    first.reset()
+    for i in range(2):
+        assert np.array_equal(render_rgb(played.world, i), render_rgb(fresh.world, i)), i
+        assert not np.array_equal(render_rgb(played.world, i), render_rgb(first.world, i)), i
