@@ -430,9 +430,14 @@ def train(
         return _train(config, run_dir, command, force, resume, on_progress, on_evaluation)
 
 
-def _record_resume(config: dict[str, Any], run_dir: Path, command: str) -> None:
-    (run_dir / "config.yaml").write_text(to_yaml(config))  # a longer --episodes is now the run's length
+def _record_resume(config: dict[str, Any], run_dir: Path, command: str, episodes_done: int | None = None) -> None:
+    """The resumed run's config (a longer --episodes is now its length) and command; with ``episodes_done``, the
+    checkpoint the training continued from and its seed, which config.yaml does not hold."""
+    (run_dir / "config.yaml").write_text(to_yaml(config))
     with open(run_dir / "command.txt", "a") as file:
+        if episodes_done is not None:
+            seed = continuation_seed(config, episodes_done)
+            file.write(f"# continued from the checkpoint at {episodes_done} episodes, seeded {seed}\n")
         file.write(command + "\n")
 
 
@@ -539,7 +544,7 @@ def _train(
         model, progress = _resume(config, run_dir, wrapping)
         episodes_done = progress["episodes"]
         keep_best = _load_validation(config, run_dir, progress)
-        _record_resume(config, run_dir, command)
+        _record_resume(config, run_dir, command, episodes_done)
     else:
         check_run_dir(run_dir, force)
         # Built before an old run is replaced: a config that cannot be built leaves that run as it was.
@@ -714,6 +719,13 @@ def _load_validation(config: dict[str, Any], run_dir: Path, progress: dict[str, 
     return keep_best
 
 
+def continuation_seed(config: dict[str, Any], episodes_done: int) -> int:
+    """The seed of a run's continuation from a checkpoint at ``episodes_done`` episodes (its env state was not
+    saved): past the ``n_envs`` seeds the run started with, and unique per checkpoint, so its envs never replay
+    the run's first layouts; still far below the evaluation seeds."""
+    return config["seed"] + config["n_envs"] + episodes_done
+
+
 def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> tuple[BaseAlgorithm, dict[str, Any]]:
     """The model of the run's newest checkpoint, with its replay data, on fresh training envs; and that checkpoint's
     record (``progress.json``)."""
@@ -727,12 +739,12 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
             f"{run_dir} has trained all {episodes_done} of its episodes; pass --episodes N with N > "
             f"{episodes_done} to extend it"
         )
-    # Fresh layouts for the continuation (its env state was not saved), still far below the evaluation seeds.
-    venv = _make_venv(config, config["seed"] + episodes_done, wrapping)
+    seed = continuation_seed(config, episodes_done)
+    venv = _make_venv(config, seed, wrapping)
     model = load_model(_checkpoint_model(run_dir, progress), device=config["device"], env=venv)
     # SB3's load reseeds the env (and torch's and numpy's generators) with the run's seed, which would replay the
     # run's first layouts and exploration draws: the continuation takes its own seed instead.
-    model.set_random_seed(config["seed"] + episodes_done)
+    model.set_random_seed(seed)
     model.tensorboard_log = str(run_dir / "tb")
     model._episode_num = episodes_done
     buffer = run_dir / CHECKPOINTS / REPLAY_BUFFER

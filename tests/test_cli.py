@@ -121,6 +121,11 @@ def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, al
     assert final.pos > first_part.pos
     assert (final.observations[: first_part.pos] == first_part.observations[: first_part.pos]).all()
     assert (run / "command.txt").read_text().splitlines()[-1].endswith(f"--resume {run} --no-progress")
+    seed = 0 + 2 + progress["episodes"]  # the continuation's: past the run's 2 envs' seeds, one per checkpoint
+    assert (
+        f"# continued from the checkpoint at {progress['episodes']} episodes, seeded {seed}"
+        in (run / "command.txt").read_text()
+    )
 
     # A finished run can be extended; its config.yaml then says the new length.
     code, _, err = run_cli(capsys, "train", "--resume", run, "--episodes", "14", "--no-progress")
@@ -861,16 +866,21 @@ def test_a_validated_run_on_device_auto_resumes(capsys, tmp_path):
 def test_a_resumed_run_plays_fresh_layouts_not_the_first_ones_again(tmp_path, algo):
     from gh_harvest import run_config
     from gh_harvest.render import render_rgb
-    from gh_harvest.training import _resume, run_wrapping
+    from gh_harvest.training import _resume, continuation_seed, run_wrapping
 
     flags = {"algo": algo, "episodes": 4, "n_envs": 2, "eval_episodes": 2, "checkpoint_every": 2, **FAST_PPO}
     config = run_config.resolve("paper", None, flags)
     run_training(config, tmp_path / "run", "test")
     config = {**config, "episodes": 6}
     model, progress = _resume(config, tmp_path / "run", run_wrapping(config))
+    seed = continuation_seed(config, progress["episodes"])
+    assert seed >= config["seed"] + config["n_envs"], "past the seeds the run's envs started with"
+    draw = np.random.rand()  # the exploration draws continue from the continuation's seed, not the run's
+    np.random.seed(seed)
+    assert draw == np.random.rand()
     model.get_env().reset()
     played = model.get_env().unwrapped
-    fresh = HarvestVecEnv(2, seed=config["seed"] + progress["episodes"])  # the continuation's seeds
+    fresh = HarvestVecEnv(2, seed=seed)
     fresh.reset()
     first = HarvestVecEnv(2, seed=config["seed"])
     first.reset()
