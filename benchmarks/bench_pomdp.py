@@ -19,7 +19,7 @@ import os
 import statistics
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -28,6 +28,7 @@ from bench_algorithms import (
     ALGORITHMS,
     DRQN_ROW,
     PPO_ROW,
+    Maker,
     build_variant,
     parse_variant,
     variant_label,
@@ -35,7 +36,6 @@ from bench_algorithms import (
 )
 from script_args import header_line, non_negative_int, positive_int, user_errors_exit_2
 from stable_baselines3 import DQN
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
@@ -75,9 +75,6 @@ def masked_cartpole(n_envs: int, seed: int, frame_stack: int = 1) -> VecEnv:
     """``n_envs`` masked CartPoles, optionally with the last ``frame_stack`` observations stacked."""
     venv = make_vec_env("CartPole-v1", n_envs=n_envs, seed=seed, wrapper_class=HideVelocities)
     return VecFrameStack(venv, frame_stack) if frame_stack > 1 else venv
-
-
-Maker = Callable[[VecEnv, int], BaseAlgorithm]
 
 
 def run(make: Maker, frame_stack: int, args: argparse.Namespace, seed: int) -> tuple[float, float]:

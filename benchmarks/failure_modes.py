@@ -74,8 +74,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--env-id", help="the env to play (default: the model's run config, else GreenhouseHarvest-v0)")
     args = parser.parse_args(argv)
     th.set_num_threads(1)
+    made = provenance(__file__, argv)  # the commit and load as the run starts, not after it
     result = failure_modes(args.model, args.episodes, args.tail, args.env_id)
-    print(json.dumps({**provenance(__file__, argv), "seed_start": EVAL_SEED_START, **result}, indent=2))
+    print(json.dumps({**made, "seed_start": EVAL_SEED_START, **result}, indent=2))
     return 0
 
 

@@ -73,8 +73,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--env-id", help="the env to play (default: the model's run config, else GreenhouseHarvest-v0)")
     args = parser.parse_args(argv)
     th.set_num_threads(1)
+    made = provenance(__file__, argv)  # the commit and load as the run starts, not after it
     result = probe(args.model, args.episodes, args.env_id)
-    print({**provenance(__file__, argv), "seed_start": VALIDATION_SEED_START, **result})
+    print({**made, "seed_start": VALIDATION_SEED_START, **result})
     return 0
 
 

@@ -23,6 +23,8 @@ from gh_harvest.layout import LayoutError
 
 P = ParamSpec("P")
 ROOT = Path(__file__).resolve().parents[1]
+# What train_paper.py writes for one --out (OUT + suffix): a run named by any of them is that --out.
+RUN_SUFFIXES = (".zip", ".json", ".snapshots.pt")
 
 
 def at_least(minimum: int) -> Callable[[str], int]:

@@ -29,15 +29,12 @@ from pathlib import Path
 from typing import Any
 
 import torch as th
-from script_args import non_negative_float, positive_int, provenance, user_errors_exit_2
+from script_args import RUN_SUFFIXES, non_negative_float, positive_int, provenance, user_errors_exit_2
 
 from gh_harvest import DRQN
 from gh_harvest.callbacks import validation_rank
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, EvaluationResult, evaluate
-
-# What train_paper.py writes for one --out: a run named by any of them is that --out.
-SUFFIXES = (".zip", ".json", ".snapshots.pt")
 
 
 def average(state_dicts: list[dict[str, th.Tensor]]) -> dict[str, th.Tensor]:
@@ -57,11 +54,11 @@ def figures(result: EvaluationResult, prefix: str) -> dict[str, float]:
 def run_files(run: str) -> tuple[str, list[dict[str, Any]], dict[str, Any]]:
     """The run's ``--out`` (``RUN`` or one of its files named), its snapshots and its record; one line if missing."""
     if not Path(f"{run}.snapshots.pt").is_file():  # else RUN is the --out as given, whatever it ends in
-        for suffix in SUFFIXES:
+        for suffix in RUN_SUFFIXES:
             run = run.removesuffix(suffix)
     snapshots_path, record_path, model_path = (Path(f"{run}{suffix}") for suffix in (".snapshots.pt", ".json", ".zip"))
     if not snapshots_path.is_file():
-        raise UserError(f"no {snapshots_path}; train it with train_paper.py --save-snapshots")
+        raise UserError(f"no {snapshots_path}; train it with train_paper.py --save-snapshots (on a run that validates)")
     for path in (record_path, model_path):
         if not path.is_file():
             raise UserError(f"no {path} beside {snapshots_path}; pass the --out of a train_paper.py run")

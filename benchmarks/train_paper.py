@@ -24,6 +24,7 @@ import json
 import os
 import platform
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -31,7 +32,7 @@ from typing import Any
 
 import torch as th
 import yaml
-from script_args import command_line, git_commit, non_negative_int, positive_int, user_errors_exit_2
+from script_args import RUN_SUFFIXES, command_line, git_commit, non_negative_int, positive_int, user_errors_exit_2
 from stable_baselines3.common.callbacks import BaseCallback
 
 from gh_harvest import DRQN, HarvestConfig
@@ -110,6 +111,11 @@ def write_outputs(out: Path, contents: dict[str, bytes]) -> Path:
     for base in (out, *(Path(f"{out}.new-{n}") for n in range(1, 1000))):
         written: list[Path] = []
         try:
+            base.parent.mkdir(parents=True, exist_ok=True)  # made at the start, but it may have gone since
+            if any(
+                Path(f"{base}{suffix}").exists() for suffix in RUN_SUFFIXES
+            ):  # another run's, even one not written here
+                raise FileExistsError
             for suffix, data in contents.items():
                 path = Path(f"{base}{suffix}")
                 with open(path, "xb") as file:  # "x": never replaces a file, whoever made it
@@ -119,6 +125,15 @@ def write_outputs(out: Path, contents: dict[str, bytes]) -> Path:
         except FileExistsError:
             for path in written:
                 path.unlink()
+        except OSError as error:  # a full disk, a folder made unwritable: keep the minutes of training anyway
+            for path in written:
+                path.unlink(missing_ok=True)
+            kept = Path(tempfile.mkdtemp(prefix="train_paper-")) / out.name
+            for suffix, data in contents.items():
+                Path(f"{kept}{suffix}").write_bytes(data)
+            raise UserError(
+                f"cannot write {base}'s outputs ({error.strerror}); this run's outputs are {kept}.*"
+            ) from None
     raise UserError(f"{out}.new-1 to .new-999 are all taken; this run's outputs are lost")
 
 
@@ -198,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     # OUT plus a suffix, never with_suffix: "--out runs/eps0.5" must not write runs/eps0.zip.
     model_path, record_path, snapshots_path = Path(f"{out}.zip"), Path(f"{out}.json"), Path(f"{out}.snapshots.pt")
-    for path in (model_path, record_path, *([snapshots_path] if args.save_snapshots else [])):
+    for path in (model_path, record_path, snapshots_path):  # a leftover snapshots file too: it would pass for ours
         if path.exists():
             raise UserError(f"{path} exists; choose another --out or move it away")
     output_directory(out)
@@ -232,6 +247,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     # The run's own counts too, so validate judges what trains (a seed above numpy's range, say).
     config |= {"seed": seed, "episodes": episodes, "n_envs": n_envs}
     validate(config)  # the rules gh-harvest train applies (a collision limit >= 0, home targets on visit targets)
+    if args.save_snapshots and not config["validate_every"]:
+        raise UserError(
+            "--save-snapshots keeps the validated snapshots, and this run validates none; add --validate-every N"
+        )
     env = make_vec_env(n_envs, seed=seed, env_kwargs=env_kwargs, **run_wrapping(config))
     model: DRQN = build_algorithm(config, env, seed)  # type: ignore[assignment]
     policy = kwargs.pop("policy")
@@ -314,9 +333,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     written = write_outputs(out, outputs)
     print(json.dumps({"metrics": metrics, "goals_met": met}, indent=2))
     if written != out:
-        taken = ", ".join(f"{out}{suffix}" for suffix in outputs if Path(f"{out}{suffix}").exists())
+        taken = [f"{out}{suffix}" for suffix in RUN_SUFFIXES if Path(f"{out}{suffix}").exists()]
         ours = ", ".join(f"{written}{suffix}" for suffix in outputs)
-        print(f"error: {taken} appeared during the run and is kept; this run's outputs are {ours}", file=sys.stderr)
+        what = (
+            f"{', '.join(taken)} appeared during the run and {'is' if len(taken) == 1 else 'are'} kept"
+            if taken
+            else (f"{out}'s outputs appeared during the run")
+        )
+        print(f"error: {what}; this run's outputs are {ours}", file=sys.stderr)
         return 2
     return 0
 

@@ -237,6 +237,64 @@ def test_train_paper_never_overwrites_a_record_made_during_the_run(bench, monkey
     DRQN.load(f"{out}.new-1.zip", device="cpu")
 
 
+def test_train_paper_keeps_its_outputs_when_its_folder_went_away_during_the_run(bench, monkeypatch, capsys, tmp_path):
+    import shutil
+
+    train_paper = bench("train_paper")
+    out = tmp_path / "runs" / "run"
+    real = train_paper.evaluate
+
+    def evaluate_after_the_folder_went(*args, **kwargs):
+        shutil.rmtree(out.parent, ignore_errors=True)  # after training, before the outputs are written
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(train_paper, "evaluate", evaluate_after_the_folder_went)
+    args = ["--out", out, "--episodes", "2", "--n-envs", "2", "--eval-episodes", "2", *TINY_DRQN]
+    code, _, _ = run(monkeypatch, capsys, train_paper, *args)
+    assert code == 0 and json.loads(Path(f"{out}.json").read_text())["episodes"] == 2
+
+
+def test_train_paper_keeps_its_outputs_elsewhere_when_they_cannot_be_written(bench, monkeypatch, capsys, tmp_path):
+    import builtins
+    import errno
+    import re
+    import tempfile
+
+    train_paper = bench("train_paper")
+
+    def full_disk(path, mode="r", *args, **kwargs):
+        if mode == "xb":
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return builtins.open(path, mode, *args, **kwargs)
+
+    monkeypatch.setattr(train_paper, "open", full_disk, raising=False)
+    elsewhere = tmp_path / "elsewhere"  # where the outputs are kept: a temporary folder
+    elsewhere.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(elsewhere))
+    out = tmp_path / "run"
+    args = ["--out", out, "--episodes", "2", "--n-envs", "2", "--eval-episodes", "2", *TINY_DRQN]
+    code, _, err = run(monkeypatch, capsys, train_paper, *args)
+    assert_one_line_error(code, err, "No space left on device", "this run's outputs are")
+    kept = re.search(r"this run's outputs are (\S+)\.\*", err).group(1)
+    assert json.loads(Path(f"{kept}.json").read_text())["episodes"] == 2 and Path(f"{kept}.zip").is_file()
+    assert Path(kept).parent.parent == elsewhere
+    assert not [path for path in tmp_path.iterdir() if path != elsewhere], "nothing half-written beside --out"
+
+
+def test_train_paper_refuses_a_leftover_snapshots_file_and_snapshots_of_a_run_that_validates_none(
+    bench, monkeypatch, capsys, tmp_path
+):
+    train_paper = bench("train_paper")
+    monkeypatch.setattr(train_paper, "make_vec_env", never("training"))
+    out = tmp_path / "run"
+    flags = ["--episodes", "2", "--n-envs", "2", "--eval-episodes", "2", *TINY_DRQN]
+    code, _, err = run(monkeypatch, capsys, train_paper, "--out", out, "--save-snapshots", *flags)  # paper: validate 0
+    assert_one_line_error(code, err, "--save-snapshots", "--validate-every N")
+    Path(f"{out}.snapshots.pt").write_bytes(b"another run's")
+    code, _, err = run(monkeypatch, capsys, train_paper, "--out", out, *flags)
+    assert_one_line_error(code, err, f"{out}.snapshots.pt exists")
+
+
 # study_snapshots.py
 
 
