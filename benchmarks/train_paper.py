@@ -112,9 +112,8 @@ def write_outputs(out: Path, contents: dict[str, bytes]) -> Path:
         written: list[Path] = []
         try:
             base.parent.mkdir(parents=True, exist_ok=True)  # made at the start, but it may have gone since
-            if any(
-                Path(f"{base}{suffix}").exists() for suffix in RUN_SUFFIXES
-            ):  # another run's, even one not written here
+            # Another run's file of any suffix, even one this run does not write (its snapshots would pass for ours).
+            if any(Path(f"{base}{suffix}").exists() for suffix in RUN_SUFFIXES):
                 raise FileExistsError
             for suffix, data in contents.items():
                 path = Path(f"{base}{suffix}")
