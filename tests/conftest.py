@@ -17,6 +17,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 
 
+@pytest.fixture(autouse=True, scope="session")
+def sb3_logs_in_one_folder(tmp_path_factory):
+    """SB3 makes a new /tmp/SB3-<time> folder at every ``learn`` without a TensorBoard log (over a thousand a run
+    of this suite); its ``SB3_LOGDIR`` puts them all in one folder of the session's."""
+    os.environ.setdefault("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
+
+
 @pytest.fixture
 def play():
     """``play(map_text, actions, **config)`` -> (env, list of (obs, reward, terminated, truncated, info))."""
