@@ -58,6 +58,8 @@ ARGUMENT_RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "target_update_interval": (lambda v: v >= 1, "a positive number of env steps"),
     "exploration_initial_eps": (lambda v: 0 <= v <= 1, "a probability between 0 and 1"),
     "exploration_final_eps": (lambda v: 0 <= v <= 1, "a probability between 0 and 1"),
+    "exploration_fraction": (lambda v: 0 <= v <= 1, "between 0 and 1: the share of training epsilon falls over"),
+    "n_steps": (lambda v: v >= 1, "a positive number of rewards before the bootstrap"),
     "reward_scale": (lambda v: 0 < v < math.inf, "a positive finite number"),
     "max_grad_norm": (lambda v: v > 0, "a positive number (.inf: no clipping)"),
     "action_count_loss": (lambda v: 0 <= v < math.inf, "a finite weight >= 0"),
@@ -248,19 +250,10 @@ class DRQN(OffPolicyAlgorithm):
         check_arguments(locals())
         if exploration_decay not in EXPLORATION_DECAYS:
             raise ValueError(f"exploration_decay must be one of {EXPLORATION_DECAYS}, got {exploration_decay!r}")
-        if not 0.0 <= exploration_fraction <= 1.0:
-            raise ValueError(f"exploration_fraction must be between 0 and 1, got {exploration_fraction}")
-        if n_steps < 1:
-            raise ValueError(f"n_steps must be >= 1, got {n_steps}")
-        if action_count_loss < 0:
-            raise ValueError(f"action_count_loss must be >= 0, got {action_count_loss}")
         if action_count_loss > 0:
             policy_kwargs = {"action_count_head": True, **(policy_kwargs or {})}
-        if auxiliary_loss < 0 or (auxiliary_loss > 0 and auxiliary_targets < 1):
-            raise ValueError(
-                f"auxiliary_loss must be >= 0 and needs auxiliary_targets >= 1, got {auxiliary_loss} and "
-                f"{auxiliary_targets}"
-            )
+        if auxiliary_loss > 0 and auxiliary_targets < 1:
+            raise ValueError(f"auxiliary_loss needs auxiliary_targets >= 1, got {auxiliary_targets}")
         if auxiliary_targets:
             policy_kwargs = {"auxiliary_targets": auxiliary_targets, **(policy_kwargs or {})}
             replay_buffer_kwargs = {"auxiliary_targets": auxiliary_targets, **(replay_buffer_kwargs or {})}
