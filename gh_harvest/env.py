@@ -12,7 +12,7 @@ from gymnasium.error import ResetNeeded
 from gh_harvest.config import HarvestConfig
 from gh_harvest.layout import Layout
 from gh_harvest.render import render_ansi, render_rgb
-from gh_harvest.world import World, action_names, describe_actions
+from gh_harvest.world import World, action_names, describe_actions, non_integer_action
 
 # The paper's future work (Section IV) as registered variants of ``GreenhouseHarvest-v0``: each is the
 # same environment under these keyword arguments, so ``gym.spec(env_id).kwargs`` builds any of them,
@@ -73,8 +73,7 @@ def as_action(action: Any, names: tuple[str, ...]) -> np.ndarray:
             )
         if action.dtype.kind in "iu":
             return as_action(action.reshape(())[()], names)
-        kind = f"{'an' if action.dtype.name[0] in 'aeiou' else 'a'} {action.dtype.name} array"
-        raise ValueError(f"action {action.item()!r} is not an integer ({kind}): {describe_actions(names)}")
+        raise ValueError(non_integer_action(action.item(), action.dtype, names))
     raise ValueError(f"action {action!r} is a {type(action).__name__}, not an integer: {describe_actions(names)}")
 
 

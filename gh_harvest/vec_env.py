@@ -16,7 +16,7 @@ from gh_harvest.config import HarvestConfig
 from gh_harvest.env import observation_space
 from gh_harvest.layout import Layout
 from gh_harvest.render import render_rgb
-from gh_harvest.world import World, action_names, check_actions, describe_actions
+from gh_harvest.world import World, action_names, check_actions, non_integer_action
 
 
 def _plain_seed(seed: Any) -> Any:
@@ -136,9 +136,7 @@ class HarvestVecEnv(VecEnv):
             return f"expected {n} action(s), one per env (shape ({n},)), got an array of shape {actions.shape}"
         first = actions.ravel()[0]
         first = first.item() if isinstance(first, np.generic) else first  # 0.7, not np.float64(0.7)
-        env = " (env 0)" if n > 1 else ""
-        what = f"{'an' if actions.dtype.name[0] in 'aeiou' else 'a'} {actions.dtype.name} array"
-        return f"action {first!r}{env} is not an integer ({what}): {describe_actions(self._action_names)}"
+        return non_integer_action(first, actions.dtype, self._action_names, " (env 0)" if n > 1 else "")
 
     def step_wait(self) -> VecEnvStepReturn:
         reward, terminated, truncated, _, _ = self.world.step(self._actions)

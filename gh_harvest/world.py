@@ -17,6 +17,8 @@ generator at the start of an episode, and a fruit's chance to ripen at a step is
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from gh_harvest.config import HarvestConfig
@@ -59,6 +61,12 @@ def describe_actions(names: tuple[str, ...]) -> str:
     """The valid actions, for error messages: ``the actions are 0 to 3 (0 up, 1 down, 2 left, 3 right)``."""
     valid = ", ".join(f"{i} {name}" for i, name in enumerate(names))
     return f"the actions are 0 to {len(names) - 1} ({valid})"
+
+
+def non_integer_action(action: Any, dtype: np.dtype, names: tuple[str, ...], env: str = "") -> str:
+    """The error message for an action of a non-integer array (``dtype``), in the words of ``check_actions``."""
+    kind = f"{'an' if dtype.name[0] in 'aeiou' else 'a'} {dtype.name} array"
+    return f"action {action!r}{env} is not an integer ({kind}): {describe_actions(names)}"
 
 
 def fruit_colours(levels: int, per_plant: int) -> np.ndarray:
