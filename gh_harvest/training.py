@@ -480,7 +480,8 @@ def finish_run(
         with interrupts_deferred() as pressed:
             write_run_end(model, config, run_dir, keep_best)
         if pressed:
-            return RunResult(run_dir, episodes, timesteps, 0.0, True, None, True, ended_from_checkpoint)
+            return RunResult(run_dir, episodes, timesteps, 0.0, interrupted=True, evaluation=None, evaluated_only=True,
+                             ended_from_checkpoint=True)  # fmt: skip
     else:
         model = load_model(run_dir / "model.zip", device=config["device"])
         _record_resume(config, run_dir, command)
@@ -488,7 +489,8 @@ def finish_run(
         evaluation = evaluate_run(model, config, run_dir, on_evaluation)
     except KeyboardInterrupt:
         evaluation = None
-    return RunResult(run_dir, episodes, timesteps, 0.0, evaluation is None, evaluation, True, ended_from_checkpoint)
+    return RunResult(run_dir, episodes, timesteps, 0.0, interrupted=evaluation is None, evaluation=evaluation,
+                     evaluated_only=True, ended_from_checkpoint=ended_from_checkpoint)  # fmt: skip
 
 
 def _end_from_checkpoint(

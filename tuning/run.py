@@ -16,9 +16,9 @@ from gh_harvest.console import say
 from gh_harvest.drqn import DRQN, resolve_policy
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import VALIDATION_SEED_START
-from gh_harvest.run_config import load_yaml_file
+from gh_harvest.run_config import MAX_SEED, load_yaml_file
 from tuning.base import build_model, load_base_config
-from tuning.cli import MAX_SEED, TUNE_RECORD
+from tuning.cli import TUNE_RECORD
 from tuning.objective import Objective
 from tuning.report import PRUNED_REASON_ATTR, best_trial, write_results
 from tuning.space import SearchSpace, constructor_default

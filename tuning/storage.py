@@ -58,17 +58,18 @@ def open_storage(storage: str | None, out: Path, heartbeat_interval: int = 60) -
     if path is not None:
         if path.exists() and not path.is_file():
             raise UserError(f"--storage {path} is not a journal file; give a file path or a database URL")
+        # Absolute: Optuna's lock is a symlink to the journal, and one to a relative name points nowhere from the
+        # lock's own folder, so a worker killed while holding it would leave the next one spinning on it for good.
+        journal = os.path.abspath(path)
         # Before check_journal, which may wait on that lock: one pointing nowhere would be waited on for good.
-        _check_lock(Path(os.path.abspath(path) + LOCK_FILE_SUFFIX))
+        _check_lock(Path(journal + LOCK_FILE_SUFFIX))
         if path.is_file():
             if storage:
                 check_journal(path, f"--storage {path}", "give a new file, a study journal or a database URL")
             else:
                 check_journal(path, f"{path} (the journal of --out {out})", "move it away or choose another --out")
         path.parent.mkdir(parents=True, exist_ok=True)
-        # Absolute: Optuna's lock is a symlink to the journal, and one to a relative name points nowhere from the
-        # lock's own folder, so a worker killed while holding it would leave the next one spinning on it for good.
-        return JournalStorage(JournalFileBackend(os.path.abspath(path)))
+        return JournalStorage(JournalFileBackend(journal))
     return _open_database(storage, heartbeat_interval)
 
 
