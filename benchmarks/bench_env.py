@@ -21,7 +21,7 @@ from script_args import header_line, positive_float, user_errors_exit_2
 
 import gh_harvest
 from gh_harvest import HarvestVecEnv
-from gh_harvest.run_config import check_env_id
+from gh_harvest.run_config import check_env_id, greenhouse_env_ids
 
 
 def steps_per_second(step, n_envs: int, n_actions: int, seconds: float) -> float:
@@ -57,11 +57,6 @@ def rate_single(seconds: float, env_id: str) -> float:
             env.reset()
 
     return steps_per_second(step, 1, env.action_space.n, seconds)
-
-
-def greenhouse_env_ids() -> list[str]:
-    """The greenhouse env ids (gh_harvest's registered ones), for ``--help``; ``check_env_id`` is what refuses."""
-    return sorted(name for name, spec in gym.registry.items() if str(spec.entry_point).startswith("gh_harvest."))
 
 
 @user_errors_exit_2

@@ -335,14 +335,19 @@ def model_env(model_path: str | Path | None, env_id: str | None = None) -> tuple
     return env_id, registered_kwargs(env_id)
 
 
+def greenhouse_env_ids() -> list[str]:
+    """The registered greenhouse env ids, sorted: the ones ``registered_kwargs`` accepts (gh_harvest's own, and any
+    variant registered on its entry point)."""
+    return sorted(name for name, spec in gym.registry.items() if str(spec.entry_point).startswith("gh_harvest."))
+
+
 def check_env_id(env_id: Any, source: str, hint: str = "") -> None:
     """Error (one line, naming the valid ids) unless ``env_id`` is a registered greenhouse env id.
 
     A run config's ``env_id`` is never played otherwise (its ``env`` section is), so a bad one would only be
     copied into the evaluation record.
     """
-    # The ids registered_kwargs accepts: gh_harvest's own, and any variant registered on its entry point.
-    valid = sorted(name for name, spec in gym.registry.items() if str(spec.entry_point).startswith("gh_harvest."))
+    valid = greenhouse_env_ids()
     if not isinstance(env_id, str) or env_id not in valid:
         raise UserError(
             f"{source} {env_id!r} is not a registered greenhouse env; valid env ids: {', '.join(valid)}{hint}"
