@@ -36,12 +36,12 @@ from script_args import RUN_SUFFIXES, command_line, git_commit, non_negative_int
 from stable_baselines3.common.callbacks import BaseCallback
 
 from gh_harvest import DRQN, HarvestConfig
+from gh_harvest.algorithms import build_algorithm, run_wrapping
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, evaluate
 from gh_harvest.make import make_vec_env
 from gh_harvest.run_config import load_preset, validate
-from gh_harvest.training import build_algorithm, run_wrapping
 from tuning.space import set_path
 
 GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}

@@ -157,10 +157,10 @@ def evaluate(
     import torch
 
     from gh_harvest import run_config
-    from gh_harvest.evaluation import episode_layouts, observation_wrapping
+    from gh_harvest.algorithms import load_model
+    from gh_harvest.evaluation import episode_layouts, observation_wrapping, write_evaluation
     from gh_harvest.evaluation import evaluate as run_evaluation
     from gh_harvest.planners import make_planner
-    from gh_harvest.training import load_model, write_evaluation
 
     torch.set_num_threads(1)
     if (model is None) == (baseline is None):
@@ -186,7 +186,7 @@ def evaluate(
     harvest_config = HarvestConfig.from_kwargs(**env_kwargs)
 
     if model is not None:
-        from gh_harvest.training import detect_algorithm
+        from gh_harvest.algorithms import detect_algorithm
 
         name, agent = detect_algorithm(model), load_model(model, device=device)
         observation_wrapping(agent, harvest_config)  # a model of another observation or action space fails here

@@ -8,10 +8,12 @@ batches through ``HarvestVecEnv`` (env ``i`` of a batch plays exactly one episod
 
 from __future__ import annotations
 
+import json
 import math
 import numbers
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -326,3 +328,42 @@ def format_metric(key: str, value: float | None) -> str:
     if key.endswith("return"):
         return f"{value:.1f}"
     return f"{value:.2f}"
+
+
+def write_evaluation(
+    rows: dict[str, EvaluationResult],
+    json_path: Path,
+    markdown_path: Path | None,
+    env_id: str,
+    seed: int = EVAL_SEED_START,
+    layout_file: str | Path | None = None,
+    layout_map: str | None = None,
+    model: str | Path | None = None,
+    baseline: str | None = None,
+    command: str | None = None,
+) -> None:
+    """Write the rows as JSON (headline figures per agent, and what produced them) and as a Markdown table.
+
+    ``seed`` is the seed start the episodes were played with (episode k: ``HarvestEnv.reset(seed=seed + k)``);
+    ``layout_map`` (read from ``layout_file``) the map played every episode instead, if one was. ``model`` or
+    ``baseline`` and ``command`` say what was evaluated and how. ``env_id``, ``layouts`` and ``agents`` are the
+    record's keys since its first version; the others were added beside them.
+    """
+    from gh_harvest import __version__
+
+    episodes = next(iter(rows.values())).episodes
+    if layout_map is None:
+        layouts = f"HarvestEnv.reset(seed={seed} + k), k < {episodes}"
+    else:
+        where = f"the map {layout_file}" if layout_file is not None else "the env's layout setting"
+        layouts = f"{where} every episode, reset with seed={seed} + k (its randomness), k < {episodes}"
+    record: dict[str, Any] = {"env_id": env_id, "layouts": layouts, "seed_start": seed, "episodes": episodes}
+    if layout_map is not None:
+        record["layout"] = {"file": None if layout_file is None else str(layout_file), "map": layout_map}
+    produced_by = {"model": None if model is None else str(model), "baseline": baseline, "command": command}
+    record |= {key: value for key, value in produced_by.items() if value is not None}
+    record["gh_harvest_version"] = __version__
+    record["agents"] = {name: result.summary() for name, result in rows.items()}
+    json_path.write_text(json.dumps(record, indent=2) + "\n")
+    if markdown_path is not None:
+        markdown_path.write_text(format_markdown(rows))

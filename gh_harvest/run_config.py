@@ -361,7 +361,7 @@ def env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
 
 def constructor_arguments(algo: str) -> list[str]:
     """The keyword arguments an algorithm section may set."""
-    from gh_harvest.training import algorithm_class  # the algorithms import torch: only when asked
+    from gh_harvest.algorithms import algorithm_class  # the algorithms import torch: only when asked
 
     parameters = inspect.signature(algorithm_class(algo).__init__).parameters
     return sorted(name for name in parameters if name not in _RUN_SUPPLIED)
@@ -369,7 +369,7 @@ def constructor_arguments(algo: str) -> list[str]:
 
 def constructor_hints(algo: str) -> dict[str, Any]:
     """The type hints of an algorithm's constructor arguments (empty where they cannot be read)."""
-    from gh_harvest.training import algorithm_class
+    from gh_harvest.algorithms import algorithm_class
 
     try:
         return typing.get_type_hints(algorithm_class(algo).__init__)

@@ -15,8 +15,9 @@ from PIL import Image
 from stable_baselines3.common.save_util import load_from_pkl
 
 from gh_harvest import DRQN, HarvestVecEnv
+from gh_harvest.algorithms import load_model
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
-from gh_harvest.training import LOCK_FILE, load_model
+from gh_harvest.run_dir import LOCK_FILE
 from gh_harvest.training import train as run_training
 
 TINY = ["--episodes", "8", "--n-envs", "2", "--eval-episodes", "3", "--checkpoint-every", "4", "--no-progress"]
@@ -865,8 +866,9 @@ def test_a_validated_run_on_device_auto_resumes(capsys, tmp_path):
 @pytest.mark.parametrize("algo", ["drqn", "dqn", "recurrent-ppo"])
 def test_a_resumed_run_plays_fresh_layouts_not_the_first_ones_again(tmp_path, algo):
     from gh_harvest import run_config
+    from gh_harvest.algorithms import run_wrapping
     from gh_harvest.render import render_rgb
-    from gh_harvest.training import _resume, continuation_seed, run_wrapping
+    from gh_harvest.training import _resume, continuation_seed
 
     flags = {"algo": algo, "episodes": 4, "n_envs": 2, "eval_episodes": 2, "checkpoint_every": 2, **FAST_PPO}
     config = run_config.resolve("paper", None, flags)

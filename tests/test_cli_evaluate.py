@@ -15,10 +15,9 @@ import gh_harvest.evaluation
 from gh_harvest import DRQN, VARIANTS, HarvestConfig
 from gh_harvest.cli import app
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import EVAL_SEED_START, evaluate
+from gh_harvest.evaluation import EVAL_SEED_START, evaluate, write_evaluation
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import make_planner
-from gh_harvest.training import write_evaluation
 
 MULTI_FRUIT = "GreenhouseHarvest-MultiFruit-v0"
 QUICK = ["--episodes", "5", "--no-progress", "--no-compare"]
@@ -236,9 +235,9 @@ WIDE = {
 
 @pytest.mark.parametrize("case", list(WIDE))
 def test_every_algorithm_trains_and_evaluates_a_wider_window_in_the_envs_layout(capsys, tmp_path, case):
+    from gh_harvest.algorithms import load_model
     from gh_harvest.animation import play_frames
     from gh_harvest.evaluation import episode_layouts, observation_wrapping
-    from gh_harvest.training import load_model
 
     algo, (radius, settings) = case.removesuffix("-stacked"), WIDE[case]
     env_kwargs = {"view_radius": radius}

@@ -27,7 +27,7 @@ def load_base_config(path: str | Path | None) -> dict[str, Any]:
 
 def build_model(config: dict[str, Any], seed: int) -> Any:
     """A fresh DRQN of ``config`` on ``HarvestVecEnv(config['n_envs'], seed=seed)``, built as ``train`` does."""
-    from gh_harvest.training import build_algorithm, run_wrapping
+    from gh_harvest.algorithms import build_algorithm, run_wrapping
 
     env = make_vec_env(config["n_envs"], seed=seed, env_kwargs=config["env"], **run_wrapping(config))
     return build_algorithm(config, env, seed)

@@ -1,0 +1,186 @@
+"""The three algorithms a run trains (``drqn``, ``recurrent-ppo``, ``dqn``): their classes, their arguments' checks,
+building one from a run's config, and loading a saved model of any of them."""
+
+from __future__ import annotations
+
+import json
+import pickle
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from sb3_contrib import RecurrentPPO
+from stable_baselines3 import DQN
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from gh_harvest.drqn.drqn import ARGUMENT_RANGES, check_arguments, wrap_env_in_its_layout
+from gh_harvest.errors import UserError
+from gh_harvest.run_config import learning_rate
+from gh_harvest.wrappers import extra_inputs
+
+
+class EpisodicDQN(DQN):
+    """SB3's DQN whose epsilon decays over training episodes instead of env steps (the paper counts episodes).
+
+    ``total_episodes`` (set by the run) is the training length; with it unset this is plain DQN.
+    """
+
+    total_episodes: int | None = None
+    # The env's (H, W, C) window, as DRQN: SB3 would transpose a wider one (5x5x3) but not a 3x3x3 one.
+    _wrap_env = staticmethod(wrap_env_in_its_layout)
+
+    def _on_step(self) -> None:
+        super()._on_step()
+        if self.total_episodes:
+            self.exploration_rate = self.exploration_schedule(1.0 - min(1.0, self._episode_num / self.total_episodes))
+
+
+class WindowRecurrentPPO(RecurrentPPO):
+    """sb3-contrib's ``RecurrentPPO`` on the env's own (H, W, C) window at every view radius, as DRQN and dqn."""
+
+    _wrap_env = staticmethod(wrap_env_in_its_layout)
+
+
+# SB3's DQN and sb3-contrib's RecurrentPPO check few of their numbers: out of range, they train nonsense or fail
+# inside learn, after the run directory is written (RecurrentPPO's batch_size 1 gives NaN logits, n_steps 0 an
+# UnboundLocalError). The settings they share with DRQN mean the same, so they are checked alike.
+_SHARED = (
+    "learning_rate",
+    "buffer_size",
+    "learning_starts",
+    "tau",
+    "gamma",
+    "train_freq",
+    "gradient_steps",
+    "target_update_interval",
+    "exploration_initial_eps",
+    "exploration_final_eps",
+    "stats_window_size",
+)
+SB3_ARGUMENT_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
+    "dqn": {name: ARGUMENT_RANGES[name] for name in _SHARED}
+    | {
+        "batch_size": (lambda v: v >= 1, "a positive number of transitions"),
+        "exploration_fraction": (lambda v: 0 < v <= 1, "in (0, 1]: the share of training epsilon falls over"),
+    },
+    "recurrent-ppo": {name: ARGUMENT_RANGES[name] for name in ("learning_rate", "gamma", "stats_window_size")}
+    | {
+        "n_steps": (lambda v: v >= 1, "a positive number of steps per env and rollout"),
+        "batch_size": (lambda v: v >= 2, "2 or more steps (advantages are normalised over each batch)"),
+        "n_epochs": (lambda v: v >= 1, "a positive number of passes over each rollout"),
+        "gae_lambda": (lambda v: 0 <= v <= 1, "between 0 and 1"),
+    },
+}
+
+
+def algorithm_class(algo: str) -> type[BaseAlgorithm]:
+    """The class that trains ``algo`` (``drqn``, ``recurrent-ppo`` or ``dqn``)."""
+    if algo == "drqn":
+        from gh_harvest.drqn import DRQN
+
+        return DRQN
+    classes: dict[str, type[BaseAlgorithm]] = {"recurrent-ppo": WindowRecurrentPPO, "dqn": EpisodicDQN}
+    if algo not in classes:
+        raise UserError(f"unknown algorithm {algo!r}; choose one of drqn, recurrent-ppo, dqn")
+    return classes[algo]
+
+
+def detect_algorithm(model_path: str | Path) -> str:
+    """Which of the three algorithms saved ``model_path``, read from the zip's ``data`` record."""
+    path = Path(model_path)
+    try:
+        found = path.is_file()
+    except OSError as error:  # a name too long, say: the file system refuses to look it up
+        raise UserError(f"cannot look up the model {path}: {error.strerror}; pass the model.zip of a run") from None
+    if not found:
+        raise UserError(f"no model file at {path}; pass the model.zip of a run (e.g. runs/NAME/model.zip)")
+    data = saved_model_data(path)
+    if data is None:
+        raise UserError(f"{path} is not a Stable-Baselines3 model zip (corrupt or foreign); pass a run's model.zip")
+    policy_module = str((data.get("policy_class") or {}).get("__module__", ""))
+    if "seq_len" in data and "burn_in" in data:
+        return "drqn"
+    if "gae_lambda" in data and policy_module.startswith("sb3_contrib.common.recurrent"):
+        return "recurrent-ppo"
+    if "exploration_schedule" in data and policy_module.startswith("stable_baselines3.dqn"):
+        return "dqn"
+    raise UserError(f"{path} holds a model of none of drqn, recurrent-ppo, dqn (policy from {policy_module!r})")
+
+
+def saved_model_data(model_path: str | Path) -> dict[str, Any] | None:
+    """The ``data`` record (SB3's JSON of the model's settings) of a model zip; None if there is no readable one."""
+    try:
+        with zipfile.ZipFile(model_path) as archive:
+            data = json.loads(archive.read("data"))
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def load_model(model_path: str | Path, device: str = "cpu", env: Any = None) -> BaseAlgorithm:
+    """Load a model of any of the three algorithms, with one-line errors for unreadable ones."""
+    algo = detect_algorithm(model_path)
+    try:
+        return algorithm_class(algo).load(model_path, env=env, device=device)
+    except (ValueError, KeyError, RuntimeError, EOFError, zipfile.BadZipFile, pickle.PickleError) as error:
+        message = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise UserError(f"cannot load {algo} model {model_path}: {message}") from None
+
+
+def saved_episodes(model_path: Path) -> int | None:
+    """The episode count a saved model was trained for (its ``_episode_num``), None if there is no readable one."""
+    try:
+        return int((saved_model_data(model_path) or {})["_episode_num"])
+    except (KeyError, ValueError, TypeError):
+        return None
+
+
+def run_wrapping(config: dict[str, Any]) -> dict[str, Any]:
+    """``make_vec_env``'s wrapping for a run, from its config: frame stacking for dqn, the previous action and reward
+    if asked (``evaluation.observation_wrapping`` reads the same back from a trained model's observation space)."""
+    return {
+        "frame_stack": config["frame_stack"] if config["algo"] == "dqn" else 1,
+        "previous_action_reward": config["previous_action_reward"],
+        "visit_targets": config["visit_targets"],
+        "home_targets": config["home_targets"],
+    }
+
+
+def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_log: str | None = None) -> BaseAlgorithm:
+    """A fresh ``config["algo"]`` model on ``venv`` from the config's section for it (``train`` and ``tune``)."""
+    algo = config["algo"]
+    kwargs = dict(config.get(algo) or {})
+    policy = kwargs.pop("policy")
+    if "learning_rate" in kwargs:
+        kwargs["learning_rate"] = learning_rate(kwargs["learning_rate"])
+    if isinstance(kwargs.get("train_freq"), list):  # YAML has no tuples: [4, episode] is SB3's (4, "episode")
+        frequency = kwargs["train_freq"] = tuple(kwargs["train_freq"])
+        if len(frequency) != 2 or isinstance(frequency[0], bool) or not isinstance(frequency[0], int):
+            raise UserError(f"{algo}.train_freq must be a number of steps or [N, step] / [N, episode], got {frequency}")
+        if frequency[1] not in ("step", "episode"):
+            raise UserError(f"{algo}.train_freq counts step or episode, got {frequency[1]!r}")
+        if frequency[1] == "episode" and venv.num_envs > 1:  # SB3's DQN finds out only in learn
+            raise UserError(f"{algo}.train_freq counts episodes, which needs n_envs 1; count it in steps instead")
+    if algo == "recurrent-ppo" and kwargs.get("normalize_advantage", True):
+        rollout, batch = kwargs.get("n_steps", 128) * venv.num_envs, kwargs.get("batch_size", 128)
+        if isinstance(rollout, int) and isinstance(batch, int) and batch > 0 and rollout % batch == 1:
+            # The rollout's last minibatch would hold one step, whose advantage normalises to NaN.
+            raise UserError(
+                f"recurrent-ppo: n_steps x n_envs = {rollout} leaves a last minibatch of one step for batch_size "
+                f"{batch} (its advantage normalises to NaN); choose a batch_size that divides it"
+            )
+    if algo == "drqn" and config["previous_action_reward"]:
+        # The wrapper's one-hot action and reward go to the LSTM directly, as in R2D2.
+        policy_kwargs = dict(kwargs.get("policy_kwargs") or {})
+        policy_kwargs.setdefault("lstm_only_inputs", extra_inputs(venv.action_space))
+        kwargs["policy_kwargs"] = policy_kwargs
+    if algo == "drqn" and config["visit_targets"]:
+        kwargs.setdefault("auxiliary_targets", venv.n_targets)  # VecVisitTargets', under any wrapper above it
+    try:
+        check_arguments(kwargs, SB3_ARGUMENT_RANGES.get(algo, {}))
+        return algorithm_class(algo)(
+            policy, venv, seed=seed, device=config["device"], tensorboard_log=tensorboard_log, **kwargs
+        )
+    except (TypeError, ValueError, KeyError, AssertionError) as error:  # SB3 asserts some of its settings
+        raise UserError(f"cannot build {algo} from the config's {algo} section: {error}") from None
