@@ -1,7 +1,8 @@
 """The learning benchmark: DRQN with the paper's protocol, then the greedy agent on 1,000 held-out layouts.
 
-Protocol: the ``paper`` preset (Table I greenhouse, 20,000 training episodes, its ``drqn`` section and
-``n_envs``/``seed``), training timed on this machine; evaluation episode k plays the layout of
+Protocol: the ``--preset`` (default ``paper``; the shipped models are ``odometry`` and ``visits``, each a
+Table I greenhouse, 20,000 training episodes, its ``drqn`` section and ``n_envs``/``seed``), training timed on
+this machine; evaluation episode k plays the layout of
 ``HarvestEnv.reset(seed=1_000_000 + k)``, never trained on. Goal: success >= 95 %, collisions <= 0.05 per
 episode, mean return >= 700, within 20 minutes of training.
 

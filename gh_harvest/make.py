@@ -1,7 +1,8 @@
-"""Building the batched greenhouse for training and evaluation from a registered env id.
+"""Building the batched greenhouse for training and evaluation, and reading a registered env id's settings.
 
-Training and evaluation must see the same observations, so both build their envs here: the env id's
-registered keyword arguments (so variants work) under any overrides, ``HarvestVecEnv`` for the batch,
+Training and evaluation must see the same observations, so both build their envs here: ``HarvestVecEnv`` for
+the batch, on the ``HarvestConfig`` keyword arguments a run resolved (an env id's registered ones, read by
+``registered_kwargs``, under the run's overrides: ``run_config.env_kwargs``),
 frame stacking (along the colour axis) for the memoryless DQN baseline, the previous action and
 reward as inputs for recurrent agents that ask for them, and DRQN's visit targets.
 """

@@ -57,7 +57,8 @@ def presets() -> list[str]:
 
 
 def load_preset(name: str) -> dict[str, Any]:
-    """A shipped preset by name (``paper``, ``odometry``); ``extends: NAME`` in one puts it on top of another."""
+    """A shipped preset by name (``paper``, ``odometry``, ``visits``); ``extends: NAME`` in one puts it on top of
+    another."""
     # A name from the presets folder only: ``../x`` or an absolute path would read some other YAML file.
     if name not in presets():
         raise UserError(f"unknown preset {name!r}; available presets: {', '.join(presets())}")

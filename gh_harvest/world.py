@@ -1,8 +1,9 @@
 """The rules of the greenhouse, for a batch of independent greenhouses at once.
 
-This is the one implementation of the paper's rules (Section III-B, Table I): ``HarvestEnv`` runs a
-batch of one, ``HarvestVecEnv`` a batch of many. Every step is a handful of numpy operations over
-the whole batch; only loading a new layout touches one greenhouse at a time.
+This is the one implementation of the paper's rules (Section III-B, Table I) that the envs step by:
+``HarvestEnv`` runs a batch of one, ``HarvestVecEnv`` a batch of many (the oracle planner searches over its own
+model of them, and replans whenever the world does not do what that model expected). Every step is a handful
+of numpy operations over the whole batch; only loading a new layout touches one greenhouse at a time.
 
 Each greenhouse's cells are stored flat, padded by ``view_radius`` cells of ``OUTSIDE`` on every
 side, so a move off the field and the observation window at the edge need no special case.

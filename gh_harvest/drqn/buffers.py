@@ -221,7 +221,7 @@ class SequenceReplayBuffer(BaseBuffer):
         raise NotImplementedError("SequenceReplayBuffer samples windows, not single steps: use sample()")
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> SequenceSamples:  # type: ignore[override]
-        """``batch_size`` windows, drawn uniformly (see the class docstring for where they open).
+        """``batch_size`` windows, drawn as ``_window_starts`` does (the class docstring says where they open).
 
         :param env: the ``VecNormalize`` that collected the steps, if any: the stored original observations and
             rewards come out normalized by its current statistics, as SB3's ``ReplayBuffer`` does.
@@ -252,7 +252,8 @@ class SequenceReplayBuffer(BaseBuffer):
         def tensor(x: np.ndarray) -> th.Tensor:
             return th.as_tensor(x, device=self.device)
 
-        def time_first(x: np.ndarray) -> th.Tensor:
+        def batch_second(x: np.ndarray) -> th.Tensor:
+            # (batch, X, ...) -> (X, batch, ...): time first for the masks, layers first for the LSTM state.
             return tensor(np.ascontiguousarray(np.swapaxes(x, 0, 1)))
 
         return SequenceSamples(
@@ -260,10 +261,10 @@ class SequenceReplayBuffer(BaseBuffer):
             actions=tensor(self.actions[steps, step_envs]),
             rewards=tensor(self._normalize_reward(self.rewards[steps, step_envs], env).astype(np.float32, copy=False)),
             terminated=tensor(self.terminated[steps, step_envs].astype(np.float32)),
-            episode_end=time_first(episode_end),
-            valid=time_first(valid),
-            loss_mask=time_first((valid & trained).astype(np.float32)),
-            state=(time_first(state[0]), time_first(state[1])),
+            episode_end=batch_second(episode_end),
+            valid=batch_second(valid),
+            loss_mask=batch_second((valid & trained).astype(np.float32)),
+            state=(batch_second(state[0]), batch_second(state[1])),
             action_counts=tensor(self.action_counts[steps, step_envs]),
             auxiliary_targets=None
             if self.auxiliary_targets is None
