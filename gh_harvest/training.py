@@ -104,9 +104,6 @@ class EpisodeMonitor(BaseCallback):
         self._writer = csv.writer(self._csv)
         self._start_steps = self.num_timesteps
         self._started = time.perf_counter()
-        if hasattr(self.model, "_episodes_at_learn_start"):
-            # DRQN decays epsilon over episodes since its learn() began; a resumed run continues the schedule.
-            self.model._episodes_at_learn_start = 0
 
     def _on_step(self) -> bool:
         rewards, dones, infos = self.locals["rewards"], self.locals["dones"], self.locals["infos"]
@@ -327,7 +324,8 @@ def _train(
     # A step cap that never binds first: every episode ends within max_steps, and when the budget's last one
     # ends each other env may be up to max_steps into an episode of its own. The monitor stops at the budget.
     step_cap = (total - episodes_done + config["n_envs"]) * config["env"].get("max_steps", 200)
-    learn_kwargs: dict[str, Any] = {"total_episodes": total} if algo == "drqn" else {}
+    # DRQN's schedule runs over the run's episodes: a resumed learn trains those left, counting the ones done.
+    learn_kwargs: dict[str, Any] = {"total_episodes": total - episodes_done} if algo == "drqn" else {}
     started, interrupted = time.perf_counter(), False
     try:
         model.learn(step_cap, callback=callbacks, reset_num_timesteps=not resume, tb_log_name=algo, **learn_kwargs)

@@ -115,6 +115,9 @@ def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, al
     assert [row["episode"] for row in rows] == [str(k) for k in range(1, 13)]
     timesteps = [int(row["timesteps"]) for row in rows]
     assert timesteps == sorted(timesteps) and timesteps[-1] > progress["timesteps"]
+    if algo != "recurrent-ppo":  # epsilon carries on down its schedule over the run's 12 episodes, not anew
+        epsilons = [float(row["epsilon"]) for row in rows]
+        assert epsilons == sorted(epsilons, reverse=True) and epsilons[-1] < epsilons[0]
     model = load_model(run / "model.zip")
     assert model._episode_num == 12 and model.num_timesteps > progress["timesteps"]
     # The replay data of the first part was carried on: the final buffer starts with it.

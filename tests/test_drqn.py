@@ -465,3 +465,27 @@ def test_a_buffer_of_another_number_of_envs_is_refused_when_loaded(tmp_path):
     model = small_drqn(HarvestVecEnv(4, seed=0))
     with pytest.raises(ValueError, match="steps of 2 envs; this model collects from 4"):
         model.load_replay_buffer(tmp_path / "buffer.pkl")
+
+
+def test_a_continued_learn_counts_its_episodes_on_from_the_first_as_sb3_counts_timesteps():
+    from stable_baselines3.common.utils import LinearSchedule
+
+    model = small_drqn(
+        HarvestVecEnv(2, seed=0), exploration_fraction=1.0, learning_starts=20,
+        learning_rate=LinearSchedule(1e-3, 0.0, 1.0),
+    )  # fmt: skip
+    epsilons = []
+    record = lambda _locals, _globals: epsilons.append(model.exploration_rate) or True  # noqa: E731
+    model.learn(10**6, total_episodes=4, callback=record)
+    first = model._episode_num
+    assert 4 <= first < 4 + 2 and model.exploration_rate == 0.0
+    # The last step's finished episodes count in the progress: a schedule ends at its end, not an episode short.
+    assert model._current_progress_remaining == 0.0
+    epsilons.clear()
+    model.learn(10**6, total_episodes=4, callback=record, reset_num_timesteps=False)
+    assert first + 4 <= model._episode_num < first + 4 + 2, "four more episodes"
+    # Over all episodes since the first learn: epsilon resumes near half-way (first of first + 4 done), not at 0.99
+    # (set after each step, as SB3's DQN sets it: the callback sees the first learn's last rate on the first one).
+    assert epsilons[1] == pytest.approx(0.99 * (1 - first / (first + 4)), abs=0.01)
+    assert model.exploration_rate == 0.0 and model._current_progress_remaining == 0.0
+    assert model.policy.optimizer.param_groups[0]["lr"] < 1e-3 / 4, "the rate's schedule also ran over both"

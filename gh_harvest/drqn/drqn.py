@@ -38,7 +38,8 @@ SelfDRQN = TypeVar("SelfDRQN", bound="DRQN")
 
 POLICY_ENTRY_POINT_GROUP = "gh_harvest.policies"
 EXPLORATION_DECAYS = ("linear", "exponential")
-# The exponential decay falls by e^-5 (to 0.7 % of the way) before snapping to the final value.
+# The exponential decay's rate: e^-5 of it is left at the end, normalised away so that it ends exactly at the final
+# value; 5 front-loads the fall (half of it is done by 14 % of the decay).
 _EXPONENTIAL_RATE = 5.0
 # Action counts are regressed in tens: an excursion of a few dozen steps gives targets of order one.
 ACTION_COUNT_SCALE = 0.1
@@ -159,8 +160,9 @@ def greedy_accuracy(q_values: th.Tensor, actions: th.Tensor, targets: th.Tensor,
 class DRQN(OffPolicyAlgorithm):
     """Deep Recurrent Q-Network with stored-state sequence replay, Double-DQN targets and n-step returns.
 
-    The shared settings mean what they mean in SB3's ``DQN`` (``train_freq`` and ``target_update_interval``
-    count env steps; ``batch_size`` counts sampled *windows*, each of ``burn_in + seq_len`` steps).
+    The shared settings mean what they mean in SB3's ``DQN``: ``train_freq`` counts steps of each env (batched
+    steps of a ``VecEnv``), ``target_update_interval`` and ``learning_starts`` env steps over all envs;
+    ``batch_size`` counts sampled *windows*, each of ``burn_in + seq_len`` steps.
 
     :param policy: ``"LstmQPolicy"``, another name in the ``gh_harvest.policies`` entry-point group, or a class.
     :param env: the environment (a gymnasium env, its id, or a ``VecEnv`` such as ``HarvestVecEnv``).
@@ -182,7 +184,8 @@ class DRQN(OffPolicyAlgorithm):
     :param exploration_final_eps: final epsilon (the paper: 0).
     :param exploration_decay: ``"linear"`` or ``"exponential"``.
     :param seq_len: trained steps per sampled window.
-    :param burn_in: steps before each window's trained part that refresh its stored LSTM state.
+    :param burn_in: steps before each window's trained part that refresh its stored LSTM state (none with
+        ``episode_windows``, whose windows start from the exact zero state).
     :param episode_windows: windows open at episode starts from the zero state instead of anywhere.
     :param double_q: Double-DQN target (the online network picks the next action, the target network values it).
     :param reward_scale: rewards are multiplied by this inside the learner (Q-values are in scaled units). Keep the
@@ -299,8 +302,7 @@ class DRQN(OffPolicyAlgorithm):
         self.n_torch_threads = n_torch_threads
         self.exploration_rate = 0.0  # greedy until learn starts the schedule, as SB3's DQN
         self._n_calls = 0
-        self._total_episodes: int | None = None
-        self._episodes_at_learn_start = 0
+        self._total_episodes: int | None = None  # the episode count at which learn stops, when it got one
         if _init_setup_model:
             self._setup_model()
 
@@ -365,9 +367,10 @@ class DRQN(OffPolicyAlgorithm):
     # --- exploration -------------------------------------------------------------------------------------------
 
     def _episodes_done_fraction(self) -> float:
-        """The part of ``total_episodes`` finished since ``learn`` began (when ``learn`` got ``total_episodes``)."""
+        """The part of the episodes to train that are done (when ``learn`` got ``total_episodes``): since the first
+        ``learn``, as SB3 counts a continued learn's progress in timesteps."""
         assert self._total_episodes
-        return (self._episode_num - self._episodes_at_learn_start) / self._total_episodes
+        return self._episode_num / self._total_episodes
 
     def exploration_progress(self) -> float:
         """How far epsilon has decayed, 0 to 1: by episodes when ``learn`` got ``total_episodes``, else by steps."""
@@ -521,15 +524,16 @@ class DRQN(OffPolicyAlgorithm):
             self._update_info_buffer(infos, dones)
             finished = self._record_episode_ends(rewards, dones, infos)
             self._store_transition(replay_buffer, buffer_actions, new_obs, rewards, dones, infos)  # type: ignore[arg-type]
-            self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
             if finished:
                 before = self._episode_num
                 num_collected_episodes += finished
                 self._episode_num += finished
                 if log_interval is not None and self._episode_num // log_interval > before // log_interval:
                     self.dump_logs()
+            # After the count: counted in episodes, the progress includes those that ended on this step.
+            self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
             self._on_step()
-            if self._total_episodes and self._episode_num - self._episodes_at_learn_start >= self._total_episodes:
+            if self._total_episodes and self._episode_num >= self._total_episodes:
                 callback.on_rollout_end()
                 return RolloutReturn(
                     num_collected_steps * env.num_envs, num_collected_episodes, continue_training=False
@@ -575,6 +579,14 @@ class DRQN(OffPolicyAlgorithm):
         return targets
 
     def train(self, gradient_steps: int, batch_size: int = 16) -> None:
+        """``gradient_steps`` updates of the online network, each on ``batch_size`` windows from the replay buffer.
+
+        Shapes (W the window's steps, B the windows, A the actions): the observations have W + 1 rows, the
+        window's first observation then each step's next one, so one LSTM call per network gives Q-values of
+        shape (W + 1, B, A) whose rows 0..W-1 score the steps taken and rows 1..W their next observations. The
+        loss is the Huber TD error of the actions taken, over ``loss_mask`` (valid steps after the burn-in),
+        plus the weighted auxiliary losses; ``train/loss`` logs the TD part, as SB3's DQN logs its loss.
+        """
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         losses, accuracies, q_means, count_losses, auxiliary_losses = [], [], [], [], []
@@ -641,16 +653,21 @@ class DRQN(OffPolicyAlgorithm):
         """Train for ``total_timesteps`` env steps or until ``total_episodes`` episodes finished, whichever is first.
 
         With ``total_episodes`` (the paper counts episodes), epsilon decays over
-        ``exploration_fraction * total_episodes`` episodes; ``log_interval`` counts episodes, as in SB3.
+        ``exploration_fraction * total_episodes`` episodes; ``log_interval`` counts episodes, as in SB3. As SB3
+        counts ``total_timesteps``, a continued learn (``reset_num_timesteps=False``) trains ``total_episodes`` more
+        and its schedules (epsilon, the learning rate's) run over all the episodes since the first learn.
         """
         if total_episodes is not None and total_episodes < 1:
             raise ValueError(f"total_episodes must be a positive number of episodes, got {total_episodes}")
+        # As SB3 counts total_timesteps: a continued learn (reset_num_timesteps=False) trains total_episodes more,
+        # and its schedules run over all the episodes since the first learn (SB3 zeroes _episode_num otherwise).
         self._total_episodes = total_episodes
+        if total_episodes is not None and not reset_num_timesteps:
+            self._total_episodes = total_episodes + self._episode_num
         if reset_num_timesteps or self._last_obs is None:
             # SB3 resets the env: the buffer's unfinished episodes end here (as truncations).
             self.replay_buffer.truncate_last_steps()
             self._reset_rollout_state()
-        self._episodes_at_learn_start = 0 if reset_num_timesteps else self._episode_num
         if reset_num_timesteps:  # a fresh schedule; a continued learn keeps the rate it reached
             self.exploration_rate = self.exploration_initial_eps
         return super().learn(
