@@ -123,6 +123,11 @@ def load_model(model_path: str | Path, device: str = "cpu", env: Any = None) -> 
     algo = detect_algorithm(model_path)
     try:
         return algorithm_class(algo).load(model_path, env=env, device=device)
+    except ModuleNotFoundError as error:  # the zip names its policy class by module: a plugin's, uninstalled
+        raise UserError(
+            f"cannot load {algo} model {model_path}: it needs the module {error.name!r}, which is not installed "
+            "(the package of its policy plugin?); install it and retry"
+        ) from None
     except (ValueError, KeyError, RuntimeError, EOFError, zipfile.BadZipFile, pickle.PickleError) as error:
         message = str(error).splitlines()[0] if str(error) else type(error).__name__
         raise UserError(f"cannot load {algo} model {model_path}: {message}") from None

@@ -62,7 +62,7 @@ class LstmQNetwork(nn.Module):
             encoder += [nn.Linear(in_size, size), activation_fn()]
             in_size = size
         self.encoder = nn.Sequential(*encoder)
-        self.lstm = nn.LSTM(in_size + lstm_only_inputs, lstm_hidden_size, num_layers=n_lstm_layers)
+        self.build_core(in_size + lstm_only_inputs, lstm_hidden_size, n_lstm_layers)
         head: list[nn.Module] = []
         in_size = lstm_hidden_size
         for size in q_net_arch:
@@ -93,8 +93,7 @@ class LstmQNetwork(nn.Module):
         x = obs.reshape(seq_len, batch, -1).float()
         if self.scale_uint8:
             x = x / 255.0
-        # One cuDNN/ATen LSTM call over the whole sequence: no Python loop over time.
-        return self.lstm(self.encode(x), state)
+        return self.run_core(self.encode(x), state)
 
     def encode(self, x: th.Tensor) -> th.Tensor:
         """The LSTM input of flat float observations ``(..., size)``: encoded features, then the LSTM-only entries."""
@@ -111,12 +110,31 @@ class LstmQNetwork(nn.Module):
         x = obs.reshape(obs.shape[0], -1).float()
         if self.scale_uint8:
             x = x * (1.0 / 255.0)  # not in place: x may share the caller's float array
-        x = self.encode(x)
+        out, state = self.step_core(self.encode(x), state)
+        return self.q_head(out), state
+
+    # --- the recurrent core: another one (``policies.gru_q``) overrides these three ------------------------------
+
+    def build_core(self, input_size: int, hidden_size: int, n_layers: int) -> None:
+        """Create the recurrent layers (here ``self.lstm``), between the encoder and the Q head."""
+        self.lstm = nn.LSTM(input_size, hidden_size, num_layers=n_layers)
+
+    def run_core(
+        self, x: th.Tensor, state: tuple[th.Tensor, th.Tensor]
+    ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        """Outputs (seq_len, batch, hidden) of encoded inputs (seq_len, batch, size), and the final state."""
+        # One cuDNN/ATen LSTM call over the whole sequence: no Python loop over time.
+        return self.lstm(x, state)
+
+    def step_core(
+        self, x: th.Tensor, state: tuple[th.Tensor, th.Tensor]
+    ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        """``run_core`` for one step, (batch, size) -> (batch, hidden), by the cell functions."""
         if self.lstm.num_layers == 1:
             lstm = self.lstm
             h, c = th.lstm_cell(x, (state[0][0], state[1][0]), lstm.weight_ih_l0, lstm.weight_hh_l0, lstm.bias_ih_l0,
                                 lstm.bias_hh_l0)  # fmt: skip
-            return self.q_head(h), (h.unsqueeze(0), c.unsqueeze(0))
+            return h, (h.unsqueeze(0), c.unsqueeze(0))
         hs, cs = [], []
         for layer in range(self.lstm.num_layers):
             weights = [
@@ -125,7 +143,7 @@ class LstmQNetwork(nn.Module):
             x, c = th.lstm_cell(x, (state[0][layer], state[1][layer]), *weights)
             hs.append(x)
             cs.append(c)
-        return self.q_head(x), (th.stack(hs), th.stack(cs))
+        return x, (th.stack(hs), th.stack(cs))
 
 
 class LstmQPolicy(BasePolicy):
@@ -153,6 +171,7 @@ class LstmQPolicy(BasePolicy):
 
     q_net: LstmQNetwork
     q_net_target: LstmQNetwork
+    network_class: type[LstmQNetwork] = LstmQNetwork  # what make_q_net builds: a subclass swaps the recurrent core
 
     def __init__(
         self,
@@ -201,7 +220,7 @@ class LstmQPolicy(BasePolicy):
     def make_q_net(self) -> LstmQNetwork:
         """A fresh network with this policy's sizes."""
         assert isinstance(self.observation_space, spaces.Box) and isinstance(self.action_space, spaces.Discrete)
-        return LstmQNetwork(
+        return self.network_class(
             self.observation_space,
             int(self.action_space.n),
             self.net_arch,
@@ -216,7 +235,7 @@ class LstmQPolicy(BasePolicy):
 
     @property
     def lstm_hidden_state_shape(self) -> tuple[int, int, int]:
-        """Shape of h (and of c) for one env: ``(n_lstm_layers, 1, lstm_hidden_size)``."""
+        """Shape of h (and of c) for one env: ``(n_lstm_layers, 1, lstm_hidden_size)`` (as sb3-contrib's policies)."""
         return (self.n_lstm_layers, 1, self.lstm_hidden_size)
 
     def initial_state(self, n_envs: int) -> LstmState:
@@ -298,8 +317,14 @@ class LstmQPolicy(BasePolicy):
         n_envs = obs_tensor.shape[0]
         if state is None:
             state = self.initial_state(n_envs)
+        else:
+            self._check_state(state, n_envs)
         if episode_start is None:
             episode_start = np.zeros(n_envs, dtype=bool)
+        elif np.size(episode_start) != n_envs:
+            raise ValueError(
+                f"episode_start has {np.size(episode_start)} entries for {n_envs} observations; pass one per env"
+            )
         device = obs_tensor.device  # BasePolicy.device walks the parameters: once per call is enough
         with th.no_grad():
             h, c = (th.as_tensor(np.asarray(s), dtype=th.float32, device=device) for s in state)
@@ -307,6 +332,20 @@ class LstmQPolicy(BasePolicy):
             q_values, (h, c) = self.step_q_values(obs_tensor, (h, c), starts)
         actions = q_values.argmax(dim=1).cpu().numpy()
         return actions, q_values.cpu().numpy(), (h.cpu().numpy(), c.cpu().numpy()), vectorized
+
+    def _check_state(self, state: Any, n_envs: int) -> None:
+        """Refuse, in one line, a state that is not the ``(h, c)`` of ``n_envs`` envs (torch's errors name neither)."""
+        if not (isinstance(state, (tuple, list)) and len(state) == 2):
+            raise ValueError(
+                f"state must be the (h, c) pair predict returned, or None to start anew, got {type(state)}"
+            )
+        expected = (self.n_lstm_layers, n_envs, self.lstm_hidden_size)
+        for name, part in zip("hc", state, strict=True):
+            if np.shape(part) != expected:
+                raise ValueError(
+                    f"state's {name} has shape {np.shape(part)}, and {n_envs} observations need {expected}: pass the "
+                    "state predict returned for the same envs, or None to start anew"
+                )
 
     def predict(
         self,

@@ -67,9 +67,10 @@ def test_cue_env_defeats_memoryless_policies():
     assert {cue for _, cue in last} == {0, 1} and len({obs for obs, _ in last}) == 1
 
 
-def test_drqn_learns_to_remember_a_cue():
+@pytest.mark.parametrize("policy", ["LstmQPolicy", "GruQPolicy"])
+def test_drqn_learns_to_remember_a_cue(policy):
     env = DummyVecEnv([CueEnv for _ in range(4)])
-    model = DRQN("LstmQPolicy", env, learning_rate=3e-3, learning_starts=200, batch_size=32, seq_len=4,
+    model = DRQN(policy, env, learning_rate=3e-3, learning_starts=200, batch_size=32, seq_len=4,
                  episode_windows=True, train_freq=1, target_update_interval=200, exploration_fraction=0.6,
                  policy_kwargs=TINY, seed=0)  # fmt: skip
     model.learn(6000)

@@ -14,7 +14,7 @@ from stable_baselines3.common.vec_env import VecTransposeImage, is_vecenv_wrappe
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
 from gh_harvest.drqn.drqn import policy_entry_points
-from policies import LstmQPolicy
+from policies import GruQPolicy, LstmQPolicy
 
 EXTERNAL_MODULE = '''
 """A policy shipped by another package: a GRU in place of the LSTM would look like this."""
@@ -27,6 +27,21 @@ class ExternalQPolicy(LstmQPolicy):
 
 class NotAPolicy:
     pass
+
+
+class SingleStatePolicy(LstmQPolicy):
+    """A GRU-like state of h alone: DRQN carries (h, c), so this is refused when the model is built."""
+
+    def initial_state(self, n_envs):
+        return (super().initial_state(n_envs)[0],)
+
+
+class NoActPolicy(LstmQPolicy):
+    """A policy without the one-step ``act`` that DRQN's collection calls."""
+
+    @property
+    def act(self):
+        raise AttributeError("act")
 '''
 
 
@@ -42,6 +57,10 @@ def external_package(tmp_path, monkeypatch):
         [gh_harvest.policies]
         ExternalQPolicy = external_policies:ExternalQPolicy
         NotAPolicy = external_policies:NotAPolicy
+        SingleStatePolicy = external_policies:SingleStatePolicy
+        NoActPolicy = external_policies:NoActPolicy
+        MissingModule = no_such_module_of_a_plugin:Policy
+        MissingClass = external_policies:NoSuchClass
         """)
     )
     monkeypatch.syspath_prepend(str(tmp_path))
@@ -68,8 +87,54 @@ def test_policy_by_alias_by_class_and_from_another_package(external_package):
 def test_unknown_or_invalid_policies_are_clear_errors(external_package):
     with pytest.raises(ValueError, match=r"unknown policy 'GruPolicy'; known policies: .*ExternalQPolicy.*LstmQPolicy"):
         DRQN("GruPolicy", HarvestEnv())
-    with pytest.raises(ValueError, match="not an SB3 BasePolicy"):
+    with pytest.raises(ValueError, match=r"NotAPolicy' \(entry point external_policies:NotAPolicy of the package "
+                       r"external-policies\) is not an SB3 BasePolicy subclass"):  # fmt: skip
         DRQN("NotAPolicy", HarvestEnv())
+
+
+def test_a_plugin_that_fails_to_import_or_lacks_what_drqn_uses_is_refused_in_one_line(external_package):
+    with pytest.raises(
+        ValueError,
+        match=r"'MissingModule' \(entry point no_such_module_of_a_plugin:Policy of the "
+        r"package external-policies\) cannot be imported: ModuleNotFoundError.*reinstall external-p",
+    ):
+        DRQN("MissingModule", HarvestEnv())
+    with pytest.raises(ValueError, match=r"'MissingClass' .* cannot be imported: AttributeError"):
+        DRQN("MissingClass", HarvestEnv())
+    with pytest.raises(ValueError, match=r"SingleStatePolicy.initial_state\(1\) must return \(h, c\), two numpy"):
+        DRQN("SingleStatePolicy", HarvestEnv())
+    with pytest.raises(ValueError, match="NoActPolicy is not a recurrent Q-policy for DRQN: it has no act "):
+        DRQN("NoActPolicy", HarvestEnv())
+
+
+def test_a_name_two_packages_declare_is_refused_not_left_to_the_install_order(external_package, tmp_path):
+    other = tmp_path / "other" / "other_policies-0.1.dist-info"
+    other.mkdir(parents=True)
+    (other / "METADATA").write_text("Metadata-Version: 2.1\nName: other-policies\nVersion: 0.1\n")
+    (other / "entry_points.txt").write_text("[gh_harvest.policies]\nExternalQPolicy = other_policies:Q\n")
+    sys.path.append(str(tmp_path / "other"))
+    try:
+        with pytest.raises(
+            ValueError,
+            match=r"'ExternalQPolicy' is declared by several packages: external-policies "
+            r"\(external_policies:ExternalQPolicy\), other-policies \(other_policies:Q\)",
+        ):
+            DRQN("ExternalQPolicy", HarvestEnv())
+    finally:
+        sys.path.remove(str(tmp_path / "other"))
+
+
+def test_a_model_whose_plugin_is_gone_says_what_to_install(external_package, tmp_path, monkeypatch):
+    from gh_harvest.algorithms import load_model
+    from gh_harvest.errors import UserError
+
+    model = DRQN("ExternalQPolicy", HarvestVecEnv(2, seed=0), policy_kwargs={"net_arch": [8], "lstm_hidden_size": 8})
+    model.save(tmp_path / "model.zip")
+    monkeypatch.setattr(sys, "path", [entry for entry in sys.path if entry != str(tmp_path)])
+    sys.modules.pop("external_policies", None)
+    importlib.invalidate_caches()
+    with pytest.raises(UserError, match=r"needs the module 'external_policies', which is not installed"):
+        load_model(tmp_path / "model.zip")
 
 
 def test_policy_works_on_plain_vector_observations():
@@ -151,3 +216,56 @@ def test_calling_the_policy_steps_it_as_predict_does():
         second, tensor_state = model.policy(th.as_tensor(obs), tensor_state, th.zeros(2))
     assert np.array_equal(first.numpy(), actions) and np.array_equal(second.numpy(), again)
     assert all(np.allclose(t.numpy(), s) for t, s in zip(tensor_state, state, strict=True))
+
+
+def test_the_gru_policy_is_a_plugin_of_the_group_and_trains_saves_and_loads(tmp_path):
+    declared = {entry_point.name: entry_point.value for entry_point in policy_entry_points()}
+    assert declared.get("GruQPolicy") == "policies.gru_q:GruQPolicy" and "GruQPolicy" not in DRQN.policy_aliases
+    model = DRQN("GruQPolicy", HarvestVecEnv(2, seed=0), learning_starts=50, batch_size=4, seq_len=6, burn_in=2,
+                 policy_kwargs={"net_arch": [8], "lstm_hidden_size": 8}, seed=0)  # fmt: skip
+    assert type(model.policy) is GruQPolicy and not hasattr(model.q_net, "lstm")
+    model.learn(300)
+    model.save(tmp_path / "model.zip")
+    loaded = DRQN.load(tmp_path / "model.zip")
+    venv = HarvestVecEnv(2, seed=5)
+    obs, state, loaded_state, starts = venv.reset(), None, None, np.ones(2, bool)
+    for _ in range(30):
+        actions, state = model.predict(obs, state, starts, deterministic=True)
+        again, loaded_state = loaded.predict(obs, loaded_state, starts, deterministic=True)
+        np.testing.assert_array_equal(actions, again)
+        obs, _, starts, _ = venv.step(actions)
+    assert not state[1].any(), "a GRU has no cell state: c stays zero"
+
+
+@pytest.mark.parametrize("policy_class", [LstmQPolicy, GruQPolicy])
+@pytest.mark.parametrize("n_layers", [1, 2])
+def test_the_one_step_path_acts_as_the_sequence_path_learns(policy_class, n_layers):
+    policy = policy_class(spaces.Box(-1.0, 1.0, (5,), np.float32), spaces.Discrete(3), lambda _: 1e-3,
+                          net_arch=[8], lstm_hidden_size=6, n_lstm_layers=n_layers)  # fmt: skip
+    obs = th.as_tensor(np.random.default_rng(0).uniform(-1, 1, (7, 4, 5)).astype(np.float32))
+    state = tuple(th.as_tensor(s) for s in policy.initial_state(4))
+    with th.no_grad():
+        sequence_q, sequence_state = policy.q_net(obs, state)
+        stepped = []
+        for t in range(len(obs)):
+            q_values, state = policy.q_net.step(obs[t], state)
+            stepped.append(q_values)
+    th.testing.assert_close(th.stack(stepped), sequence_q, rtol=1e-5, atol=1e-6)
+    for a, b in zip(state, sequence_state, strict=True):
+        th.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+
+
+def test_a_state_or_episode_start_of_other_envs_is_refused_in_one_line():
+    model = DRQN("LstmQPolicy", HarvestVecEnv(2, seed=0), policy_kwargs={"net_arch": [8], "lstm_hidden_size": 8})
+    obs = HarvestVecEnv(3, seed=0).reset()
+    _, two_envs = model.predict(obs[:2])
+    with pytest.raises(ValueError, match=r"state's h has shape \(1, 2, 8\), and 3 observations need \(1, 3, 8\)"):
+        model.predict(obs, state=two_envs)
+    with pytest.raises(ValueError, match=r"state's h has shape \(1, 2, 8\), and 1 observations need \(1, 1, 8\)"):
+        model.predict(obs[0], state=two_envs)  # unbatched
+    with pytest.raises(ValueError, match="state must be the \\(h, c\\) pair predict returned"):
+        model.predict(obs, state=(two_envs[0],))
+    with pytest.raises(ValueError, match="episode_start has 2 entries for 3 observations; pass one per env"):
+        model.predict(obs, episode_start=np.ones(2, bool))
+    actions, state = model.predict(obs, state=None, episode_start=np.ones(3, bool))
+    assert actions.shape == (3,) and state[0].shape == (1, 3, 8)

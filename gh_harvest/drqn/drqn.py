@@ -71,39 +71,61 @@ ARGUMENT_RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
 }
 
 
-def policy_entry_points() -> list[EntryPoint]:
-    """Every entry point of the ``gh_harvest.policies`` group, first of each name first.
+def policy_declarations() -> dict[str, list[tuple[str, EntryPoint]]]:
+    """Each name in the ``gh_harvest.policies`` group with its declarations, ``(package, entry point)`` in the
+    order found, one per package.
 
     Walks all distributions rather than ``entry_points(group=...)``, which keeps only the first metadata found per
     distribution name: a stale ``*.egg-info`` in the working directory would hide the installed declarations.
     """
-    seen: dict[str, EntryPoint] = {}
+    declared: dict[str, list[tuple[str, EntryPoint]]] = {}
     for dist in distributions():
+        package = str(dist.metadata["Name"] or "?")
         for entry_point in dist.entry_points:
             if entry_point.group == POLICY_ENTRY_POINT_GROUP:
-                seen.setdefault(entry_point.name, entry_point)
-    return list(seen.values())
+                found = declared.setdefault(entry_point.name, [])
+                if all(other != package for other, _ in found):
+                    found.append((package, entry_point))
+    return declared
+
+
+def policy_entry_points() -> list[EntryPoint]:
+    """Every entry point of the ``gh_harvest.policies`` group, the first found of each name."""
+    return [found[0][1] for found in policy_declarations().values()]
 
 
 def resolve_policy(name: str, aliases: dict[str, type[BasePolicy]]) -> type[BasePolicy]:
     """A policy class by name: the algorithm's ``policy_aliases`` first, then the ``gh_harvest.policies`` entry points.
 
     Another package adds a policy by declaring ``[project.entry-points."gh_harvest.policies"] MyPolicy = "pkg:Cls"``.
+    A name two packages declare differently is refused rather than left to the install order.
     """
     if name in aliases:
         return aliases[name]
-    found = policy_entry_points()
-    for entry_point in found:
-        if entry_point.name == name:
-            policy_class = entry_point.load()
-            if not (isinstance(policy_class, type) and issubclass(policy_class, BasePolicy)):
-                raise ValueError(f"entry point {name!r} ({entry_point.value}) is not an SB3 BasePolicy subclass")
-            return policy_class
-    known = sorted(set(aliases) | {entry_point.name for entry_point in found})
-    raise ValueError(
-        f"unknown policy {name!r}; known policies: {', '.join(known)} "
-        f"(add one through the {POLICY_ENTRY_POINT_GROUP!r} entry-point group, or pass the class)"
-    )
+    declared = policy_declarations()
+    if name not in declared:
+        known = sorted(set(aliases) | set(declared))
+        raise ValueError(
+            f"unknown policy {name!r}; known policies: {', '.join(known)} "
+            f"(add one through the {POLICY_ENTRY_POINT_GROUP!r} entry-point group, or pass the class)"
+        )
+    (package, entry_point), *others = declared[name]
+    clashing = [f"{other} ({found.value})" for other, found in others if found.value != entry_point.value]
+    if clashing:
+        raise ValueError(
+            f"policy {name!r} is declared by several packages: {package} ({entry_point.value}), "
+            f"{', '.join(clashing)}; uninstall all but one, or pass the policy class itself"
+        )
+    where = f"entry point {entry_point.value} of the package {package}"
+    try:
+        policy_class = entry_point.load()
+    except Exception as error:  # a plugin's import can fail in any way: say which plugin, and how
+        raise ValueError(
+            f"policy {name!r} ({where}) cannot be imported: {type(error).__name__}: {error}; fix or reinstall {package}"
+        ) from None
+    if not (isinstance(policy_class, type) and issubclass(policy_class, BasePolicy)):
+        raise ValueError(f"policy {name!r} ({where}) is not an SB3 BasePolicy subclass; fix {package}'s entry point")
+    return policy_class
 
 
 def wrap_env_in_its_layout(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
@@ -118,6 +140,33 @@ def wrap_env_in_its_layout(env: GymEnv, verbose: int = 0, monitor_wrapper: bool 
     if isinstance(wrapped, VecTransposeImage) and wrapped is not env:
         return wrapped.venv  # added just now (one the caller put there stays)
     return wrapped
+
+
+# What DRQN uses of a policy (LstmQPolicy has them all; the README's "Writing a policy" says what each does).
+RECURRENT_Q_POLICY = ("q_net", "q_net_target", "optimizer", "initial_state", "act", "set_training_mode")
+RECURRENT_Q_NETWORK = ("features", "q_head")
+
+
+def check_recurrent_q_policy(policy: BasePolicy, n_envs: int) -> None:
+    """Refuse, in one line, a policy that lacks what DRQN uses, or whose state is not the ``(h, c)`` pair it carries."""
+    name = type(policy).__name__
+    q_net = getattr(policy, "q_net", None)
+    missing = [attr for attr in RECURRENT_Q_POLICY if not hasattr(policy, attr)]
+    missing += [f"q_net.{attr}" for attr in RECURRENT_Q_NETWORK if q_net is not None and not hasattr(q_net, attr)]
+    if missing:
+        # e.g. DRQN.load of another algorithm's zip, whose policy class it names
+        raise ValueError(
+            f"{name} is not a recurrent Q-policy for DRQN: it has no {', '.join(missing)} (see LstmQPolicy); "
+            "a model of another algorithm loads with that algorithm's class"
+        )
+    state = policy.initial_state(n_envs)
+    pair = isinstance(state, tuple) and len(state) == 2 and all(isinstance(s, np.ndarray) for s in state)
+    if not (pair and state[0].ndim == 3 and state[0].shape[1] == n_envs and state[0].shape == state[1].shape):
+        got = [getattr(s, "shape", type(s).__name__) for s in state] if isinstance(state, tuple) else type(state)
+        raise ValueError(
+            f"{name}.initial_state({n_envs}) must return (h, c), two numpy arrays of shape (layers, {n_envs}, hidden) "
+            f"(a core without a cell state, such as a GRU, returns zeros of h's shape for c), got {got}"
+        )
 
 
 def check_arguments(
@@ -334,12 +383,7 @@ class DRQN(OffPolicyAlgorithm):
             self.observation_space, self.action_space, self.lr_schedule, **self.policy_kwargs
         )
         self.policy = self.policy.to(self.device)
-        if not (hasattr(self.policy, "initial_state") and hasattr(self.policy, "q_net")):
-            # e.g. DRQN.load of another algorithm's zip, whose policy class it names
-            raise ValueError(
-                f"{type(self.policy).__name__} is not a recurrent Q-policy (DRQN needs one like LstmQPolicy, with "
-                "q_net and initial_state); a model of another algorithm loads with that algorithm's class"
-            )
+        check_recurrent_q_policy(self.policy, self.n_envs)
         self._convert_train_freq()
         if self.n_envs > 1 and self.train_freq.unit.value != "step":  # as SB3, which finds out only in learn
             raise ValueError("train_freq in episodes needs a single env; count it in steps with several envs")
