@@ -490,3 +490,17 @@ def test_a_continued_learn_counts_its_episodes_on_from_the_first_as_sb3_counts_t
     assert epsilons[1] == pytest.approx(0.99 * (1 - first / (first + 4)), abs=0.01)
     assert model.exploration_rate == 0.0 and model._current_progress_remaining == 0.0
     assert model.policy.optimizer.param_groups[0]["lr"] < 1e-3 / 4, "the rate's schedule also ran over both"
+
+
+def test_the_progress_bar_counts_episodes_when_learning_for_episodes(monkeypatch):
+    from gh_harvest.drqn.drqn import EpisodeProgressBar
+
+    model = small_drqn(HarvestVecEnv(2, seed=0), learning_starts=20)
+    bars, steps = [], []
+    seen = lambda _locals, _globals: steps.append(1) or True  # noqa: E731  (a plain function callback still runs)
+    close = EpisodeProgressBar._on_training_end
+    monkeypatch.setattr(
+        EpisodeProgressBar, "_on_training_end", lambda bar: (bars.append((bar.pbar.n, bar.pbar.total)), close(bar))
+    )
+    model.learn(10**6, total_episodes=3, progress_bar=True, callback=seen)
+    assert bars == [(3, 3)] and steps, "full at the end, in episodes (in steps it showed 0 % of 10**6)"

@@ -19,9 +19,10 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common import callbacks as sb3_callbacks
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, ConvertCallback, ProgressBarCallback
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
@@ -204,6 +205,20 @@ def greedy_accuracy(q_values: th.Tensor, actions: th.Tensor, targets: th.Tensor,
     target_vector = q_values.scatter(-1, actions.unsqueeze(-1), targets.unsqueeze(-1))
     hits = (q_values.argmax(dim=-1) == target_vector.argmax(dim=-1)).float()
     return ((hits * mask).sum() / mask.sum().clamp(min=1.0)).item()
+
+
+class EpisodeProgressBar(ProgressBarCallback):
+    """SB3's progress bar counted in episodes, for ``learn(total_episodes=N, progress_bar=True)``: counted in
+    timesteps, of which ``total_timesteps`` is then only a bound, it would end far short of full."""
+
+    def _on_training_start(self) -> None:
+        total = self.model._total_episodes - self.model._episode_num
+        self.pbar = sb3_callbacks.tqdm(total=total, unit="episode")
+
+    def _on_step(self) -> bool:
+        # The envs that finished an episode on this step (DRQN counts them after the callbacks).
+        self.pbar.update(min(int(np.sum(self.locals["dones"])), self.pbar.total - self.pbar.n))
+        return True
 
 
 class DRQN(OffPolicyAlgorithm):
@@ -722,6 +737,17 @@ class DRQN(OffPolicyAlgorithm):
             reset_num_timesteps=reset_num_timesteps,
             progress_bar=progress_bar,
         )
+
+    def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
+        """SB3's, with the progress bar counted in episodes when ``learn`` got ``total_episodes``."""
+        if not (progress_bar and self._total_episodes):
+            return super()._init_callback(callback, progress_bar)
+        if callback is not None and not isinstance(callback, (list, BaseCallback)):
+            callback = ConvertCallback(callback)
+        callbacks = callback if isinstance(callback, list) else [] if callback is None else [callback]
+        bar = CallbackList([*callbacks, EpisodeProgressBar()])
+        bar.init_callback(self)
+        return bar
 
     def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
         """Load a ``SequenceReplayBuffer`` saved by ``save_replay_buffer``.
