@@ -13,7 +13,7 @@ import argparse
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -24,7 +24,7 @@ from gh_harvest import HarvestVecEnv
 from gh_harvest.run_config import check_env_id, greenhouse_env_ids
 
 
-def steps_per_second(step, n_envs: int, n_actions: int, seconds: float) -> float:
+def steps_per_second(step: Callable[[np.ndarray], object], n_envs: int, n_actions: int, seconds: float) -> float:
     """Call ``step(random actions)`` in bursts of 20 for about ``seconds``; env steps per second."""
     rng = np.random.default_rng(0)
     steps, start = 0, time.perf_counter()
@@ -36,18 +36,21 @@ def steps_per_second(step, n_envs: int, n_actions: int, seconds: float) -> float
 
 
 def rate_vec(n_envs: int, seconds: float, env_kwargs: dict) -> float:
+    """Env steps per second of ``HarvestVecEnv(n_envs)``."""
     env = HarvestVecEnv(n_envs, seed=0, **env_kwargs)
     env.reset()
     return steps_per_second(env.step, n_envs, env.action_space.n, seconds)
 
 
 def rate_sync_vector(n_envs: int, seconds: float, env_id: str) -> float:
+    """Env steps per second of gymnasium's ``make_vec(..., vectorization_mode="sync")``."""
     env = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="sync")
     env.reset(seed=0)
     return steps_per_second(env.step, n_envs, env.single_action_space.n, seconds)
 
 
 def rate_single(seconds: float, env_id: str) -> float:
+    """Env steps per second of one ``HarvestEnv``, reset by hand as a user's loop does."""
     env = gym.make(env_id).unwrapped
     env.reset(seed=0)
 

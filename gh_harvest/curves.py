@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +20,7 @@ def read_episodes(path: str | Path) -> dict[str, np.ndarray]:
     return {name: np.array([float(row[name]) if row[name] != "" else np.nan for row in rows]) for name in columns}
 
 
-def rolling(values: np.ndarray, window: int, reduce) -> np.ndarray:
+def rolling(values: np.ndarray, window: int, reduce: Callable[[np.ndarray], float]) -> np.ndarray:
     """``reduce`` over the last ``window`` values at every index (fewer at the start)."""
     return np.array([reduce(values[max(0, i - window + 1) : i + 1]) for i in range(len(values))])
 

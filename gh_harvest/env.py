@@ -111,7 +111,10 @@ class HarvestEnv(gym.Env):
         """The current greenhouse (fruit already collected is gone)."""
         return self.world.layout(0)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """A new episode (``options={"layout": ...}`` plays a given greenhouse); the observation and info."""
         option = (options or {}).get("layout")
         # An option layout passes the config's checks of the ``layout`` field (before anything changes).
         layout = self._fixed_layout if option is None else self.config.option_layout(option)
@@ -124,7 +127,8 @@ class HarvestEnv(gym.Env):
         self._has_reset = True
         return self.world.observe()[0], self.world.info(0, success=False)
 
-    def step(self, action):
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One move (or pick) of the robot, by the rules of ``World.step``."""
         if not self._has_reset:
             raise ResetNeeded("call reset() before step(): the greenhouse has no episode yet")
         actions = as_action(action, self._action_names)
@@ -132,7 +136,8 @@ class HarvestEnv(gym.Env):
         info = self.world.info(0, success=bool(terminated[0]))
         return self.world.observe()[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
-    def render(self):
+    def render(self) -> np.ndarray | str | None:
+        """The whole field (``rgb_array``: Fig. 2's picture; ``ansi``: a text map), not the robot's view."""
         if not self._has_reset:
             raise ResetNeeded("call reset() before render(): the greenhouse has no episode yet")
         if self.render_mode == "rgb_array":

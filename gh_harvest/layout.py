@@ -25,12 +25,13 @@ import numpy as np
 if TYPE_CHECKING:
     from gh_harvest.config import HarvestConfig
 
-BASE, FRUIT, PLANT, OBSTACLE, UNRIPE = "B", "F", ".", "#", "f"
+# The characters of a text map (world.py has its own integer cell codes of the same names, without _CHAR).
+BASE_CHAR, FRUIT_CHAR, PLANT_CHAR, OBSTACLE_CHAR, UNRIPE_CHAR = "B", "F", ".", "#", "f"
 COUNTS = "23456789"
 MAX_FRUITS_PER_PLANT = 9  # the most a map character (2-9) can write
 # Draws before random_layout gives up on a config whose greenhouses almost never have enough ripe fruit.
 MAX_RIPENESS_DRAWS = 10_000
-MAP_CHARS = (BASE, FRUIT, PLANT, OBSTACLE, UNRIPE, *COUNTS)
+MAP_CHARS = (BASE_CHAR, FRUIT_CHAR, PLANT_CHAR, OBSTACLE_CHAR, UNRIPE_CHAR, *COUNTS)
 
 # Greenhouses that ``HarvestConfig(layout=NAME)`` plays by name.
 NAMED_LAYOUTS = {
@@ -110,9 +111,9 @@ class Layout:
         Unripe fruit is written ``f`` whatever its stage and count, so only maps of ripe fruit
         (or unripe fruit one stage short, single fruits) read back exactly.
         """
-        counts = np.array([PLANT, FRUIT, *COUNTS])[self.fruit]
-        grid = np.where(self.obstacles, OBSTACLE, np.where(self.unripe > 0, UNRIPE, counts))
-        grid[self.base] = BASE
+        counts = np.array([PLANT_CHAR, FRUIT_CHAR, *COUNTS])[self.fruit]
+        grid = np.where(self.obstacles, OBSTACLE_CHAR, np.where(self.unripe > 0, UNRIPE_CHAR, counts))
+        grid[self.base] = BASE_CHAR
         return "\n".join("".join(row) for row in grid)
 
     @classmethod
@@ -132,17 +133,17 @@ class Layout:
                 "use B (base), F (fruit plant), 2-9 (plant with that many fruits), f (unripe fruit), "
                 "'.' (plant without fruit) and '#' (obstacle)"
             )
-        bases = np.argwhere(grid == BASE)
+        bases = np.argwhere(grid == BASE_CHAR)
         if len(bases) != 1:
             raise LayoutError(f"the map must have exactly one base 'B', it has {len(bases)}")
-        fruit = (grid == FRUIT) | (grid == UNRIPE)
+        fruit = (grid == FRUIT_CHAR) | (grid == UNRIPE_CHAR)
         for count in COUNTS:
             fruit = np.where(grid == count, int(count), fruit)
         return cls(
-            obstacles=grid == OBSTACLE,
+            obstacles=grid == OBSTACLE_CHAR,
             fruit=fruit.astype(np.int16),
             base=tuple(bases[0]),
-            unripe=(grid == UNRIPE).astype(np.uint8),
+            unripe=(grid == UNRIPE_CHAR).astype(np.uint8),
         )
 
     @classmethod

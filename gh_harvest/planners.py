@@ -245,6 +245,7 @@ class OraclePlanner(Planner):
         self.env: Any = None
 
     def bind(self, env: Any) -> None:
+        """Read the hidden map of ``env`` (a ``HarvestEnv`` or ``HarvestVecEnv``: whatever holds ``world``)."""
         self.env = env
 
     def initial_memory(self, i: int) -> OracleMemory:
@@ -258,11 +259,12 @@ class OraclePlanner(Planner):
         if not memory.route or memory.expected != now:
             memory.route = deque(oracle_route(world, i))
         action = memory.route.popleft() if memory.route else _idle_action(world, i)
-        memory.expected = self._predict_next(world, i, action, now)
+        memory.expected = self._expected_state(world, i, action, now)
         return action
 
     @staticmethod
-    def _predict_next(world: Any, i: int, action: int, now: tuple) -> tuple:
+    def _expected_state(world: Any, i: int, action: int, now: tuple) -> tuple:
+        """(position, load, fruits, steps) of greenhouse ``i`` after ``action`` as the route expects it."""
         position, load, fruits, steps = now
         target = position + int(world.move_offsets[action])
         code = int(world.cells[world.env_starts[i] + target])

@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from gh_harvest.world import World
 
 YELLOW = np.array((255, 215, 0), dtype=np.uint8)
 GRID_LINE = np.array((60, 60, 60), dtype=np.uint8)
 ROBOT_CHAR, ROBOT_FULL_CHAR = "R", "r"
 
 
-def render_rgb(world, i: int, cell: int = 24) -> np.ndarray:
+def render_rgb(world: World, i: int, cell: int = 24) -> np.ndarray:
     """The field of greenhouse ``i`` as an RGB image: cells in the observation's colours, the robot's
     observed window outlined in yellow, the robot as a disc in its observed colour (blue, black at full load)."""
     height, width = world.height, world.width
@@ -34,7 +39,7 @@ def render_rgb(world, i: int, cell: int = 24) -> np.ndarray:
     return image
 
 
-def render_ansi(world, i: int) -> str:
+def render_ansi(world: World, i: int) -> str:
     """The text map of greenhouse ``i`` (``Layout.to_string`` characters) with the robot as ``R``
     (``r`` at full load); a last line gives the step, the load and the fruits collected."""
     chars = np.array([list(row) for row in world.layout(i).to_string().splitlines()])

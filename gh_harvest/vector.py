@@ -54,7 +54,10 @@ class HarvestVectorEnv(VectorEnv):
         """Each env's random generator, as ``SyncVectorEnv`` reports its envs' ``np_random``."""
         return tuple(self.batch._rngs)
 
-    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Every env anew (one seed for all, or one per env); the observations and infos."""
         # This reset's seed and options only, as in gymnasium (HarvestVecEnv.reset leaves none pending).
         if seed is not None:
             self.batch.seed(seed)
@@ -62,7 +65,8 @@ class HarvestVectorEnv(VectorEnv):
         obs = self.batch.reset()
         return obs, self._step_info()
 
-    def step(self, actions):
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One step of every env, autoresetting as ``SyncVectorEnv`` in ``SAME_STEP`` mode."""
         obs, rewards, dones, episode_infos = self.batch.step(np.asarray(actions))
         terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = np.zeros(self.num_envs, dtype=bool)
@@ -89,7 +93,8 @@ class HarvestVectorEnv(VectorEnv):
         infos.update({f"_{key}": everyone for key in list(infos)})
         return infos
 
-    def render(self):
+    def render(self) -> tuple[Any, ...]:
+        """Each env's whole field, as ``render_mode`` says."""
         if self.render_mode == "ansi":
             return tuple(render_ansi(self.batch.world, i) for i in range(self.num_envs))
         return tuple(self.batch.get_images())
