@@ -9,10 +9,11 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from gh_harvest.actions import action_names, as_action
 from gh_harvest.config import HarvestConfig
 from gh_harvest.layout import Layout
 from gh_harvest.render import render_ansi, render_rgb
-from gh_harvest.world import World, action_names, describe_actions, non_integer_action
+from gh_harvest.world import World
 
 # The paper's future work (Section IV) as registered variants of ``GreenhouseHarvest-v0``: each is the
 # same environment under these keyword arguments, so ``gym.spec(env_id).kwargs`` builds any of them,
@@ -50,31 +51,6 @@ def observation_space(config: HarvestConfig) -> spaces.Box:
     """The colour window the robot sees: (2r+1, 2r+1, 3) uint8 pixels."""
     side = 2 * config.view_radius + 1
     return spaces.Box(0, 255, (side, side, 3), np.uint8)
-
-
-def as_action(action: Any, names: tuple[str, ...]) -> np.ndarray:
-    """One action of the single env as the int64 batch of one the world steps, or a ``ValueError``.
-
-    Takes a Python int, a numpy integer (SB3's ``DummyVecEnv`` passes ``np.int64`` scalars) or an
-    integer array holding one action, of shape ``()`` or ``(1,)`` (as a policy's batch of one gives).
-    Anything else is refused rather than converted: ``int(2.5)``, ``int("1")`` or ``int(True)`` would
-    play an action nobody chose. A bool is refused although Python counts it an int.
-    """
-    if isinstance(action, (int, np.integer)) and not isinstance(action, bool):
-        # Checked before the conversion: an int beyond int64 is out of range, not an OverflowError.
-        if not 0 <= action < len(names):
-            raise ValueError(f"action {action} is out of range: {describe_actions(names)}")
-        return np.array([action], dtype=np.int64)
-    if isinstance(action, np.ndarray):
-        if action.shape not in ((), (1,)):
-            raise ValueError(
-                f"expected one action, an integer (or an integer array of shape () or (1,)), "
-                f"got an array of shape {action.shape}"
-            )
-        if action.dtype.kind in "iu":
-            return as_action(action.reshape(())[()], names)
-        raise ValueError(non_integer_action(action.item(), action.dtype, names))
-    raise ValueError(f"action {action!r} is a {type(action).__name__}, not an integer: {describe_actions(names)}")
 
 
 class HarvestEnv(gym.Env):

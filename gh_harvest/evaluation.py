@@ -20,13 +20,13 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.preprocessing import is_image_space
 
+from gh_harvest.actions import action_names
 from gh_harvest.config import HarvestConfig
 from gh_harvest.env import VARIANTS, HarvestEnv, observation_space
 from gh_harvest.errors import UserError
 from gh_harvest.layout import Layout
 from gh_harvest.make import DEFAULT_ENV_ID, make_vec_env
 from gh_harvest.planners import Planner
-from gh_harvest.world import action_names
 from gh_harvest.wrappers import is_augmented
 
 EVAL_SEED_START = 1_000_000

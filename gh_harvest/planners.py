@@ -27,9 +27,10 @@ from typing import Any
 
 import numpy as np
 
+from gh_harvest.actions import MOVES, PICK
 from gh_harvest.config import HarvestConfig
 from gh_harvest.errors import UserError
-from gh_harvest.world import FRUIT, GRAY, GREEN, MOVES, OBSTACLE, PICK, RED, ROBOT_FULL_COLOR, WHITE
+from gh_harvest.world import FRUIT, GRAY, GREEN, OBSTACLE, RED, ROBOT_FULL_COLOR, WHITE
 
 # What the frontier planner believes of a cell it has seen.
 FREE, FRUIT_CELL, HOME, BLOCKED, UNRIPE_CELL = "free", "fruit", "home", "blocked", "unripe"

@@ -12,11 +12,12 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
+from gh_harvest.actions import action_names, check_actions, non_integer_action
 from gh_harvest.config import HarvestConfig
 from gh_harvest.env import observation_space
 from gh_harvest.layout import Layout
 from gh_harvest.render import render_rgb
-from gh_harvest.world import World, action_names, check_actions, non_integer_action
+from gh_harvest.world import World
 
 
 def _plain_seed(seed: Any) -> Any:

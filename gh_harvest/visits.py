@@ -16,7 +16,8 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 
-from gh_harvest.world import MOVES, RED
+from gh_harvest.actions import MOVES
+from gh_harvest.world import RED
 
 VISIT_TARGETS = 5  # entries of each step's targets: the four neighbours (in action order), then the robot's own cell
 HOME_TARGETS = 4  # with home_direction, after those: the base lies in a row above, below, a column left, right

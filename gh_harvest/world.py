@@ -18,10 +18,9 @@ generator at the start of an episode, and a fruit's chance to ripen at a step is
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
+from gh_harvest.actions import MOVES, PICK
 from gh_harvest.config import HarvestConfig
 from gh_harvest.layout import Layout, random_layout
 
@@ -33,41 +32,6 @@ WHITE, GREEN, GRAY, RED = (255, 255, 255), (0, 255, 0), (128, 128, 128), (255, 0
 ROBOT_COLOR, ROBOT_FULL_COLOR = (0, 0, 255), (0, 0, 0)
 PALETTE = np.array([WHITE, GREEN, GRAY, RED, RED], dtype=np.uint8)
 _ROBOT, _ROBOT_FULL = np.array(ROBOT_COLOR, dtype=np.uint8), np.array(ROBOT_FULL_COLOR, dtype=np.uint8)
-
-# Actions: 0 up (row - 1), 1 down (row + 1), 2 left (col - 1), 3 right (col + 1); 4 pick, with ``pick_action``.
-ACTION_NAMES = ("up", "down", "left", "right")
-PICK = 4
-MOVES = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)])
-
-
-def action_names(config: HarvestConfig) -> tuple[str, ...]:
-    """The names of the actions under ``config``, in action order."""
-    return (*ACTION_NAMES, "pick") if config.pick_action else ACTION_NAMES
-
-
-def check_actions(actions: np.ndarray, names: tuple[str, ...]) -> None:
-    """Raise a ``ValueError`` naming the valid actions unless every action in int64 ``actions`` is one.
-
-    A single vectorised bound check, cheap enough for every batched step: seen as unsigned, a
-    negative action is huge, so one comparison catches both ends of the range.
-    """
-    if np.count_nonzero(actions.view(np.uint64) >= len(names)):
-        flat = actions.ravel()
-        where = np.flatnonzero((flat < 0) | (flat >= len(names)))
-        env = f" (env {where[0]})" if flat.size > 1 else ""
-        raise ValueError(f"action {flat[where[0]]}{env} is out of range: {describe_actions(names)}")
-
-
-def describe_actions(names: tuple[str, ...]) -> str:
-    """The valid actions, for error messages: ``the actions are 0 to 3 (0 up, 1 down, 2 left, 3 right)``."""
-    valid = ", ".join(f"{i} {name}" for i, name in enumerate(names))
-    return f"the actions are 0 to {len(names) - 1} ({valid})"
-
-
-def non_integer_action(action: Any, dtype: np.dtype, names: tuple[str, ...], env: str = "") -> str:
-    """The error message for an action of a non-integer array (``dtype``), in the words of ``check_actions``."""
-    kind = f"{'an' if dtype.name[0] in 'aeiou' else 'a'} {dtype.name} array"
-    return f"action {action!r}{env} is not an integer ({kind}): {describe_actions(names)}"
 
 
 def fruit_colours(levels: int, per_plant: int) -> np.ndarray:

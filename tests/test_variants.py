@@ -18,8 +18,9 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import gh_harvest
 from gh_harvest import VARIANTS, ConfigError, HarvestConfig, HarvestEnv, HarvestVecEnv, Layout, LayoutError
+from gh_harvest.actions import PICK
 from gh_harvest.layout import NAMED_LAYOUTS, plant_rows, random_layout
-from gh_harvest.world import OBSTACLE, PICK, counter_uniforms
+from gh_harvest.world import OBSTACLE, counter_uniforms
 
 GREEN, WHITE = (0, 255, 0), (255, 255, 255)
 
