@@ -14,7 +14,8 @@ from sb3_contrib import RecurrentPPO
 from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from gh_harvest.drqn.drqn import ARGUMENT_RANGES, check_arguments, wrap_env_in_its_layout
+from gh_harvest.drqn.arguments import ARGUMENT_RANGES, check_arguments
+from gh_harvest.drqn.drqn import wrap_env_in_its_layout
 from gh_harvest.errors import UserError
 from gh_harvest.run_config import learning_rate
 from gh_harvest.wrappers import extra_inputs

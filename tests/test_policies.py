@@ -13,7 +13,7 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecTransposeImage, is_vecenv_wrapped
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
-from gh_harvest.drqn.drqn import policy_entry_points
+from gh_harvest.drqn.policy_registry import policy_entry_points
 from policies import GruQPolicy, LstmQPolicy
 
 EXTERNAL_MODULE = '''

@@ -8,12 +8,9 @@ from __future__ import annotations
 
 import io
 import math
-import numbers
 import pathlib
 from collections import deque
-from collections.abc import Callable
 from copy import deepcopy
-from importlib.metadata import EntryPoint, distributions
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -32,101 +29,19 @@ from stable_baselines3.common.utils import polyak_update, safe_mean, should_coll
 from stable_baselines3.common.vec_env import VecEnv, VecTransposeImage
 from torch.nn import functional as F
 
+from gh_harvest.drqn.arguments import check_arguments
 from gh_harvest.drqn.buffers import SequenceReplayBuffer, SequenceSamples
+from gh_harvest.drqn.policy_registry import check_recurrent_q_policy, resolve_policy
 from policies.lstm_q import LstmQNetwork, LstmQPolicy
 
 SelfDRQN = TypeVar("SelfDRQN", bound="DRQN")
 
-POLICY_ENTRY_POINT_GROUP = "gh_harvest.policies"
 EXPLORATION_DECAYS = ("linear", "exponential")
 # The exponential decay's rate: e^-5 of it is left at the end, normalised away so that it ends exactly at the final
 # value; 5 front-loads the fall (half of it is done by 14 % of the decay).
 _EXPONENTIAL_RATE = 5.0
 # Action counts are regressed in tens: an excursion of a few dozen steps gives targets of order one.
 ACTION_COUNT_SCALE = 0.1
-# The allowed values of DRQN's numeric arguments: (test, what is allowed). Out-of-range values would otherwise pass
-# the constructor and fail inside ``learn`` (batch_size 0, train_freq 0) or train nonsense silently (gamma 5).
-# NaN fails every test; infinity every one that needs a finite number.
-ARGUMENT_RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
-    "learning_rate": (lambda v: 0 < v < math.inf, "a positive finite number, or a schedule"),
-    "buffer_size": (lambda v: v >= 1, "a positive number of transitions"),
-    "learning_starts": (lambda v: v >= 0, "0 or more env steps"),
-    "batch_size": (lambda v: v >= 1, "a positive number of windows"),
-    "tau": (lambda v: 0 < v <= 1, "in (0, 1]: the share of the way the target network moves (1: a copy)"),
-    "gamma": (lambda v: 0 <= v <= 1, "a discount factor between 0 and 1"),
-    "train_freq": (lambda v: v >= 1, "a positive number of steps or episodes"),
-    # SB3's OffPolicyAlgorithm.learn reads -1 as "as many as env steps collected" and skips training at 0.
-    "gradient_steps": (lambda v: v >= -1, "0 or more, or -1 (as many as env steps collected)"),
-    "target_update_interval": (lambda v: v >= 1, "a positive number of env steps"),
-    "exploration_initial_eps": (lambda v: 0 <= v <= 1, "a probability between 0 and 1"),
-    "exploration_final_eps": (lambda v: 0 <= v <= 1, "a probability between 0 and 1"),
-    "exploration_fraction": (lambda v: 0 <= v <= 1, "between 0 and 1: the share of training epsilon falls over"),
-    "n_steps": (lambda v: v >= 1, "a positive number of rewards before the bootstrap"),
-    "reward_scale": (lambda v: 0 < v < math.inf, "a positive finite number"),
-    "max_grad_norm": (lambda v: v > 0, "a positive number (.inf: no clipping)"),
-    "action_count_loss": (lambda v: 0 <= v < math.inf, "a finite weight >= 0"),
-    "auxiliary_loss": (lambda v: 0 <= v < math.inf, "a finite weight >= 0"),
-    "auxiliary_targets": (lambda v: v >= 0, "0 or more entries"),
-    "stats_window_size": (lambda v: v >= 1, "a positive number of episodes"),
-    "n_torch_threads": (lambda v: v >= 1, "a positive number of threads, or None (YAML: null; torch's own setting)"),
-}
-
-
-def policy_declarations() -> dict[str, list[tuple[str, EntryPoint]]]:
-    """Each name in the ``gh_harvest.policies`` group with its declarations, ``(package, entry point)`` in the
-    order found, one per package.
-
-    Walks all distributions rather than ``entry_points(group=...)``, which keeps only the first metadata found per
-    distribution name: a stale ``*.egg-info`` in the working directory would hide the installed declarations.
-    """
-    declared: dict[str, list[tuple[str, EntryPoint]]] = {}
-    for dist in distributions():
-        package = str(dist.metadata["Name"] or "?")
-        for entry_point in dist.entry_points:
-            if entry_point.group == POLICY_ENTRY_POINT_GROUP:
-                found = declared.setdefault(entry_point.name, [])
-                if all(other != package for other, _ in found):
-                    found.append((package, entry_point))
-    return declared
-
-
-def policy_entry_points() -> list[EntryPoint]:
-    """Every entry point of the ``gh_harvest.policies`` group, the first found of each name."""
-    return [found[0][1] for found in policy_declarations().values()]
-
-
-def resolve_policy(name: str, aliases: dict[str, type[BasePolicy]]) -> type[BasePolicy]:
-    """A policy class by name: the algorithm's ``policy_aliases`` first, then the ``gh_harvest.policies`` entry points.
-
-    Another package adds a policy by declaring ``[project.entry-points."gh_harvest.policies"] MyPolicy = "pkg:Cls"``.
-    A name two packages declare differently is refused rather than left to the install order.
-    """
-    if name in aliases:
-        return aliases[name]
-    declared = policy_declarations()
-    if name not in declared:
-        known = sorted(set(aliases) | set(declared))
-        raise ValueError(
-            f"unknown policy {name!r}; known policies: {', '.join(known)} "
-            f"(add one through the {POLICY_ENTRY_POINT_GROUP!r} entry-point group, or pass the class)"
-        )
-    (package, entry_point), *others = declared[name]
-    clashing = [f"{other} ({found.value})" for other, found in others if found.value != entry_point.value]
-    if clashing:
-        raise ValueError(
-            f"policy {name!r} is declared by several packages: {package} ({entry_point.value}), "
-            f"{', '.join(clashing)}; uninstall all but one, or pass the policy class itself"
-        )
-    where = f"entry point {entry_point.value} of the package {package}"
-    try:
-        policy_class = entry_point.load()
-    except Exception as error:  # a plugin's import can fail in any way: say which plugin, and how
-        raise ValueError(
-            f"policy {name!r} ({where}) cannot be imported: {type(error).__name__}: {error}; fix or reinstall {package}"
-        ) from None
-    if not (isinstance(policy_class, type) and issubclass(policy_class, BasePolicy)):
-        raise ValueError(f"policy {name!r} ({where}) is not an SB3 BasePolicy subclass; fix {package}'s entry point")
-    return policy_class
 
 
 def wrap_env_in_its_layout(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
@@ -141,49 +56,6 @@ def wrap_env_in_its_layout(env: GymEnv, verbose: int = 0, monitor_wrapper: bool 
     if isinstance(wrapped, VecTransposeImage) and wrapped is not env:
         return wrapped.venv  # added just now (one the caller put there stays)
     return wrapped
-
-
-# What DRQN uses of a policy (LstmQPolicy has them all; the README's "Writing a policy" says what each does).
-RECURRENT_Q_POLICY = ("q_net", "q_net_target", "optimizer", "initial_state", "act", "set_training_mode")
-RECURRENT_Q_NETWORK = ("features", "q_head")
-
-
-def check_recurrent_q_policy(policy: BasePolicy, n_envs: int) -> None:
-    """Refuse, in one line, a policy that lacks what DRQN uses, or whose state is not the ``(h, c)`` pair it carries."""
-    name = type(policy).__name__
-    q_net = getattr(policy, "q_net", None)
-    missing = [attr for attr in RECURRENT_Q_POLICY if not hasattr(policy, attr)]
-    missing += [f"q_net.{attr}" for attr in RECURRENT_Q_NETWORK if q_net is not None and not hasattr(q_net, attr)]
-    if missing:
-        # e.g. DRQN.load of another algorithm's zip, whose policy class it names
-        raise ValueError(
-            f"{name} is not a recurrent Q-policy for DRQN: it has no {', '.join(missing)} (see LstmQPolicy); "
-            "a model of another algorithm loads with that algorithm's class"
-        )
-    state = policy.initial_state(n_envs)
-    pair = isinstance(state, tuple) and len(state) == 2 and all(isinstance(s, np.ndarray) for s in state)
-    if not (pair and state[0].ndim == 3 and state[0].shape[1] == n_envs and state[0].shape == state[1].shape):
-        got = [getattr(s, "shape", type(s).__name__) for s in state] if isinstance(state, tuple) else type(state)
-        raise ValueError(
-            f"{name}.initial_state({n_envs}) must return (h, c), two numpy arrays of shape (layers, {n_envs}, hidden) "
-            f"(a core without a cell state, such as a GRU, returns zeros of h's shape for c), got {got}"
-        )
-
-
-def check_arguments(
-    arguments: dict[str, Any], ranges: dict[str, tuple[Callable[[Any], bool], str]] = ARGUMENT_RANGES
-) -> None:
-    """Raise ``ValueError`` for a numeric argument outside ``ranges`` (DRQN's ``ARGUMENT_RANGES`` by default).
-
-    Only numbers are tested (a schedule, ``None`` or a ``(n, unit)`` train_freq's unit pass): the type checks are
-    SB3's and the config loader's.
-    """
-    for name, (allowed, meaning) in ranges.items():
-        value = arguments.get(name)
-        if name == "train_freq" and isinstance(value, tuple) and value:
-            value = value[0]
-        if isinstance(value, numbers.Real) and not isinstance(value, bool) and not allowed(value):
-            raise ValueError(f"{name} must be {meaning}, got {value!r}")
 
 
 def next_state_values(online_q: th.Tensor, target_q: th.Tensor, double_q: bool) -> th.Tensor:
