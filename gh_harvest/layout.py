@@ -25,7 +25,7 @@ import numpy as np
 if TYPE_CHECKING:
     from gh_harvest.config import HarvestConfig
 
-# The characters of a text map (world.py has its own integer cell codes of the same names, without _CHAR).
+# The characters of a text map (world.py's integer cell codes BASE, FRUIT, PLANT, OBSTACLE are another thing).
 BASE_CHAR, FRUIT_CHAR, PLANT_CHAR, OBSTACLE_CHAR, UNRIPE_CHAR = "B", "F", ".", "#", "f"
 COUNTS = "23456789"
 MAX_FRUITS_PER_PLANT = 9  # the most a map character (2-9) can write

@@ -339,7 +339,7 @@ class LstmQPolicy(BasePolicy):
             raise ValueError(
                 f"state must be the (h, c) pair predict returned, or None to start anew, got {type(state)}"
             )
-        expected = (self.n_lstm_layers, n_envs, self.lstm_hidden_size)
+        expected = np.shape(self.initial_state(n_envs)[0])  # a subclass's core may shape its state otherwise
         for name, part in zip("hc", state, strict=True):
             if np.shape(part) != expected:
                 raise ValueError(

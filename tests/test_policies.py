@@ -124,6 +124,20 @@ def test_a_name_two_packages_declare_is_refused_not_left_to_the_install_order(ex
         sys.path.remove(str(tmp_path / "other"))
 
 
+def test_one_package_found_twice_is_no_clash_whatever_the_spelling_of_its_name(external_package, tmp_path):
+    # A second copy of external-policies' metadata, spelled with an underscore (a stale egg-info, say), later on the
+    # path: the first found counts, as Python imports the first, instead of a "clash" no uninstall could clear.
+    stale = tmp_path / "stale" / "external_policies-0.0.1.dist-info"
+    stale.mkdir(parents=True)
+    (stale / "METADATA").write_text("Metadata-Version: 2.1\nName: External_Policies\nVersion: 0.0.1\n")
+    (stale / "entry_points.txt").write_text("[gh_harvest.policies]\nExternalQPolicy = external_policies:Old\n")
+    sys.path.append(str(tmp_path / "stale"))
+    try:
+        assert DRQN("ExternalQPolicy", HarvestEnv()).policy_class.__name__ == "ExternalQPolicy"
+    finally:
+        sys.path.remove(str(tmp_path / "stale"))
+
+
 def test_a_model_whose_plugin_is_gone_says_what_to_install(external_package, tmp_path, monkeypatch):
     from gh_harvest.algorithms import load_model
     from gh_harvest.errors import UserError

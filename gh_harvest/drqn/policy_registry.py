@@ -3,6 +3,7 @@ checking that what it found is a recurrent Q-policy DRQN can drive."""
 
 from __future__ import annotations
 
+import re
 from importlib.metadata import EntryPoint, distributions
 
 import numpy as np
@@ -13,14 +14,16 @@ POLICY_ENTRY_POINT_GROUP = "gh_harvest.policies"
 
 def policy_declarations() -> dict[str, list[tuple[str, EntryPoint]]]:
     """Each name in the ``gh_harvest.policies`` group with its declarations, ``(package, entry point)`` in the
-    order found, one per package.
+    order found, one per package (by its normalised name: ``gh_harvest`` is ``gh-harvest``).
 
     Walks all distributions rather than ``entry_points(group=...)``, which keeps only the first metadata found per
-    distribution name: a stale ``*.egg-info`` in the working directory would hide the installed declarations.
+    distribution name: a stale ``*.egg-info`` in the working directory would hide the installed declarations of
+    names it lacks. Of one package's metadata found twice, the first on the path counts, as Python imports it.
     """
     declared: dict[str, list[tuple[str, EntryPoint]]] = {}
     for dist in distributions():
-        package = str(dist.metadata["Name"] or "?")
+        name = dist.metadata.get("Name")
+        package = re.sub(r"[-_.]+", "-", name).lower() if name else f"(unnamed, at {dist.locate_file('')})"
         for entry_point in dist.entry_points:
             if entry_point.group == POLICY_ENTRY_POINT_GROUP:
                 found = declared.setdefault(entry_point.name, [])
@@ -62,7 +65,7 @@ def resolve_policy(name: str, aliases: dict[str, type[BasePolicy]]) -> type[Base
     except Exception as error:  # a plugin's import can fail in any way: say which plugin, and how
         raise ValueError(
             f"policy {name!r} ({where}) cannot be imported: {type(error).__name__}: {error}; fix or reinstall {package}"
-        ) from None
+        ) from error  # the plugin's own traceback, for its author (the CLI prints the line only)
     if not (isinstance(policy_class, type) and issubclass(policy_class, BasePolicy)):
         raise ValueError(f"policy {name!r} ({where}) is not an SB3 BasePolicy subclass; fix {package}'s entry point")
     return policy_class
