@@ -498,15 +498,17 @@ class DRQN(OffPolicyAlgorithm):
             # k may pass the window's end (n_steps longer than the window): every row is fill then.
             return th.cat([x[k:], th.full((min(k, window), batch), fill, device=self.device)]) if k else x
 
+        # Step j's target: rewards r_j .. r_{j+k} (discounted by gamma^0 .. gamma^k) up to the first k where its
+        # return stops (the episode or window ends, or k = n_steps - 1), then gamma^(k+1) times the value after it.
         targets = th.zeros_like(rewards)
-        running = th.ones_like(rewards)
-        discount = 1.0
+        running = th.ones_like(rewards)  # 1 where step j's return has not stopped before reward k
+        discount = 1.0  # gamma^k
         for k in range(self.n_steps):  # a loop over the n-step horizon; time is vectorised
             targets += running * discount * ahead(rewards, k, 0.0)
-            discount *= self.gamma
-            ends = running * (ahead(stop, k, 1.0) if k < self.n_steps - 1 else th.ones_like(stop))
-            targets += ends * discount * (1.0 - ahead(data.terminated, k, 1.0)) * ahead(next_values, k, 0.0)
-            running = running - ends
+            discount *= self.gamma  # gamma^(k+1), the bootstrap's discount
+            stops_here = running * (ahead(stop, k, 1.0) if k < self.n_steps - 1 else th.ones_like(stop))
+            targets += stops_here * discount * (1.0 - ahead(data.terminated, k, 1.0)) * ahead(next_values, k, 0.0)
+            running = running - stops_here
         return targets
 
     def train(self, gradient_steps: int, batch_size: int = 16) -> None:
