@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib
 import sys
-import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -45,23 +45,27 @@ class NoActPolicy(LstmQPolicy):
 '''
 
 
+def write_distribution(root: Path, name: str, *entry_points: str) -> None:
+    """An installed distribution ``name`` under ``root``: a dist-info declaring ``entry_points`` in the group."""
+    dist_info = root / f"{name}-0.1.dist-info"
+    dist_info.mkdir(parents=True)
+    (dist_info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: 0.1\n")
+    (dist_info / "entry_points.txt").write_text("\n".join(["[gh_harvest.policies]", *entry_points]) + "\n")
+
+
 @pytest.fixture
 def external_package(tmp_path, monkeypatch):
-    """An installed distribution (a dist-info on sys.path) declaring two entry points in gh_harvest.policies."""
+    """An installed distribution (a dist-info on sys.path) declaring entry points in gh_harvest.policies."""
     (tmp_path / "external_policies.py").write_text(EXTERNAL_MODULE)
-    dist_info = tmp_path / "external_policies-0.1.dist-info"
-    dist_info.mkdir()
-    (dist_info / "METADATA").write_text("Metadata-Version: 2.1\nName: external-policies\nVersion: 0.1\n")
-    (dist_info / "entry_points.txt").write_text(
-        textwrap.dedent("""
-        [gh_harvest.policies]
-        ExternalQPolicy = external_policies:ExternalQPolicy
-        NotAPolicy = external_policies:NotAPolicy
-        SingleStatePolicy = external_policies:SingleStatePolicy
-        NoActPolicy = external_policies:NoActPolicy
-        MissingModule = no_such_module_of_a_plugin:Policy
-        MissingClass = external_policies:NoSuchClass
-        """)
+    write_distribution(
+        tmp_path,
+        "external-policies",
+        "ExternalQPolicy = external_policies:ExternalQPolicy",
+        "NotAPolicy = external_policies:NotAPolicy",
+        "SingleStatePolicy = external_policies:SingleStatePolicy",
+        "NoActPolicy = external_policies:NoActPolicy",
+        "MissingModule = no_such_module_of_a_plugin:Policy",
+        "MissingClass = external_policies:NoSuchClass",
     )
     monkeypatch.syspath_prepend(str(tmp_path))
     importlib.invalidate_caches()
@@ -107,35 +111,20 @@ def test_a_plugin_that_fails_to_import_or_lacks_what_drqn_uses_is_refused_in_one
         DRQN("NoActPolicy", HarvestEnv())
 
 
-def test_a_name_two_packages_declare_is_refused_not_left_to_the_install_order(external_package, tmp_path):
-    other = tmp_path / "other" / "other_policies-0.1.dist-info"
-    other.mkdir(parents=True)
-    (other / "METADATA").write_text("Metadata-Version: 2.1\nName: other-policies\nVersion: 0.1\n")
-    (other / "entry_points.txt").write_text("[gh_harvest.policies]\nExternalQPolicy = other_policies:Q\n")
-    sys.path.append(str(tmp_path / "other"))
-    try:
-        with pytest.raises(
-            ValueError,
-            match=r"'ExternalQPolicy' is declared by several packages: external-policies "
-            r"\(external_policies:ExternalQPolicy\), other-policies \(other_policies:Q\)",
-        ):
-            DRQN("ExternalQPolicy", HarvestEnv())
-    finally:
-        sys.path.remove(str(tmp_path / "other"))
+def test_a_name_two_packages_declare_is_refused_not_left_to_the_install_order(external_package, tmp_path, monkeypatch):
+    write_distribution(tmp_path / "other", "other-policies", "ExternalQPolicy = other_policies:Q")
+    monkeypatch.setattr(sys, "path", [*sys.path, str(tmp_path / "other")])
+    with pytest.raises(ValueError, match=r"'ExternalQPolicy' is declared by several packages: external-policies "
+                       r"\(external_policies:ExternalQPolicy\), other-policies \(other_policies:Q\)"):  # fmt: skip
+        DRQN("ExternalQPolicy", HarvestEnv())
 
 
-def test_one_package_found_twice_is_no_clash_whatever_the_spelling_of_its_name(external_package, tmp_path):
+def test_one_package_found_twice_is_no_clash_whatever_the_spelling_of_its_name(external_package, tmp_path, monkeypatch):
     # A second copy of external-policies' metadata, spelled with an underscore (a stale egg-info, say), later on the
     # path: the first found counts, as Python imports the first, instead of a "clash" no uninstall could clear.
-    stale = tmp_path / "stale" / "external_policies-0.0.1.dist-info"
-    stale.mkdir(parents=True)
-    (stale / "METADATA").write_text("Metadata-Version: 2.1\nName: External_Policies\nVersion: 0.0.1\n")
-    (stale / "entry_points.txt").write_text("[gh_harvest.policies]\nExternalQPolicy = external_policies:Old\n")
-    sys.path.append(str(tmp_path / "stale"))
-    try:
-        assert DRQN("ExternalQPolicy", HarvestEnv()).policy_class.__name__ == "ExternalQPolicy"
-    finally:
-        sys.path.remove(str(tmp_path / "stale"))
+    write_distribution(tmp_path / "stale", "External_Policies", "ExternalQPolicy = external_policies:Old")
+    monkeypatch.setattr(sys, "path", [*sys.path, str(tmp_path / "stale")])
+    assert DRQN("ExternalQPolicy", HarvestEnv()).policy_class.__name__ == "ExternalQPolicy"
 
 
 def test_a_model_whose_plugin_is_gone_says_what_to_install(external_package, tmp_path, monkeypatch):
