@@ -39,6 +39,14 @@ def train(
         str | None, typer.Option(help="Base settings: paper (Table I, the default), odometry or visits.")
     ] = None,
     config: Annotated[Path | None, typer.Option(help="YAML file overriding any env or algorithm setting.")] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set",
+            help="KEY=VALUE over --config, repeatable: a dotted key into its sections (drqn.policy=GruQPolicy, "
+            "drqn.policy_kwargs.lstm_hidden_size=96), a YAML value.",
+        ),
+    ] = None,
     episodes: Annotated[
         int | None, typer.Option(help="Training episodes (default: the preset's; paper: 20,000, about 20 min).")
     ] = None,
@@ -76,7 +84,9 @@ def train(
             f"--{key.replace('_', '-')}" for key in ("algo", "seed", "n_envs", "env_id") if flags[key] is not None
         ]
         changed += [
-            flag for flag, value in (("--preset", preset), ("--config", config), ("--run-dir", run_dir)) if value
+            flag
+            for flag, value in (("--preset", preset), ("--config", config), ("--set", set_), ("--run-dir", run_dir))
+            if value
         ]
         changed += ["--force"] if force else []
         if changed:
@@ -89,7 +99,7 @@ def train(
         run_config.validate(resolved)
         target = resume
     else:
-        resolved = run_config.resolve(preset or "paper", config, flags)
+        resolved = run_config.resolve(preset or "paper", config, flags, run_config.parse_settings(set_ or []))
         target = run_dir or Path("runs") / f"{resolved['algo']}-seed{resolved['seed']}"  # checked by training
     command = shlex.join(["gh-harvest", *(_invocation or sys.argv[1:])])
 

@@ -8,13 +8,14 @@ written to a run directory is complete, so ``--config RUN/config.yaml`` repeats 
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import datetime
 import inspect
 import math
 import types
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -145,13 +146,42 @@ def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
+def parse_settings(items: Sequence[str]) -> dict[str, Any]:
+    """``--set KEY=VALUE`` items as one mapping to merge into a config: a dotted KEY reaches into the sections
+    (``drqn.policy_kwargs.lstm_hidden_size=96``) and VALUE is read as YAML, as in a config file."""
+    settings: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        path = key.split(".")
+        if not sep or not all(path):
+            raise UserError(f"--set takes KEY=VALUE with a dotted KEY (e.g. drqn.learning_rate=3.0e-4), got {item!r}")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise UserError(f"--set {key}: {text!r} is not a YAML value; quote it to pass text") from None
+        node = settings
+        for depth, part in enumerate(path[:-1]):
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise UserError(f"--set {key}: an earlier --set gave {'.'.join(path[: depth + 1])} a value")
+        node[path[-1]] = value
+    return settings
+
+
 def resolve(
-    preset: str = "paper", config_file: str | Path | None = None, overrides: dict[str, Any] | None = None
+    preset: str = "paper",
+    config_file: str | Path | None = None,
+    overrides: dict[str, Any] | None = None,
+    settings: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The preset, then the config file, then the non-None ``overrides`` (flags), validated."""
+    """The preset, then the config file, then ``settings`` (``--set``), then the non-None ``overrides`` (flags),
+    validated."""
     config = load_preset(preset)
     if config_file is not None:
         config = merge(config, read_yaml(config_file))
+    if settings:
+        check_names(settings, "--set")
+        config = merge(config, settings)
     config = with_defaults(merge(config, {key: value for key, value in (overrides or {}).items() if value is not None}))
     validate(config)
     # Fully resolved: every HarvestConfig field, with the registered and given settings as written
@@ -314,9 +344,13 @@ def learning_rate(value: Any) -> float | Callable[[float], float]:
             return LinearSchedule(*ends, 1.0)
     elif isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
         return float(value)
+    hint = ""
+    if isinstance(value, str):
+        with contextlib.suppress(ValueError):
+            hint = f" (YAML reads a number such as {value} as text: write {float(value)!r})"
     raise UserError(
         "learning_rate must be a finite number, lin_<start> (linear decay to 0) or lin_<start>_<end>, e.g. lin_0.001; "
-        f"got {value!r}"
+        f"got {value!r}{hint}"
     )
 
 

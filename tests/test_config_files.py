@@ -256,3 +256,45 @@ def test_train_refuses_a_preset_given_as_a_path(capsys, workdir):
     (workdir / "x.yaml").write_text("episodes: 0\n")
     result = run_cli(capsys, "train", "--preset", workdir / "x", *SHORT[2:])
     assert_one_line_error(result, "unknown preset", "available presets: odometry, paper, visits")
+
+
+# --- --set KEY=VALUE ---------------------------------------------------------------------------------------------
+
+BAD_SETS = {
+    "no value": (["bad"], "--set takes KEY=VALUE with a dotted KEY"),
+    "an empty part of the key": (["drqn..gamma=0.9"], "--set takes KEY=VALUE with a dotted KEY"),
+    "not YAML": (["drqn.net_arch=[1,"], "--set drqn.net_arch: '[1,' is not a YAML value"),
+    "a value, then a key inside it": (["drqn=1", "drqn.gamma=0.9"], "an earlier --set gave drqn a value"),
+    "an unknown setting": (["nosuch.key=1"], "unknown setting(s) nosuch"),
+    "a number YAML reads as text": (["drqn.learning_rate=3e-4"], "YAML reads a number such as 3e-4 as text: write"),
+    "a non-string key in a value": (["drqn.policy_kwargs={1: 2}"], "the key 1 in drqn.policy_kwargs is a number"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_SETS))
+def test_a_bad_set_is_one_line_and_writes_nothing(capsys, workdir, case):
+    items, message = BAD_SETS[case]
+    flags = [part for item in items for part in ("--set", item)]
+    assert_one_line_error(run_cli(capsys, "train", *flags, *SHORT, "--run-dir", workdir / "run"), message)
+    assert not (workdir / "run").exists()
+
+
+def test_set_reaches_any_setting_over_the_config_file_under_the_flags(capsys, workdir):
+    from gh_harvest.algorithms import load_model
+
+    (workdir / "c.yaml").write_text("drqn:\n  gamma: 0.9\nseed: 5\n")
+    sets = ["drqn.gamma=0.8", "drqn.policy=GruQPolicy", "drqn.policy_kwargs.lstm_hidden_size=8", "env.max_steps=30",
+            "seed=6"]  # fmt: skip
+    flags = [part for item in sets for part in ("--set", item)]
+    run = workdir / "run"
+    code, _, err = run_cli(capsys, "train", "--config", "c.yaml", *flags, "--seed", "7", *SHORT, "--run-dir", run)
+    assert code == 0, err
+    saved = resolve("paper", run / "config.yaml")  # what the run recorded, complete: rerunnable with --config
+    assert saved["drqn"]["gamma"] == 0.8 and saved["drqn"]["policy"] == "GruQPolicy"
+    # A dotted key sets one entry: the preset's others stay.
+    assert saved["drqn"]["policy_kwargs"] == {**load_preset("paper")["drqn"]["policy_kwargs"], "lstm_hidden_size": 8}
+    assert saved["env"]["max_steps"] == 30 and saved["seed"] == 7, "a flag wins over --set, --set over --config"
+    assert type(load_model(run / "model.zip").policy).__name__ == "GruQPolicy"
+    assert "--set drqn.policy=GruQPolicy" in (run / "command.txt").read_text()
+    code, _, err = run_cli(capsys, "train", "--resume", run, "--set", "drqn.gamma=0.5")
+    assert code == 2 and "drop --set" in err
