@@ -3,8 +3,10 @@ building one from a run's config, and loading a saved model of any of them."""
 
 from __future__ import annotations
 
+import inspect
 import json
 import pickle
+import re
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -189,4 +191,14 @@ def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_lo
             policy, venv, seed=seed, device=config["device"], tensorboard_log=tensorboard_log, **kwargs
         )
     except (TypeError, ValueError, KeyError, AssertionError) as error:  # SB3 asserts some of its settings
-        raise UserError(f"cannot build {algo} from the config's {algo} section: {error}") from None
+        raise UserError(f"cannot build {algo} from the config's {algo} section: {error}{_policy_hint(error)}") from None
+
+
+def _policy_hint(error: Exception) -> str:
+    """Why a plugin policy got one of LstmQPolicy's arguments: the preset's policy_kwargs merge into the config's."""
+    from policies import LstmQPolicy
+
+    found = re.search(r"unexpected keyword argument '(\w+)'", str(error))
+    if found is None or found.group(1) not in inspect.signature(LstmQPolicy).parameters:
+        return ""
+    return " (policy_kwargs merge into the preset's LstmQPolicy ones: accept that key, or set policy_kwargs: null)"

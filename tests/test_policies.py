@@ -18,6 +18,8 @@ from policies import GruQPolicy, LstmQPolicy
 
 EXTERNAL_MODULE = '''
 """A policy shipped by another package: a GRU in place of the LSTM would look like this."""
+from stable_baselines3.common.policies import BasePolicy
+
 from policies import LstmQPolicy
 
 
@@ -34,6 +36,17 @@ class SingleStatePolicy(LstmQPolicy):
 
     def initial_state(self, n_envs):
         return (super().initial_state(n_envs)[0],)
+
+
+class Float64StatePolicy(LstmQPolicy):
+    def initial_state(self, n_envs):
+        return tuple(s.astype("float64") for s in super().initial_state(n_envs))
+
+
+class NoPredictPolicy(LstmQPolicy):
+    """A policy on SB3's own ``predict``, which returns the state it is given: evaluation would play memoryless."""
+
+    predict = BasePolicy.predict
 
 
 class NoActPolicy(LstmQPolicy):
@@ -64,6 +77,8 @@ def external_package(tmp_path, monkeypatch):
         "NotAPolicy = external_policies:NotAPolicy",
         "SingleStatePolicy = external_policies:SingleStatePolicy",
         "NoActPolicy = external_policies:NoActPolicy",
+        "NoPredictPolicy = external_policies:NoPredictPolicy",
+        "Float64StatePolicy = external_policies:Float64StatePolicy",
         "MissingModule = no_such_module_of_a_plugin:Policy",
         "MissingClass = external_policies:NoSuchClass",
     )
@@ -109,6 +124,10 @@ def test_a_plugin_that_fails_to_import_or_lacks_what_drqn_uses_is_refused_in_one
         DRQN("SingleStatePolicy", HarvestEnv())
     with pytest.raises(ValueError, match="NoActPolicy is not a recurrent Q-policy for DRQN: it has no act "):
         DRQN("NoActPolicy", HarvestEnv())
+    with pytest.raises(ValueError, match=r"NoPredictPolicy .* has no predict of its own \(BasePolicy's ignores"):
+        DRQN("NoPredictPolicy", HarvestEnv())
+    with pytest.raises(ValueError, match="Float64StatePolicy.initial_state must return float32 arrays, got float64"):
+        DRQN("Float64StatePolicy", HarvestEnv())
 
 
 def test_a_name_two_packages_declare_is_refused_not_left_to_the_install_order(external_package, tmp_path, monkeypatch):
@@ -272,3 +291,23 @@ def test_a_state_or_episode_start_of_other_envs_is_refused_in_one_line():
         model.predict(obs, episode_start=np.ones(2, bool))
     actions, state = model.predict(obs, state=None, episode_start=np.ones(3, bool))
     assert actions.shape == (3,) and state[0].shape == (1, 3, 8)
+
+
+def test_a_policy_with_other_arguments_is_told_why_it_got_lstm_q_policys():
+    from gh_harvest import run_config
+    from gh_harvest.algorithms import build_algorithm
+    from gh_harvest.errors import UserError
+    from gh_harvest.make import make_vec_env
+
+    class NarrowQPolicy(LstmQPolicy):
+        def __init__(self, observation_space, action_space, lr_schedule, width: int = 8):
+            super().__init__(observation_space, action_space, lr_schedule, lstm_hidden_size=width)
+
+    config = run_config.resolve("paper", None, {"n_envs": 2})
+    config["drqn"]["policy"] = NarrowQPolicy
+    venv = make_vec_env(2, env_kwargs=config["env"])
+    with pytest.raises(UserError, match=r"unexpected keyword argument 'net_arch' \(policy_kwargs merge into the "
+                       r"preset's LstmQPolicy ones: accept that key, or set policy_kwargs: null\)"):  # fmt: skip
+        build_algorithm(config, venv, 0)
+    config["drqn"]["policy_kwargs"] = None
+    assert type(build_algorithm(config, venv, 0).policy) is NarrowQPolicy

@@ -82,6 +82,8 @@ def check_recurrent_q_policy(policy: BasePolicy, n_envs: int) -> None:
     q_net = getattr(policy, "q_net", None)
     missing = [attr for attr in RECURRENT_Q_POLICY if not hasattr(policy, attr)]
     missing += [f"q_net.{attr}" for attr in RECURRENT_Q_NETWORK if q_net is not None and not hasattr(q_net, attr)]
+    if type(policy).predict is BasePolicy.predict:  # SB3's passes the state through: evaluation would forget
+        missing.append("predict of its own (BasePolicy's ignores the state)")
     if missing:
         # e.g. DRQN.load of another algorithm's zip, whose policy class it names
         raise ValueError(
@@ -96,3 +98,5 @@ def check_recurrent_q_policy(policy: BasePolicy, n_envs: int) -> None:
             f"{name}.initial_state({n_envs}) must return (h, c), two numpy arrays of shape (layers, {n_envs}, hidden) "
             f"(a core without a cell state, such as a GRU, returns zeros of h's shape for c), got {got}"
         )
+    if any(s.dtype != np.float32 for s in state):  # the replay buffer stores float32, and acting feeds it back
+        raise ValueError(f"{name}.initial_state must return float32 arrays, got {state[0].dtype} and {state[1].dtype}")
