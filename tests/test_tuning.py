@@ -785,3 +785,15 @@ def test_a_lock_that_points_nowhere_is_refused_before_the_journal_check_would_wa
     (out / "study.journal.lock").symlink_to("/moved/away/study.journal")
     with pytest.raises(UserError, match="points to nothing"):
         open_storage(None, out)
+
+
+def test_set_changes_the_base_config_as_train_takes_it_and_a_rejoin_must_repeat_it(tmp_path):
+    config, out = write_tiny_config(tmp_path), tmp_path / "out"
+    tune(config=config, set_=["drqn.gamma=0.95", "drqn.policy=GruQPolicy"], out=out, n_trials=1, **TINY_OPTIONS)
+    trial = load_study(_journal(out)).trials[0]
+    assert trial.user_attrs["config"]["drqn"]["gamma"] == 0.95
+    assert trial.user_attrs["config"]["drqn"]["policy"] == "GruQPolicy"
+    with pytest.raises(UserError, match="started with other settings: base_config"):  # without the --set items
+        tune(config=config, out=out, n_trials=1, **TINY_OPTIONS)
+    with pytest.raises(UserError, match="--set takes KEY=VALUE"):
+        tune(config=config, set_=["gamma"], out=tmp_path / "other", n_trials=1, **TINY_OPTIONS)

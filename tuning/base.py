@@ -2,22 +2,24 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from gh_harvest.config import HarvestConfig
 from gh_harvest.errors import UserError
 from gh_harvest.make import make_vec_env
-from gh_harvest.run_config import resolve
+from gh_harvest.run_config import parse_settings, resolve
 
 
-def load_base_config(path: str | Path | None) -> dict[str, Any]:
-    """The paper preset with ``path`` (``gh-harvest train --config`` format) on top, resolved as ``train`` does.
+def load_base_config(path: str | Path | None, settings: Sequence[str] = ()) -> dict[str, Any]:
+    """The paper preset with ``path`` (``gh-harvest train --config`` format) and ``settings`` (``--set KEY=VALUE``)
+    on top, resolved as ``train`` does.
 
     ``env`` is spelled out in full (every ``HarvestConfig`` field), so the search space's targets
     exist and each trial's recorded config is complete.
     """
-    config = resolve("paper", path)
+    config = resolve("paper", path, settings=parse_settings(settings))
     if config["algo"] != "drqn":
         raise UserError(f"gh-harvest tune studies DRQN; the base config trains algo {config['algo']!r}: set algo: drqn")
     config["env"] = HarvestConfig.from_kwargs(**config["env"]).to_dict()

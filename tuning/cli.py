@@ -42,6 +42,10 @@ def tune(
     n_jobs: Annotated[int, typer.Option(help="Trials run in parallel threads by this worker.")] = 1,
     space: Annotated[Path | None, typer.Option(help="Search space YAML (default: tuning/space.yaml).")] = None,
     config: Annotated[Path | None, typer.Option(help="Base training config (default: the paper preset).")] = None,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="KEY=VALUE over --config's, repeatable, as gh-harvest train takes it."),
+    ] = None,
     n_evals: Annotated[int, typer.Option(help="Evaluations per seed during a trial (reported to the pruner).")] = 4,
     eval_episodes: Annotated[int, typer.Option(help="Validation layouts per evaluation.")] = 100,
     seed: Annotated[
@@ -110,6 +114,7 @@ def tune(
         seed=seed,
         space_file=space,
         config_file=config,
+        settings=set_ or [],
         heartbeat=heartbeat,
         command=shlex.join(["gh-harvest", *sys.argv[1:]]),  # as train records its command
         started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +56,7 @@ def run_study(
     seed: int | None,
     space_file: Path | None,
     config_file: Path | None,
+    settings: Sequence[str],
     heartbeat: int,
     command: str,
     started: str,
@@ -63,7 +65,7 @@ def run_study(
     seed_given = seed is not None
     th.set_num_threads(1)
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # trials are reported by _print_trial
-    base_config = load_base_config(config_file)
+    base_config = load_base_config(config_file, settings)
     space = SearchSpace.from_file(space_file)
     space.check_config(base_config)
     _check_record(out, study_name, storage)
