@@ -191,14 +191,30 @@ def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_lo
             policy, venv, seed=seed, device=config["device"], tensorboard_log=tensorboard_log, **kwargs
         )
     except (TypeError, ValueError, KeyError, AssertionError) as error:  # SB3 asserts some of its settings
-        raise UserError(f"cannot build {algo} from the config's {algo} section: {error}{_policy_hint(error)}") from None
+        hint = _policy_hint(error, config) if algo == "drqn" else ""
+        raise UserError(f"cannot build {algo} from the config's {algo} section: {error}{hint}") from None
 
 
-def _policy_hint(error: Exception) -> str:
-    """Why a plugin policy got one of LstmQPolicy's arguments: the preset's policy_kwargs merge into the config's."""
+# The policy arguments gh-harvest adds for a run setting, whatever the config's policy_kwargs.
+_ADDED_POLICY_ARGUMENTS = {
+    "lstm_only_inputs": "previous_action_reward",
+    "auxiliary_targets": "visit_targets",
+    "action_count_head": "action_count_loss",
+}
+
+
+def _policy_hint(error: Exception, config: dict[str, Any]) -> str:
+    """Why a DRQN policy got an argument it does not take: gh-harvest added it for a run setting, or the config's
+    policy_kwargs hold it (the preset's LstmQPolicy keys merge into a config's own)."""
+    found = re.search(r"unexpected keyword argument '(\w+)'", str(error))
+    if found is None:
+        return ""
+    key = found.group(1)
+    if key in _ADDED_POLICY_ARGUMENTS:
+        return f" (gh-harvest passes {key} with {_ADDED_POLICY_ARGUMENTS[key]}: the policy must accept it)"
     from policies import LstmQPolicy
 
-    found = re.search(r"unexpected keyword argument '(\w+)'", str(error))
-    if found is None or found.group(1) not in inspect.signature(LstmQPolicy).parameters:
-        return ""
-    return " (policy_kwargs merge into the preset's LstmQPolicy ones: accept that key, or set policy_kwargs: null)"
+    given = (config.get("drqn") or {}).get("policy_kwargs")
+    if isinstance(given, dict) and key in given and key in inspect.signature(LstmQPolicy).parameters:
+        return " (policy_kwargs merge into the preset's LstmQPolicy ones: accept that key, or set policy_kwargs: null)"
+    return ""

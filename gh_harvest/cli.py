@@ -43,6 +43,7 @@ def train(
         list[str] | None,
         typer.Option(
             "--set",
+            metavar="KEY=VALUE",
             help="KEY=VALUE over --config, repeatable: a dotted key into its sections (drqn.policy=GruQPolicy, "
             "drqn.policy_kwargs.lstm_hidden_size=96), a YAML value.",
         ),

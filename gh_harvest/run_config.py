@@ -155,6 +155,8 @@ def parse_settings(items: Sequence[str]) -> dict[str, Any]:
         path = key.split(".")
         if not sep or not all(path):
             raise UserError(f"--set takes KEY=VALUE with a dotted KEY (e.g. drqn.learning_rate=3.0e-4), got {item!r}")
+        if not text.strip():
+            raise UserError(f"--set {key}= has no value; write KEY=VALUE (null for none, '' for empty text)")
         try:
             value = yaml.safe_load(text)
         except yaml.YAMLError:
@@ -258,6 +260,12 @@ def validate(config: dict[str, Any]) -> None:
                 f"unknown {algo} setting(s) {', '.join(unknown)}; valid {algo} settings: {', '.join(valid_args)}"
             )
         check_argument_types(algo, section)
+        policy = section.get("policy", "")
+        if not (isinstance(policy, type) or (isinstance(policy, str) and policy.strip())):
+            raise UserError(f"{algo}.policy must be a policy's name (e.g. {_DEFAULT_POLICIES[algo]}), got {policy!r}")
+
+
+_DEFAULT_POLICIES = {"drqn": "LstmQPolicy", "recurrent-ppo": "MlpLstmPolicy", "dqn": "MlpPolicy"}
 
 
 def check_device(device: str) -> None:
@@ -347,7 +355,9 @@ def learning_rate(value: Any) -> float | Callable[[float], float]:
     hint = ""
     if isinstance(value, str):
         with contextlib.suppress(ValueError):
-            hint = f" (YAML reads a number such as {value} as text: write {float(value)!r})"
+            number = float(value)
+            if math.isfinite(number):
+                hint = f" (YAML reads a number such as {value} as text: write {number!r})"
     raise UserError(
         "learning_rate must be a finite number, lin_<start> (linear decay to 0) or lin_<start>_<end>, e.g. lin_0.001; "
         f"got {value!r}{hint}"

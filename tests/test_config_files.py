@@ -12,6 +12,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+import yaml
 from cli_helpers import run_cli
 
 from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
@@ -268,6 +269,8 @@ BAD_SETS = {
     "an unknown setting": (["nosuch.key=1"], "unknown setting(s) nosuch"),
     "a number YAML reads as text": (["drqn.learning_rate=3e-4"], "YAML reads a number such as 3e-4 as text: write"),
     "a non-string key in a value": (["drqn.policy_kwargs={1: 2}"], "the key 1 in drqn.policy_kwargs is a number"),
+    "no value after =": (["drqn.gamma="], "--set drqn.gamma= has no value"),
+    "a policy that is no name": (["drqn.policy=[1]"], "drqn.policy must be a policy's name (e.g. LstmQPolicy)"),
 }
 
 
@@ -289,7 +292,8 @@ def test_set_reaches_any_setting_over_the_config_file_under_the_flags(capsys, wo
     run = workdir / "run"
     code, _, err = run_cli(capsys, "train", "--config", "c.yaml", *flags, "--seed", "7", *SHORT, "--run-dir", run)
     assert code == 0, err
-    saved = resolve("paper", run / "config.yaml")  # what the run recorded, complete: rerunnable with --config
+    saved = resolve("paper", run / "config.yaml")  # what the run recorded, rerunnable with --config
+    assert yaml.safe_load((run / "config.yaml").read_text()) == saved, "complete: nothing left to the preset"
     assert saved["drqn"]["gamma"] == 0.8 and saved["drqn"]["policy"] == "GruQPolicy"
     # A dotted key sets one entry: the preset's others stay.
     assert saved["drqn"]["policy_kwargs"] == {**load_preset("paper")["drqn"]["policy_kwargs"], "lstm_hidden_size": 8}

@@ -311,3 +311,14 @@ def test_a_policy_with_other_arguments_is_told_why_it_got_lstm_q_policys():
         build_algorithm(config, venv, 0)
     config["drqn"]["policy_kwargs"] = None
     assert type(build_algorithm(config, venv, 0).policy) is NarrowQPolicy
+    # An argument gh-harvest adds for a run setting, even with policy_kwargs null: the policy must take it.
+    config["previous_action_reward"] = True
+    wrapped = make_vec_env(2, env_kwargs=config["env"], previous_action_reward=True)
+    with pytest.raises(UserError, match=r"'lstm_only_inputs' \(gh-harvest passes lstm_only_inputs with "
+                       r"previous_action_reward: the policy must accept it\)"):  # fmt: skip
+        build_algorithm(config, wrapped, 0)
+    # Not another algorithm's error, nor a key of the user's own: no hint then.
+    config["drqn"]["policy_kwargs"] = {"width": 4, "colour": 1}
+    config["previous_action_reward"] = False
+    with pytest.raises(UserError, match=r"unexpected keyword argument 'colour'$"):
+        build_algorithm(config, venv, 0)

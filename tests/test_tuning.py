@@ -795,5 +795,10 @@ def test_set_changes_the_base_config_as_train_takes_it_and_a_rejoin_must_repeat_
     assert trial.user_attrs["config"]["drqn"]["policy"] == "GruQPolicy"
     with pytest.raises(UserError, match="started with other settings: base_config"):  # without the --set items
         tune(config=config, out=out, n_trials=1, **TINY_OPTIONS)
+    tune(config=config, set_=["drqn.policy=GruQPolicy", "drqn.gamma=0.95"], out=out, n_trials=1, **TINY_OPTIONS)
+    assert len(load_study(_journal(out)).trials) == 2, "the same items, in another order, join the study"
+    with pytest.raises(UserError, match="the base config's drqn.policy_kwargs is null, not a mapping"):
+        # the default space sizes the LSTM through policy_kwargs: a plugin that drops them needs its own space
+        tune(config=config, set_=["drqn.policy_kwargs=null"], out=tmp_path / "null", n_trials=1, **TINY_OPTIONS)
     with pytest.raises(UserError, match="--set takes KEY=VALUE"):
         tune(config=config, set_=["gamma"], out=tmp_path / "other", n_trials=1, **TINY_OPTIONS)

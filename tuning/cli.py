@@ -44,7 +44,7 @@ def tune(
     config: Annotated[Path | None, typer.Option(help="Base training config (default: the paper preset).")] = None,
     set_: Annotated[
         list[str] | None,
-        typer.Option("--set", help="KEY=VALUE over --config's, repeatable, as gh-harvest train takes it."),
+        typer.Option("--set", metavar="KEY=VALUE", help="KEY=VALUE over --config's, repeatable, as train takes it."),
     ] = None,
     n_evals: Annotated[int, typer.Option(help="Evaluations per seed during a trial (reported to the pruner).")] = 4,
     eval_episodes: Annotated[int, typer.Option(help="Validation layouts per evaluation.")] = 100,

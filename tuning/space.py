@@ -144,6 +144,17 @@ class SearchSpace:
                     f"{self.source}: {p.name} targets {p.target} but the base config trains algo "
                     f"{config.get('algo')!r}; target env.* or {config.get('algo')}.*"
                 )
+            node: Any = config  # a mapping all the way to the target: set_path cannot write into another value
+            parts = p.target.split(".")
+            for depth in range(len(parts) - 1):
+                node = node.get(parts[depth], {})
+                if not isinstance(node, Mapping):
+                    parent = ".".join(parts[: depth + 1])
+                    shown = "null" if node is None else repr(node)  # as the YAML says it
+                    raise UserError(
+                        f"{self.source}: {p.name} targets {p.target}, but the base config's {parent} is {shown}, "
+                        f"not a mapping; give it one ({parent}: {{}}) or search a space without {p.name}"
+                    )
             if p.kind == "categorical" and section != "env" and "." not in key:
                 for choice in p.choices:
                     try:
