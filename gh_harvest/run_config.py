@@ -260,7 +260,7 @@ def validate(config: dict[str, Any]) -> None:
                 f"unknown {algo} setting(s) {', '.join(unknown)}; valid {algo} settings: {', '.join(valid_args)}"
             )
         check_argument_types(algo, section)
-        policy = section.get("policy", "")
+        policy = section.get("policy", _DEFAULT_POLICIES[algo])
         if not (isinstance(policy, type) or (isinstance(policy, str) and policy.strip())):
             raise UserError(f"{algo}.policy must be a policy's name (e.g. {_DEFAULT_POLICIES[algo]}), got {policy!r}")
 
