@@ -44,7 +44,8 @@ def test_two_workers_share_one_journal_study(tmp_path):
 
 
 def _interrupt_during_a_trial(tmp_path, how: signal.Signals):
-    """Start a worker, stop it with ``how`` while trial >= 1 runs; return (out, finished, stopped, process)."""
+    """Start a worker, stop it with ``how`` while trial >= 1 runs; return (config, out, finished, stopped, process,
+    its stderr)."""
     config, out = write_tiny_config(tmp_path), tmp_path / "out"
     journal = out / "study.journal"
 
@@ -75,11 +76,11 @@ def _interrupt_during_a_trial(tmp_path, how: signal.Signals):
                 return True
 
         wait_for(signalled, what="a finished trial and one training")
-        worker.communicate(timeout=60)
+        _, stderr = worker.communicate(timeout=60)
     study = _study(out)
     finished = {t.number: (t.params, t.value) for t in study.get_trials(states=(TrialState.COMPLETE,))}
     (stopped,) = [t for t in study.get_trials() if t.state in (TrialState.RUNNING, TrialState.FAIL)]
-    return config, out, finished, stopped, worker
+    return config, out, finished, stopped, worker, stderr
 
 
 def _resume_and_check(config, out, finished, stopped, reason: str) -> None:
@@ -99,14 +100,14 @@ def _resume_and_check(config, out, finished, stopped, reason: str) -> None:
 
 
 def test_a_killed_worker_s_trial_is_retried_and_nothing_finished_is_lost(tmp_path):
-    config, out, finished, stopped, worker = _interrupt_during_a_trial(tmp_path, signal.SIGKILL)
-    assert worker.returncode == -signal.SIGKILL and stopped.state == TrialState.RUNNING
+    config, out, finished, stopped, worker, stderr = _interrupt_during_a_trial(tmp_path, signal.SIGKILL)
+    assert worker.returncode == -signal.SIGKILL and stopped.state == TrialState.RUNNING, stderr
     _resume_and_check(config, out, finished, stopped, "died")
 
 
 def test_ctrl_c_queues_the_interrupted_trial_again(tmp_path):
-    config, out, finished, stopped, worker = _interrupt_during_a_trial(tmp_path, signal.SIGINT)
-    assert worker.returncode == 130
+    config, out, finished, stopped, worker, stderr = _interrupt_during_a_trial(tmp_path, signal.SIGINT)
+    assert worker.returncode == 130, stderr  # CI once saw exit 1 here: the worker's traceback says why, next time
     assert stopped.state == TrialState.FAIL
     assert (out / "report.md").exists()  # the results so far were written on the way out
     _resume_and_check(config, out, finished, stopped, "interrupted")
