@@ -79,7 +79,10 @@ def _interrupt_during_a_trial(tmp_path, how: signal.Signals):
         _, stderr = worker.communicate(timeout=60)
     study = _study(out)
     finished = {t.number: (t.params, t.value) for t in study.get_trials(states=(TrialState.COMPLETE,))}
-    (stopped,) = [t for t in study.get_trials() if t.state in (TrialState.RUNNING, TrialState.FAIL)]
+    stopped_trials = [t for t in study.get_trials() if t.state in (TrialState.RUNNING, TrialState.FAIL)]
+    states = [(t.number, t.state.name, sorted(t.user_attrs)) for t in study.get_trials()]
+    assert len(stopped_trials) == 1, f"trials {states}; worker exit {worker.returncode}; stderr: {stderr}"
+    (stopped,) = stopped_trials
     return config, out, finished, stopped, worker, stderr
 
 
