@@ -42,8 +42,7 @@ from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, evaluate
 from gh_harvest.make import make_vec_env
-from gh_harvest.run_config import load_preset, validate
-from tuning.space import set_path
+from gh_harvest.run_config import NotAMapping, load_preset, set_path, validate
 
 GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}
 HELD_OUT_CHECK_EPISODES = 200  # each --eval-every check's held-out episodes
@@ -226,7 +225,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise UserError(f"--set takes KEY=VALUE, got {item!r}")
         try:
             set_path(kwargs, key, yaml.safe_load(value))
-        except (AttributeError, TypeError):
+        except NotAMapping:
             raise UserError(f"--set {key}: {key.rpartition('.')[0]} is not a mapping of settings") from None
     seed = preset["seed"] if args.seed is None else args.seed
     episodes = preset["episodes"] if args.episodes is None else args.episodes

@@ -146,6 +146,26 @@ def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
+class NotAMapping(TypeError):
+    """``set_path`` found a value where its path needs a mapping; ``parent`` is that part of the path."""
+
+    def __init__(self, parent: str):
+        super().__init__(f"{parent} is not a mapping of settings")
+        self.parent = parent
+
+
+def set_path(config: dict[str, Any], path: str, value: Any) -> None:
+    """Set ``config["a"]["b"] = value`` for ``path = "a.b"``, creating missing mappings (``NotAMapping`` where a part
+    of the path holds a value)."""
+    *parents, last = path.split(".")
+    node = config
+    for depth, key in enumerate(parents):
+        node = node.setdefault(key, {})
+        if not isinstance(node, dict):
+            raise NotAMapping(".".join(parents[: depth + 1]))
+    node[last] = value
+
+
 def parse_settings(items: Sequence[str]) -> dict[str, Any]:
     """``--set KEY=VALUE`` items as one mapping to merge into a config: a dotted KEY reaches into the sections
     (``drqn.policy_kwargs.lstm_hidden_size=96``) and VALUE is read as YAML, as in a config file."""
@@ -161,12 +181,10 @@ def parse_settings(items: Sequence[str]) -> dict[str, Any]:
             value = yaml.safe_load(text)
         except yaml.YAMLError:
             raise UserError(f"--set {key}: {text!r} is not a YAML value; quote it to pass text") from None
-        node = settings
-        for depth, part in enumerate(path[:-1]):
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise UserError(f"--set {key}: an earlier --set gave {'.'.join(path[: depth + 1])} a value")
-        node[path[-1]] = value
+        try:
+            set_path(settings, key, value)
+        except NotAMapping as error:
+            raise UserError(f"--set {key}: an earlier --set gave {error.parent} a value") from None
     return settings
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from gh_harvest.errors import UserError
-from gh_harvest.run_config import load_yaml_file
+from gh_harvest.run_config import load_yaml_file, set_path
 
 DEFAULT_SPACE = "space.yaml"
 _KEYS = {
@@ -238,15 +238,6 @@ def get_path(config: Mapping[str, Any], path: str) -> Any:
             raise KeyError(path)
         node = node[key]
     return node
-
-
-def set_path(config: dict[str, Any], path: str, value: Any) -> None:
-    """Set ``config["a"]["b"] = value`` for ``path = "a.b"``, creating missing mappings."""
-    *parents, last = path.split(".")
-    node = config
-    for key in parents:
-        node = node.setdefault(key, {})
-    node[last] = value
 
 
 def constructor_default(target: str, algo_class: type, policy_class: type) -> Any:
