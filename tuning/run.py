@@ -75,7 +75,7 @@ def run_study(
         raise UserError(f"{source} {seed} + --seeds {seeds} - 1 exceeds the largest seed, {MAX_SEED}; lower it")
     try:
         policy_class = resolve_policy(base_config["drqn"].get("policy", "LstmQPolicy"), DRQN.policy_aliases)
-    except (ValueError, TypeError) as error:
+    except ValueError as error:  # a name no policy has (validate refused anything but a name)
         raise UserError(f"drqn.policy: {error}") from None
     base_params = space.base_values(base_config, lambda target: constructor_default(target, DRQN, policy_class))
     settings = {
