@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch as th
 from torch import nn
 
-from policies.lstm_q import LstmQNetwork, LstmQPolicy
+from policies.lstm_q import LstmQNetwork, LstmQPolicy, layer_weights
 
 
 class GruQNetwork(LstmQNetwork):
@@ -35,9 +35,7 @@ class GruQNetwork(LstmQNetwork):
         """One step by ``torch.gru_cell``, layer by layer (cheaper than ``nn.GRU`` on a single step)."""
         hs = []
         for layer in range(self.gru.num_layers):
-            names = ("weight_ih", "weight_hh", "bias_ih", "bias_hh")
-            weights = [getattr(self.gru, f"{name}_l{layer}") for name in names]
-            x = th.gru_cell(x, state[0][layer], *weights)
+            x = th.gru_cell(x, state[0][layer], *layer_weights(self.gru, layer))
             hs.append(x)
         return x, (th.stack(hs), state[1])
 

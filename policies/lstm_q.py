@@ -14,6 +14,11 @@ from torch import nn
 LstmState = tuple[np.ndarray, np.ndarray]
 
 
+def layer_weights(rnn: nn.RNNBase, layer: int) -> list[th.Tensor]:
+    """Layer ``layer``'s weights of ``nn.LSTM`` / ``nn.GRU``, in the order ``torch.lstm_cell`` and ``gru_cell`` take."""
+    return [getattr(rnn, f"{name}_l{layer}") for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")]
+
+
 class LstmQNetwork(nn.Module):
     """Observation -> MLP encoder -> LSTM -> MLP -> one Q-value per action, over a whole sequence at once.
 
@@ -137,10 +142,7 @@ class LstmQNetwork(nn.Module):
             return h, (h.unsqueeze(0), c.unsqueeze(0))
         hs, cs = [], []
         for layer in range(self.lstm.num_layers):
-            weights = [
-                getattr(self.lstm, f"{name}_l{layer}") for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")
-            ]
-            x, c = th.lstm_cell(x, (state[0][layer], state[1][layer]), *weights)
+            x, c = th.lstm_cell(x, (state[0][layer], state[1][layer]), *layer_weights(self.lstm, layer))
             hs.append(x)
             cs.append(c)
         return x, (th.stack(hs), th.stack(cs))
@@ -339,7 +341,8 @@ class LstmQPolicy(BasePolicy):
             raise ValueError(
                 f"state must be the (h, c) pair predict returned, or None to start anew, got {type(state)}"
             )
-        expected = np.shape(self.initial_state(n_envs)[0])  # a subclass's core may shape its state otherwise
+        layers, _, hidden = self.lstm_hidden_state_shape  # no zero arrays allocated on every predict
+        expected = (layers, n_envs, hidden)
         for name, part in zip("hc", state, strict=True):
             if np.shape(part) != expected:
                 raise ValueError(
