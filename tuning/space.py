@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from gh_harvest.errors import UserError
-from gh_harvest.run_config import load_yaml_file, set_path
+from gh_harvest.run_config import NotAMapping, load_yaml_file, set_path
 
 DEFAULT_SPACE = "space.yaml"
 _KEYS = {
@@ -144,17 +144,15 @@ class SearchSpace:
                     f"{self.source}: {p.name} targets {p.target} but the base config trains algo "
                     f"{config.get('algo')!r}; target env.* or {config.get('algo')}.*"
                 )
-            node: Any = config  # a mapping all the way to the target: set_path cannot write into another value
-            parts = p.target.split(".")
-            for depth in range(len(parts) - 1):
-                node = node.get(parts[depth], {})
-                if not isinstance(node, Mapping):
-                    parent = ".".join(parts[: depth + 1])
-                    shown = "null" if node is None else repr(node)  # as the YAML says it
-                    raise UserError(
-                        f"{self.source}: {p.name} targets {p.target}, but the base config's {parent} is {shown}, "
-                        f"not a mapping; give it one ({parent}: {{}}) or search a space without {p.name}"
-                    )
+            try:  # as apply() will set it: a mapping is needed all the way to the target
+                set_path(copy.deepcopy(dict(config)), p.target, None)
+            except NotAMapping as error:
+                value = get_path(config, error.parent)
+                shown = "null" if value is None else repr(value)  # as the YAML says it
+                raise UserError(
+                    f"{self.source}: {p.name} targets {p.target}, but the base config's {error.parent} is {shown}, "
+                    f"not a mapping; give it one ({error.parent}: {{}}) or search a space without {p.name}"
+                ) from None
             if p.kind == "categorical" and section != "env" and "." not in key:
                 for choice in p.choices:
                     try:
