@@ -47,9 +47,21 @@ def run_tune(*args: str | Path, timeout: float = 120) -> subprocess.CompletedPro
     return subprocess.run(tune_command(*args), capture_output=True, text=True, timeout=timeout)
 
 
+def _sigint_as_in_a_terminal() -> None:
+    # A shell without job control starts `cmd &` with SIGINT ignored, and Python keeps an ignored SIGINT (no
+    # KeyboardInterrupt): a test run launched that way would give its workers a Ctrl-C they never see.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_tune(*args: str | Path) -> subprocess.Popen:
-    """Start one worker in the background."""
-    return subprocess.Popen(tune_command(*args), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """Start one worker in the background, taking Ctrl-C (SIGINT) as one started from a terminal does."""
+    return subprocess.Popen(
+        tune_command(*args),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_sigint_as_in_a_terminal,
+    )
 
 
 @contextlib.contextmanager
