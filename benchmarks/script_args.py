@@ -20,6 +20,7 @@ from typing import ParamSpec
 from gh_harvest.config import ConfigError
 from gh_harvest.errors import UserError
 from gh_harvest.layout import LayoutError
+from gh_harvest.machine import describe_machine, machine_line
 
 P = ParamSpec("P")
 ROOT = Path(__file__).resolve().parents[1]
@@ -102,19 +103,22 @@ def command_line(script: str, argv: Sequence[str] | None = None) -> str:
 
 
 def provenance(script: str, argv: Sequence[str] | None = None) -> dict[str, object]:
-    """What a record of this run needs to be rerun and judged: the command, the commit and the machine's load."""
+    """What a record of this run needs to be rerun and judged: the command, the commit, the machine's load, and the
+    machine (its CPU and library versions decide the arithmetic)."""
     return {
         "command": command_line(script, argv),
         "git_commit": git_commit(),
         "load_average": os.getloadavg()[0],
         "cores": os.cpu_count(),
+        "machine": describe_machine(),
     }
 
 
 def header_line(script: str, argv: Sequence[str] | None = None, **settings: object) -> str:
-    """One ``# ...`` line for a text table: the command, the commit, the load and ``settings`` (seeds and such)."""
+    """The ``# ...`` head of a text table: the command, the commit, the load and ``settings`` (seeds and such), then
+    a line on the machine (its CPU and library versions decide the arithmetic)."""
     made = provenance(script, argv)
     parts = [f"command: {made['command']}", f"commit: {made['git_commit']}"]
     parts += [f"{key.replace('_', ' ')}: {value}" for key, value in settings.items()]
     parts.append(f"load average (1 min): {made['load_average']:.2f} on {made['cores']} cores")
-    return "# " + "; ".join(parts)
+    return "# " + "; ".join(parts) + f"\n# machine: {machine_line()}"

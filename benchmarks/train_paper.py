@@ -23,7 +23,6 @@ import copy
 import io
 import json
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -41,6 +40,7 @@ from gh_harvest.algorithms import build_algorithm, run_wrapping
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, evaluate
+from gh_harvest.machine import describe_machine
 from gh_harvest.make import make_vec_env
 from gh_harvest.run_config import NotAMapping, load_preset, set_path, validate
 
@@ -320,13 +320,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "curve": progress.curve,
         "selection": selection,
         "per_episode": {"returns": list(result.returns), "successes": list(result.successes)},
-        "machine": {
-            "cores": os.cpu_count(),
-            "load_before": load_before,
-            "load_after": load_after,
-            "python": platform.python_version(),
-            "torch": th.__version__,
-        },  # fmt: skip
+        "machine": {**describe_machine(), "load_before": load_before, "load_after": load_after},
     }
     outputs[".json"] = (json.dumps(record, indent=2) + "\n").encode()
     written = write_outputs(out, outputs)

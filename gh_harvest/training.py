@@ -32,6 +32,7 @@ from gh_harvest.config import HarvestConfig
 from gh_harvest.curves import plot_curves
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import VALIDATION_SEED_START, EvaluationResult, evaluate, write_evaluation
+from gh_harvest.machine import machine_line
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
 from gh_harvest.run_config import to_yaml
@@ -203,7 +204,12 @@ def _record_resume(config: dict[str, Any], run_dir: Path, command: str, episodes
         if episodes_done is not None:
             seed = continuation_seed(config, episodes_done)
             file.write(f"# continued from the checkpoint at {episodes_done} episodes, seeded {seed}\n")
-        file.write(command + "\n")
+        file.write(_command_record(command))
+
+
+def _command_record(command: str) -> str:
+    """``command``'s lines in command.txt: the machine it runs on (a comment; it decides the arithmetic), then it."""
+    return f"# on {machine_line()}\n{command}\n"
 
 
 def end_pending(run_dir: Path, config: dict[str, Any]) -> bool:
@@ -311,7 +317,7 @@ def _train(
         model = build_algorithm(config, venv, config["seed"], tensorboard_log=str(run_dir / "tb"))
         prepare_run_dir(run_dir)
         (run_dir / "config.yaml").write_text(to_yaml(config))
-        (run_dir / "command.txt").write_text(command + "\n")
+        (run_dir / "command.txt").write_text(_command_record(command))
         (run_dir / "episodes.csv").write_text(",".join(EPISODE_COLUMNS) + "\n")
         episodes_done = 0
         keep_best = KeepBestOnValidation.from_run_config(config) if config["validate_every"] else None

@@ -20,6 +20,7 @@ import pytest
 import torch as th
 
 from gh_harvest import DRQN, HarvestVecEnv
+from gh_harvest.machine import machine_line
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
@@ -134,7 +135,8 @@ def test_bench_algorithms_output_names_its_command_commit_seed_and_warmup(bench,
     args = ["--n-envs", "1", "--repeats", "1", "--warmup", "1000", "--seed", "3"]
     code, out, err = run(monkeypatch, capsys, bench_algorithms, *args)
     assert code == 0, err
-    header, *table = out.splitlines()
+    header, machine, *table = out.splitlines()
+    assert machine == f"# machine: {machine_line()}"  # the CPU and versions that decide the arithmetic
     assert header.startswith("# command: ") and "bench_algorithms.py --n-envs 1 --repeats 1" in header
     assert re.search(r"commit: [0-9a-f]{40}(-dirty)?;", header) and "seed: 3" in header
     assert "warm up: 1000 env steps" in header and "load average" in header
@@ -169,7 +171,8 @@ def test_bench_pomdp_output_names_its_command_commit_and_load(bench, monkeypatch
     lines = out.splitlines()
     assert lines[0].startswith("# command: ") and "bench_pomdp.py --n-envs 1 --seeds 0" in lines[0]
     assert re.search(r"commit: [0-9a-f]{40}", lines[0]) and "load average" in lines[0]
-    assert lines[1].startswith("masked CartPole-v1") and lines[-1].startswith("load average (1 min) after")
+    assert lines[1] == f"# machine: {machine_line()}"
+    assert lines[2].startswith("masked CartPole-v1") and lines[-1].startswith("load average (1 min) after")
 
 
 # train_paper.py

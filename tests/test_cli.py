@@ -17,6 +17,7 @@ from stable_baselines3.common.save_util import load_from_pkl
 from gh_harvest import DRQN, HarvestVecEnv
 from gh_harvest.algorithms import load_model
 from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
+from gh_harvest.machine import machine_line
 from gh_harvest.run_dir import LOCK_FILE
 from gh_harvest.training import train as run_training
 
@@ -42,7 +43,9 @@ def test_train_writes_a_complete_rerunnable_run_dir(capsys, tmp_path):
     config = yaml.safe_load((run / "config.yaml").read_text())
     assert config["algo"] == "dqn" and config["episodes"] == 8 and config["seed"] == 0
     assert config["env"]["capacity"] == 2 and config["env"]["max_steps"] == 200
-    assert "train --algo dqn" in (run / "command.txt").read_text()
+    machine, command = (run / "command.txt").read_text().splitlines()
+    assert "train --algo dqn" in command
+    assert machine == f"# on {machine_line()}"  # the CPU and library versions, which decide the arithmetic
     assert [row["episode"] for row in episode_rows(run)] == [str(k) for k in range(1, 9)]
     evaluation = json.loads((run / "evaluation.json").read_text())
     assert set(evaluation["agents"]) == {"dqn", "frontier", "oracle"}
@@ -124,7 +127,8 @@ def test_resume_after_ctrl_c_keeps_counters_and_replay_data(capsys, tmp_path, al
     final = load_from_pkl(run / "checkpoints" / "replay_buffer.pkl")
     assert final.pos > first_part.pos
     assert (final.observations[: first_part.pos] == first_part.observations[: first_part.pos]).all()
-    assert (run / "command.txt").read_text().splitlines()[-1].endswith(f"--resume {run} --no-progress")
+    *_, machine, command = (run / "command.txt").read_text().splitlines()
+    assert command.endswith(f"--resume {run} --no-progress") and machine == f"# on {machine_line()}"
     seed = 0 + 2 + progress["episodes"]  # the continuation's: past the run's 2 envs' seeds, one per checkpoint
     assert (
         f"# continued from the checkpoint at {progress['episodes']} episodes, seeded {seed}"

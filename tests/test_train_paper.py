@@ -16,6 +16,7 @@ import torch as th
 import gh_harvest.callbacks
 from gh_harvest import DRQN
 from gh_harvest.evaluation import evaluate
+from gh_harvest.machine import describe_machine
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 SCRIPT = BENCHMARKS / "train_paper.py"
@@ -64,6 +65,7 @@ def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path, monkeypa
     assert code == 0, err
     record = json.loads(Path(f"{out}.json").read_text())
     assert record["previous_action_reward"] is True and record["selection"]["kept"].startswith("best validation")
+    assert record["machine"].items() >= describe_machine().items() and "load_before" in record["machine"]
     # A dotted --set changes one policy_kwargs entry and keeps the preset's others.
     assert record["drqn_kwargs"]["policy_kwargs"] == {"net_arch": [64], "lstm_hidden_size": 8}
     model = DRQN.load(f"{out}.zip", device="cpu")
@@ -94,6 +96,7 @@ def test_the_saved_model_plays_the_recorded_held_out_episodes(tmp_path, monkeypa
     assert code == 0, err
     header, *rows = [json.loads(line) for line in stdout.splitlines()]
     assert header["command"].endswith(" ".join(args_study)) and header["git_commit"]
+    assert header["machine"] == describe_machine()
     assert rows[0]["from_episode"] == 60 and rows[0]["held_out_return"] == last_held_out["mean_return"]
     assert [row["validation_5"] for row in rows[1:-1]] == [result.summary() for result in played]
     best = max(range(len(played)), key=lambda k: played[k].mean_return)  # the first of equals
