@@ -733,6 +733,36 @@ def test_a_damaged_tune_record_is_refused_and_left_alone(tmp_path, content, prob
     assert sorted(p.name for p in out.iterdir()) == ["tune.yaml"] and (out / "tune.yaml").read_bytes() == content
 
 
+def test_an_out_holds_one_study_another_storage_of_the_same_name_is_refused_and_nothing_is_replaced(
+    tmp_path, monkeypatch
+):
+    config, out, elsewhere = write_tiny_config(tmp_path), tmp_path / "out", tmp_path / "other.journal"
+    tune(out=out, config=config, n_trials=1, **TINY_OPTIONS)
+    assert yaml.safe_load((out / "tune.yaml").read_text())["storage"] == str(out / "study.journal")  # absolute
+    before = {path.name: path.read_bytes() for path in out.iterdir() if path.is_file()}
+    for storage, remedy in [
+        (str(elsewhere), "leave out --storage"),
+        (f"sqlite:///{tmp_path}/x.db", "leave out --storage"),
+    ]:
+        with pytest.raises(UserError) as error:
+            tune(out=out, config=config, n_trials=1, storage=storage, **TINY_OPTIONS)
+        message = _one_line(error)
+        assert message.startswith(f"--out {out} holds the results of study 'drqn' in {out / 'study.journal'}, not in ")
+        assert remedy in message
+    assert not elsewhere.exists() and not (tmp_path / "x.db").exists()
+    assert {path.name: path.read_bytes() for path in out.iterdir() if path.is_file()} == before
+    # The same journal under another spelling is the same study: joined, not refused.
+    monkeypatch.chdir(tmp_path)
+    tune(out=out, config=config, n_trials=1, storage="out/study.journal", **TINY_OPTIONS)
+    assert "joined:" in (out / "commands.txt").read_text()
+    # A study in --storage is refused from the same --out without it, naming the storage to give.
+    shared = tmp_path / "shared"
+    tune(out=shared, config=config, n_trials=1, storage=str(elsewhere), **TINY_OPTIONS)
+    with pytest.raises(UserError) as error:
+        tune(out=shared, config=config, n_trials=1, **TINY_OPTIONS)
+    assert f"give --storage {elsewhere} to go on with it" in _one_line(error)
+
+
 def test_a_relative_journal_path_gets_a_lock_that_points_at_the_journal(tmp_path, monkeypatch):
     # Optuna's lock is a symlink to the journal; one to a relative name would dangle from the lock's folder, and
     # a worker killed while holding it would leave the next one spinning on it (os.stat fails, retried at once).

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shlex
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -25,11 +26,12 @@ from tuning.report import PRUNED_REASON_ATTR, best_trial, write_results
 from tuning.space import SearchSpace, constructor_default
 from tuning.storage import (
     FAIL_REASON_ATTR,
+    is_recorded_storage,
     journal_path,
     local_lock,
     open_storage,
-    redacted_url,
     retry_dead_local_workers,
+    storage_label,
 )
 from tuning.study import create_or_join, make_pruner, make_sampler
 
@@ -168,6 +170,15 @@ def _check_record(out: Path, study_name: str, storage: str | None) -> None:
         raise UserError(
             f"--out {out} belongs to study {recorded['study_name']!r}; use another --out for {study_name!r}"
         )
+    # The same name in another storage is another study: its report and best.yaml would replace these.
+    recorded_storage = recorded.get("storage")
+    if isinstance(recorded_storage, str) and not is_recorded_storage(recorded_storage, storage, out):
+        own_journal = is_recorded_storage(recorded_storage, None, out)
+        same = "leave out --storage" if own_journal else f"give --storage {shlex.quote(recorded_storage)}"
+        raise UserError(
+            f"--out {out} holds the results of study {study_name!r} in {recorded_storage}, not in "
+            f"{storage_label(storage, out)}; {same} to go on with it, or choose another --out"
+        )
 
 
 def _print_trial(study: optuna.Study, trial: FrozenTrial) -> None:
@@ -192,8 +203,7 @@ def _record(
     """``tune.yaml`` (what the study is, written by its first worker here) and ``commands.txt`` (every worker)."""
     record = out / TUNE_RECORD
     if not record.exists():
-        shown_storage = storage if storage else str(out / "study.journal")
-        header = {"study_name": study_name, "storage": redacted_url(shown_storage), "command": command}
+        header = {"study_name": study_name, "storage": storage_label(storage, out), "command": command}
         record.write_text(yaml.safe_dump(header | settings, sort_keys=False), encoding="utf-8")
     with open(out / "commands.txt", "a", encoding="utf-8") as handle:
         handle.write(f"{started} {'created' if created else 'joined'}: {command}\n")

@@ -52,6 +52,24 @@ def journal_path(storage: str | None, out: Path) -> Path | None:
     return Path(storage) if storage else out / JOURNAL_NAME
 
 
+def storage_label(storage: str | None, out: Path) -> str:
+    """How ``tune.yaml`` names a study's storage: a journal's absolute path, or a database URL without its password."""
+    if is_database_url(storage):
+        return redacted_url(storage)  # type: ignore[arg-type]
+    return os.path.abspath(journal_path(storage, out))  # type: ignore[arg-type]
+
+
+def is_recorded_storage(recorded: str, storage: str | None, out: Path) -> bool:
+    """Whether ``--storage`` (``None``: ``--out``'s own journal) is the storage a ``tune.yaml`` recorded.
+
+    Journals are compared as files (a relative path in a record from before paths were absolute is taken from the
+    working directory), databases by their URL without the password.
+    """
+    if is_database_url(recorded):
+        return is_database_url(storage) and redacted_url(storage) == recorded  # type: ignore[arg-type]
+    return not is_database_url(storage) and os.path.realpath(recorded) == os.path.realpath(storage_label(storage, out))
+
+
 def open_storage(storage: str | None, out: Path, heartbeat_interval: int = 60) -> Any:
     """The Optuna storage for ``--storage``: a journal file (default ``OUT/study.journal``) or an RDBStorage URL."""
     path = journal_path(storage, out)
