@@ -701,13 +701,24 @@ def test_a_seed_numpy_refuses_is_refused_before_anything_is_written(tmp_path, op
 
 
 def test_trial_samplers_past_the_largest_seed_wrap_around():
-    from tuning.study import TrialSeededSampler
+    from tuning.study import _STUDY_SEED_SPREAD, TrialSeededSampler
 
+    last = -pow(_STUDY_SEED_SPREAD, -1, 2**32) % 2**32  # the study seed whose trial 0 gets sampler seed 2**32 - 1
     seeds = []
-    sampler = TrialSeededSampler(lambda s: seeds.append(s) or optuna.samplers.RandomSampler(seed=s), 2**32 - 1)
+    sampler = TrialSeededSampler(lambda s: seeds.append(s) or optuna.samplers.RandomSampler(seed=s), last)
     study = optuna.create_study(sampler=sampler)
     study.optimize(lambda trial: trial.suggest_float("x", 0, 1), n_trials=2)
     assert seeds == [2**32 - 1, 0] and len(study.get_trials(states=(TrialState.COMPLETE,))) == 2
+
+
+def test_studies_of_other_seeds_draw_other_points_not_the_same_ones_a_trial_later():
+    from tuning.study import trial_sampler_seed
+
+    assert [trial_sampler_seed(0, n) for n in range(3)] == [0, 1, 2]  # seed 0's studies draw as they always have
+    # seed + n gave study 1's trial n the sampler of study 0's trial n + 1: the same points, shifted by one.
+    per_study = [{trial_sampler_seed(seed, n) for n in range(10_000)} for seed in range(50)]
+    assert all(len(seeds) == 10_000 for seeds in per_study)
+    assert all(a.isdisjoint(b) for i, a in enumerate(per_study) for b in per_study[i + 1 :])
 
 
 @pytest.mark.parametrize(
@@ -731,6 +742,15 @@ def test_a_damaged_tune_record_is_refused_and_left_alone(tmp_path, content, prob
     assert message.startswith(f"--out {out}'s record {out / 'tune.yaml'} is ") and problem in message
     assert ("delete it and rerun" in message) == (storage is None)
     assert sorted(p.name for p in out.iterdir()) == ["tune.yaml"] and (out / "tune.yaml").read_bytes() == content
+
+
+def test_parallel_threads_are_said_not_to_repeat_a_trial_s_training(tmp_path, capsys):
+    tune(out=tmp_path / "threads", config=write_tiny_config(tmp_path), n_trials=2, n_jobs=2, **TINY_OPTIONS)
+    assert (
+        "--n-jobs 2: trials train in threads that share numpy's and torch's random streams" in capsys.readouterr().err
+    )
+    tune(out=tmp_path / "serial", config=write_tiny_config(tmp_path), n_trials=1, **TINY_OPTIONS)
+    assert "random streams" not in capsys.readouterr().err
 
 
 def test_an_out_holds_one_study_another_storage_of_the_same_name_is_refused_and_nothing_is_replaced(

@@ -123,6 +123,11 @@ def run_study(
         f"({done_before} finished trial(s){f', retrying {retried}' if retried else ''}); "
         f"this worker runs {n_trials} trial(s) of {episodes} episodes x {seeds} seed(s)"
     )
+    if n_jobs > 1:
+        say(
+            f"--n-jobs {n_jobs}: trials train in threads that share numpy's and torch's random streams, so a trial's "
+            "training does not repeat from its seed; for parallel trials that do, run several workers on this --out"
+        )
     objective = Objective(
         base_config, space, build_model, episodes, seeds, n_evals, eval_episodes, seed, settings["eval_seed"]
     )

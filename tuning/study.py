@@ -44,8 +44,18 @@ def make_pruner(name: str) -> Any:
     raise UserError(f"--pruner must be one of {', '.join(PRUNERS)}, got {name!r}")
 
 
+# Knuth's multiplicative hash (2**32 over the golden ratio, odd): study seeds 0, 1, 2, ... start their trials'
+# sampler seeds about 2.65e9 apart modulo 2**32, where seed + n made study s's trial n study s + 1's trial n - 1.
+_STUDY_SEED_SPREAD = 0x9E3779B9
+
+
+def trial_sampler_seed(seed: int, number: int) -> int:
+    """The sampler seed of trial ``number`` in a study seeded ``seed``: ``number`` itself for seed 0."""
+    return (seed * _STUDY_SEED_SPREAD + number) % 2**32  # numpy takes no larger seed; trial numbers have no bound
+
+
 class TrialSeededSampler(optuna.samplers.BaseSampler):
-    """A fresh sampler per trial, built by ``factory((seed + trial.number) % 2**32)``.
+    """A fresh sampler per trial, built by ``factory(trial_sampler_seed(seed, trial.number))``.
 
     One seed per study would make two workers that start together sample identical parameters;
     the trial number, unique in the storage, keeps workers apart and a single worker reproducible,
@@ -64,8 +74,8 @@ class TrialSeededSampler(optuna.samplers.BaseSampler):
         with self._lock:
             sampler = self._samplers.get(trial.number)
             if sampler is None:
-                # Modulo 2**32: numpy takes no larger seed, and a study's trial numbers have no upper bound.
-                sampler = self._samplers[trial.number] = self._factory((self._seed + trial.number) % 2**32)
+                seed = trial_sampler_seed(self._seed, trial.number)
+                sampler = self._samplers[trial.number] = self._factory(seed)
             return sampler
 
     def infer_relative_search_space(self, study: optuna.Study, trial: FrozenTrial) -> dict[str, Any]:
@@ -86,7 +96,7 @@ class TrialSeededSampler(optuna.samplers.BaseSampler):
             self._samplers.pop(trial.number, None)
 
     def reseed_rng(self) -> None:
-        """Nothing: trial n's sampler is seeded ``seed + n`` however many threads run trials."""
+        """Nothing: trial n's sampler seed is ``trial_sampler_seed(seed, n)`` however many threads run trials."""
 
 
 def create_or_join(
