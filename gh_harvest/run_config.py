@@ -370,16 +370,20 @@ def learning_rate(value: Any) -> float | Callable[[float], float]:
             return LinearSchedule(*ends, 1.0)
     elif isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
         return float(value)
-    hint = ""
+    raise UserError(
+        "learning_rate must be a finite number, lin_<start> (linear decay to 0) or lin_<start>_<end>, e.g. lin_0.001; "
+        f"got {value!r}{text_number_hint(value)}"
+    )
+
+
+def text_number_hint(value: Any) -> str:
+    """For a string that spells a finite number (YAML 1.1 reads ``1e-4`` as text), how to write it as a number."""
     if isinstance(value, str):
         with contextlib.suppress(ValueError):
             number = float(value)
             if math.isfinite(number):
-                hint = f" (YAML reads a number such as {value} as text: write {number!r})"
-    raise UserError(
-        "learning_rate must be a finite number, lin_<start> (linear decay to 0) or lin_<start>_<end>, e.g. lin_0.001; "
-        f"got {value!r}{hint}"
-    )
+                return f" (YAML reads a number such as {value} as text: write {number!r})"
+    return ""
 
 
 def model_env(model_path: str | Path | None, env_id: str | None = None) -> tuple[str, dict[str, Any]]:

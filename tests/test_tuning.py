@@ -75,6 +75,21 @@ def _contains(bigger: dict, smaller: dict) -> bool:
         ("params: [", "is not valid YAML"),
         ("params: {1: {target: drqn.learning_rate, type: float, low: 1e-4, high: 1e-3}}", "parameter name 1 must be a"),
         ("params: {null: {target: drqn.learning_rate, type: float, low: 1e-4, high: 1e-3}}", "name None must be a"),
+        # What Optuna refuses or rounds, refused before a study holds it: int(0.5) was a step of 0, every trial failed.
+        (
+            "params: {x: {target: drqn.batch_size, type: int, low: 1, high: 3, step: 0.5}}",
+            "must be an integer for type",
+        ),
+        (
+            "params: {x: {target: drqn.exploration_initial_eps, type: float, low: 0.3, high: 1.0, step: 0.2}}",
+            "whole number of steps of 0.2, as Optuna requires; set high to 0.9 or change step",
+        ),
+        ("params: {x: {target: drqn.tau, type: float, low: 0, high: 1, step: .inf}}", "step must be a positive number"),
+        # YAML 1.1 reads 1e-4 (no dot) as text; the bundled space writes 1.0e-4.
+        (
+            "params: {x: {target: drqn.learning_rate, type: float, low: 1e-4, high: 1.0e-3}}",
+            "got '1e-4' (YAML reads a number such as 1e-4 as text: write 0.0001)",
+        ),
     ],
 )
 def test_bad_space_files_are_one_line_errors(tmp_path, text, message):
@@ -90,6 +105,30 @@ def test_a_base_value_outside_the_space_is_refused(tmp_path):
     path.write_text("params: {lr: {target: drqn.learning_rate, type: float, low: 0.1, high: 0.5}}")
     with pytest.raises(UserError, match=r"lr = 0.001 in the base config is outside \[0.1, 0.5\]"):
         SearchSpace.from_file(path).base_values(load_base_config(None), lambda t: None)
+
+
+@pytest.mark.parametrize(
+    ("param", "message"),
+    [
+        # Off Optuna's grid: trial 0 would hold a value no trial of the space can draw.
+        ("tau: {target: drqn.tau, type: float, low: 0.0, high: 1.0, step: 0.25}", "tau = 0.3 in the base config is "
+         "outside [0.0, 1.0] in steps of 0.25; widen the range or move low so it is a step"),
+        ("gamma: {target: drqn.gamma, type: int, low: 0, high: 1}",
+         "gamma = 0.99 in the base config is outside [0.0, 1.0]"),
+    ],
+)  # fmt: skip
+def test_a_base_value_off_the_grid_is_refused(tmp_path, param, message):
+    path = tmp_path / "space.yaml"
+    path.write_text(f"params: {{{param}}}")
+    with pytest.raises(UserError) as error:
+        SearchSpace.from_file(path).base_values(load_base_config(None), lambda t: None)
+    assert message in str(error.value)
+
+
+def test_a_base_value_on_the_grid_is_trial_0(tmp_path):
+    path = tmp_path / "space.yaml"
+    path.write_text("params: {tau: {target: drqn.tau, type: float, low: 0.1, high: 0.9, step: 0.2}}")  # 0.3 = 0.1 + 0.2
+    assert SearchSpace.from_file(path).base_values(load_base_config(None), lambda t: None) == {"tau": 0.3}
 
 
 TINY_OPTIONS = {"episodes": 12, "eval_episodes": 8, "n_evals": 2}

@@ -8,11 +8,12 @@ import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from decimal import Decimal
 from pathlib import Path
 from typing import Any
 
 from gh_harvest.errors import UserError
-from gh_harvest.run_config import NotAMapping, load_yaml_file, set_path
+from gh_harvest.run_config import NotAMapping, load_yaml_file, set_path, text_number_hint
 
 DEFAULT_SPACE = "space.yaml"
 _KEYS = {
@@ -56,6 +57,10 @@ class Parameter:
             return value in self.choices
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
             return False
+        if self.kind == "int" and value != int(value):
+            return False
+        if self.step is not None and not _on_grid(self.low, value, self.step):
+            return False  # off the grid Optuna samples on
         return self.low - 1e-12 * abs(self.low) <= value <= self.high + 1e-12 * abs(self.high)
 
 
@@ -120,9 +125,12 @@ class SearchSpace:
                 value = value / get_path(config, p.relative_to)
             if not p.contains(value):
                 allowed = list(p.choices) if p.kind == "categorical" else f"[{p.low}, {p.high}]"
+                remedy = "widen the range"
+                if p.step is not None:
+                    allowed, remedy = f"{allowed} in steps of {p.step}", "widen the range or move low so it is a step"
                 raise UserError(
                     f"{self.source}: {p.name} = {value!r} in the base config is outside {allowed}; "
-                    "widen the range (trial 0 replays the base config)"
+                    f"{remedy} (trial 0 replays the base config)"
                 )
             values[p.name] = choice_label(value) if p.kind == "categorical" else value
         return values
@@ -193,7 +201,7 @@ def _parse_parameter(source: str, name: str, spec: Any) -> Parameter:
     low, high = spec.get("low"), spec.get("high")
     for key, value in (("low", low), ("high", high)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise UserError(f"{where}: {key} must be a finite number, got {value!r}")
+            raise UserError(f"{where}: {key} must be a finite number, got {value!r}{text_number_hint(value)}")
         if kind == "int" and not isinstance(value, int):
             raise UserError(f"{where}: {key} must be an integer for type int, got {value!r}")
     if low > high:
@@ -202,9 +210,27 @@ def _parse_parameter(source: str, name: str, spec: Any) -> Parameter:
     if not isinstance(log, bool) or (log and low <= 0):
         raise UserError(f"{where}: log must be true or false, and true needs low > 0")
     step = spec.get("step")
-    if step is not None and (log or isinstance(step, bool) or not isinstance(step, (int, float)) or step <= 0):
-        raise UserError(f"{where}: step must be a positive number and cannot be combined with log")
+    if step is not None:
+        if log or isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
+            raise UserError(f"{where}: step must be a positive number and cannot be combined with log")
+        if kind == "int" and not isinstance(step, int):
+            raise UserError(f"{where}: step must be an integer for type int, got {step!r}")
+        # Optuna would cut high down to the grid with a warning, and trial 0 could then lie outside the space.
+        if not _on_grid(low, high, step):
+            top = (Decimal(str(high)) - Decimal(str(low))) // Decimal(str(step)) * Decimal(str(step)) + Decimal(
+                str(low)
+            )
+            raise UserError(
+                f"{where}: high - low ({high} - {low}) must be a whole number of steps of {step}, as Optuna "
+                f"requires; set high to {top.normalize()} or change step"
+            )
     return Parameter(name, target, kind, float(low), float(high), log, step, relative_to=spec.get("relative_to"))
+
+
+def _on_grid(low: float, value: float, step: float) -> bool:
+    """Whether ``value`` is ``low`` plus a whole number of ``step``s, in decimal as Optuna counts (0.3 + 3 x 0.2 is
+    0.9, not 0.8999999999999999)."""
+    return (Decimal(str(value)) - Decimal(str(low))) % Decimal(str(step)) == 0
 
 
 def _check_targets(source: str, params: list[Parameter]) -> None:
