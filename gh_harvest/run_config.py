@@ -318,7 +318,8 @@ _KIND_NAMES = {bool: "true or false", int: "an integer", float: "a number", str:
 
 
 def check_argument_types(algo: str, section: dict[str, Any]) -> None:
-    """Each plain argument (an int, float, bool or str, or None where allowed) of the right kind, as YAML gives it.
+    """Each plain argument (an int, float, bool or str, or None where allowed) of the right kind, as YAML gives it;
+    ``algo`` names an algorithm's section, or ``"env"`` (``HarvestConfig``'s settings).
 
     Arguments of other kinds (schedules, tuples, dicts) are left to the constructor.
     """
@@ -329,11 +330,7 @@ def check_argument_types(algo: str, section: dict[str, Any]) -> None:
         if not kinds or not all(kind in _KIND_NAMES for kind in kinds) or any(_is_kind(value, k) for k in kinds):
             continue
         expected = " or ".join(_KIND_NAMES[kind] for kind in kinds)
-        hint_text = ""
-        if isinstance(value, str) and float in kinds:
-            hint_text = " (YAML reads a number such as 1e-3 as text: write 1.0e-3)"
-        elif isinstance(value, str) and int in kinds:
-            hint_text = " (YAML reads a number such as 1e5 as text: write 100000)"
+        hint_text = text_number_hint(value, integer=float not in kinds) if float in kinds or int in kinds else ""
         raise UserError(f"{algo}.{key} must be {expected}, got {value!r}{hint_text}")
 
 
@@ -376,13 +373,15 @@ def learning_rate(value: Any) -> float | Callable[[float], float]:
     )
 
 
-def text_number_hint(value: Any) -> str:
-    """For a string that spells a finite number (YAML 1.1 reads ``1e-4`` as text), how to write it as a number."""
+def text_number_hint(value: Any, integer: bool = False) -> str:
+    """For a string that spells a finite number (YAML 1.1 reads ``1e-4`` as text), how to write it as a number;
+    with ``integer``, only for a whole number, spelt as an integer (``1e5``: write 100000)."""
     if isinstance(value, str):
         with contextlib.suppress(ValueError):
             number = float(value)
-            if math.isfinite(number):
-                return f" (YAML reads a number such as {value} as text: write {number!r})"
+            if math.isfinite(number) and not (integer and not number.is_integer()):
+                spelt = repr(int(number)) if integer else repr(number)
+                return f" (YAML reads a number such as {value} as text: write {spelt})"
     return ""
 
 
@@ -435,9 +434,12 @@ def constructor_arguments(algo: str) -> list[str]:
 
 
 def constructor_hints(algo: str) -> dict[str, Any]:
-    """The type hints of an algorithm's constructor arguments (empty where they cannot be read)."""
+    """The type hints of an algorithm's constructor arguments, or of ``HarvestConfig``'s for ``"env"`` (empty where
+    they cannot be read)."""
     from gh_harvest.algorithms import algorithm_class
 
+    if algo == "env":
+        return typing.get_type_hints(HarvestConfig)
     try:
         return typing.get_type_hints(algorithm_class(algo).__init__)
     except (NameError, TypeError):

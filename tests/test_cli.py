@@ -349,7 +349,7 @@ BAD_INPUTS = {
     "a device kind gh-harvest does not run on": (["train", "--device", "meta"], "cpu, cuda, cuda:N or mps"),
     "evaluate on an unknown device": (["evaluate", "--baseline", "frontier", "--device", "foo"], "torch device"),
     "text for an integer": (["train", "--config", "{root}/text_batch_size.yaml"], "drqn.batch_size must be an integer"),
-    "number YAML reads as text": (["train", "--config", "{root}/text_tau.yaml"], "write 1.0e-3"),
+    "number YAML reads as text": (["train", "--config", "{root}/text_tau.yaml"], "1e-3 as text: write 0.001"),
     "run directory under a file": (["train", "--run-dir", "{root}/junk.zip/run", "--episodes", "1"], "cannot create"),
     "tune output under a file": (["tune", "--out", "{root}/junk.zip/study"], "cannot create --out"),
     "run directory name too long": (["train", "--run-dir", "{root}/" + "a" * 300, "--episodes", "1"], "too long"),

@@ -562,6 +562,31 @@ def test_a_categorical_choice_of_the_wrong_type_is_refused_before_the_study_star
     assert not out.exists()
 
 
+@pytest.mark.parametrize(
+    ("param", "message"),
+    [
+        # Every sampled trial failed on these (HarvestConfig refused them), after trial 0 had completed.
+        ("{target: env.max_steps, type: float, low: 40, high: 60}",
+         "ms: type float draws 40.0, but env.max_steps must be an integer, got 40.0"),
+        ("{target: env.max_steps, type: categorical, choices: [50, sixty]}",
+         "ms: choice 'sixty': env.max_steps must be an integer, got 'sixty'"),
+        ("{target: env.max_stepz, type: int, low: 40, high: 60}", "ms targets env.max_stepz, which is no greenhouse "
+         "setting; valid: height, width,"),
+        ("{target: drqn.batch_size, type: float, low: 8, high: 64}",
+         "ms: type float draws 8.0, but drqn.batch_size must be an integer, got 8.0"),
+    ],
+)  # fmt: skip
+def test_values_a_setting_cannot_take_are_refused_before_the_study_starts(tmp_path, param, message):
+    space = tmp_path / "space.yaml"
+    space.write_text(f"params: {{ms: {param}}}")
+    out = tmp_path / "out"
+    with pytest.raises(UserError) as error:
+        tune(config=write_tiny_config(tmp_path), space=space, out=out, n_trials=1, **TINY_OPTIONS)
+    assert message in str(error.value) and "\n" not in str(error.value)
+    assert "YAML reads" not in str(error.value)  # 'sixty' is no number spelt as text
+    assert not out.exists()
+
+
 def test_results_are_written_whatever_stops_the_worker(tmp_path, monkeypatch):
     import tuning.run
 

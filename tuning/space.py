@@ -138,11 +138,13 @@ class SearchSpace:
     def check_config(self, config: Mapping[str, Any]) -> None:
         """Reject targets that cannot apply to ``config`` (another algorithm's section, a zero base).
 
-        Categorical choices of a plain constructor argument (``<algo>.x`` typed int, float, bool or str)
-        are checked against its type here; a value the type allows but the algorithm refuses (an unknown
-        ``exploration_decay``) fails only the trials that draw it.
+        The values of a plain setting (``<algo>.x`` or ``env.x``, typed int, float, bool or str: categorical
+        choices, and the kind an int or float parameter draws) are checked against its type here, and an
+        ``env.*`` target must be a greenhouse setting; a value the type allows but the algorithm or the
+        greenhouse refuses (an unknown ``exploration_decay``, a negative ``max_steps``) fails only the trials that
+        draw it.
         """
-        from gh_harvest.run_config import check_argument_types
+        from gh_harvest.run_config import check_argument_types, constructor_hints
 
         sections = {"env", config.get("algo")}
         for p in self.params:
@@ -161,12 +163,24 @@ class SearchSpace:
                     f"{self.source}: {p.name} targets {p.target}, but the base config's {error.parent} is {shown}, "
                     f"not a mapping; give it one ({error.parent}: {{}}) or search a space without {p.name}"
                 ) from None
-            if p.kind == "categorical" and section != "env" and "." not in key:
+            if section == "env" and key not in constructor_hints("env"):
+                raise UserError(
+                    f"{self.source}: {p.name} targets {p.target}, which is no greenhouse setting; valid: "
+                    f"{', '.join(constructor_hints('env'))}"
+                )
+            if p.kind == "categorical" and "." not in key:
                 for choice in p.choices:
                     try:
                         check_argument_types(section, {key: choice})
                     except UserError as error:
                         raise UserError(f"{self.source}: {p.name}: choice {choice!r}: {error}") from None
+            elif "." not in key and p.relative_to is None:
+                # What the trials will draw: Optuna's suggest_int gives ints, suggest_float floats (40.0 included).
+                drawn = int(p.low) if p.kind == "int" else float(p.low)  # type: ignore[arg-type]
+                try:
+                    check_argument_types(section, {key: drawn})
+                except UserError as error:
+                    raise UserError(f"{self.source}: {p.name}: type {p.kind} draws {drawn!r}, but {error}") from None
             if p.relative_to is not None:
                 try:
                     base = get_path(config, p.relative_to)
