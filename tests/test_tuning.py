@@ -256,6 +256,8 @@ def test_joining_with_another_sampler_or_pruner_is_refused_unless_the_study_pred
         with pytest.raises(UserError) as error:
             tune(config=config, out=out, n_trials=1, **options, **TINY_OPTIONS)
         assert f"other settings: {message};" in str(error.value)
+        # A new study name alone would be refused here: the --out belongs to this one.
+        assert str(error.value).endswith("or choose a new --study-name and a new --out")
     # A study made before the sampler and pruner were recorded is joined with whichever.
     old = load_study(_journal(out))
     old.set_user_attr(
@@ -372,13 +374,15 @@ def test_same_seed_same_study(tmp_path):
     assert results[0][0][0] != results[0][1][0]
 
 
-def test_max_trials_caps_the_study_so_rerunning_the_command_finishes_it(tmp_path):
+def test_max_trials_caps_the_study_so_rerunning_the_command_finishes_it(tmp_path, capsys):
     config = write_tiny_config(tmp_path)
     out = tmp_path / "out"
     tune(config=config, out=out, n_trials=5, max_trials=2, **TINY_OPTIONS)
     assert len(load_study(_journal(out)).trials) == 2
+    assert "this worker runs up to 2 trial(s) (--max-trials 2) of 12 episodes" in capsys.readouterr().err
     tune(config=config, out=out, n_trials=5, max_trials=2, **TINY_OPTIONS)  # already done: runs nothing
     tune(config=config, out=out, n_trials=5, max_trials=3, **TINY_OPTIONS)
+    assert "(2 finished trial(s)); this worker runs up to 1 trial(s) (--max-trials 3)" in capsys.readouterr().err
     assert [t.state for t in load_study(_journal(out)).trials] == [TrialState.COMPLETE] * 3
 
 

@@ -121,7 +121,7 @@ def run_study(
     say(
         f"{'created' if created else 'joined'} study {study_name} "
         f"({done_before} finished trial(s){f', retrying {retried}' if retried else ''}); "
-        f"this worker runs {n_trials} trial(s) of {episodes} episodes x {seeds} seed(s)"
+        f"this worker runs {_trials_to_run(n_trials, max_trials, done_before)} of {episodes} episodes x {seeds} seed(s)"
     )
     if n_jobs > 1:
         say(
@@ -154,6 +154,13 @@ def run_study(
     best = best_trial(study)
     summary = f"best: trial {best.number}, objective {best.value:.1f}" if best else "no complete trial yet"
     say(f"{summary}; wrote {out / 'report.md'}" + (f" and {out / 'best.yaml'}" if best else ""))
+
+
+def _trials_to_run(n_trials: int, max_trials: int | None, done_before: int) -> str:
+    """What the start message says this worker runs: its --n-trials, or fewer where --max-trials stops it first."""
+    if max_trials is None or n_trials <= max_trials - done_before:
+        return f"{n_trials} trial(s)"
+    return f"up to {max_trials - done_before} trial(s) (--max-trials {max_trials})"
 
 
 def _check_record(out: Path, study_name: str, storage: str | None) -> None:

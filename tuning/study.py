@@ -150,7 +150,9 @@ def _plain(value: Any) -> Any:
 def _check_settings(study: Any, settings: dict[str, Any]) -> None:
     recorded = study.user_attrs.get(SETTINGS_ATTR)
     if recorded is None or study.direction != optuna.study.StudyDirection.MAXIMIZE:
-        raise UserError(f"study {study.study_name!r} was not made by gh-harvest tune; pick another --study-name")
+        raise UserError(
+            f"study {study.study_name!r} was not made by gh-harvest tune; pick another --study-name (and --out)"
+        )
     mine = _plain(settings)
     keys = (set(recorded) | set(mine)) - {key for key in SETTINGS_ADDED_LATER if key not in recorded}
     differing = sorted(key for key in keys if recorded.get(key) != mine.get(key))
@@ -158,7 +160,7 @@ def _check_settings(study: Any, settings: dict[str, Any]) -> None:
         shown = ", ".join(f"{k} (study: {_short(recorded.get(k))}, here: {_short(mine.get(k))})" for k in differing)
         raise UserError(
             f"study {study.study_name!r} was started with other settings: {shown}; "
-            "rerun with the study's settings or choose a new --study-name"
+            "rerun with the study's settings, or choose a new --study-name and a new --out"
         )
 
 
