@@ -826,7 +826,7 @@ def test_an_out_holds_one_study_another_storage_of_the_same_name_is_refused_and_
 ):
     config, out, elsewhere = write_tiny_config(tmp_path), tmp_path / "out", tmp_path / "other.journal"
     tune(out=out, config=config, n_trials=1, **TINY_OPTIONS)
-    assert yaml.safe_load((out / "tune.yaml").read_text())["storage"] == str(out / "study.journal")  # absolute
+    assert yaml.safe_load((out / "tune.yaml").read_text())["storage"] == "study.journal"  # --out's own
     before = {path.name: path.read_bytes() for path in out.iterdir() if path.is_file()}
     for storage, remedy in [
         (str(elsewhere), "leave out --storage"),
@@ -843,6 +843,10 @@ def test_an_out_holds_one_study_another_storage_of_the_same_name_is_refused_and_
     monkeypatch.chdir(tmp_path)
     tune(out=out, config=config, n_trials=1, storage="out/study.journal", **TINY_OPTIONS)
     assert "joined:" in (out / "commands.txt").read_text()
+    # Its own journal moves with the folder: the moved --out goes on with its study.
+    moved = out.rename(tmp_path / "moved")
+    tune(out=moved, config=config, n_trials=1, **TINY_OPTIONS)
+    assert len(load_study(_journal(moved)).trials) == 3
     # A study in --storage is refused from the same --out without it, naming the storage to give.
     shared = tmp_path / "shared"
     tune(out=shared, config=config, n_trials=1, storage=str(elsewhere), **TINY_OPTIONS)

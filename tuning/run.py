@@ -30,6 +30,7 @@ from tuning.storage import (
     journal_path,
     local_lock,
     open_storage,
+    recorded_storage,
     retry_dead_local_workers,
     storage_label,
 )
@@ -183,12 +184,14 @@ def _check_record(out: Path, study_name: str, storage: str | None) -> None:
             f"--out {out} belongs to study {recorded['study_name']!r}; use another --out for {study_name!r}"
         )
     # The same name in another storage is another study: its report and best.yaml would replace these.
-    recorded_storage = recorded.get("storage")
-    if isinstance(recorded_storage, str) and not is_recorded_storage(recorded_storage, storage, out):
-        own_journal = is_recorded_storage(recorded_storage, None, out)
-        same = "leave out --storage" if own_journal else f"give --storage {shlex.quote(recorded_storage)}"
+    where = recorded.get("storage")
+    if isinstance(where, str) and not is_recorded_storage(where, storage, out):
+        if is_recorded_storage(where, None, out):
+            where, same = storage_label(None, out), "leave out --storage"
+        else:
+            same = f"give --storage {shlex.quote(where)}"
         raise UserError(
-            f"--out {out} holds the results of study {study_name!r} in {recorded_storage}, not in "
+            f"--out {out} holds the results of study {study_name!r} in {where}, not in "
             f"{storage_label(storage, out)}; {same} to go on with it, or choose another --out"
         )
 
@@ -215,7 +218,7 @@ def _record(
     """``tune.yaml`` (what the study is, written by its first worker here) and ``commands.txt`` (every worker)."""
     record = out / TUNE_RECORD
     if not record.exists():
-        header = {"study_name": study_name, "storage": storage_label(storage, out), "command": command}
+        header = {"study_name": study_name, "storage": recorded_storage(storage, out), "command": command}
         record.write_text(yaml.safe_dump(header | settings, sort_keys=False), encoding="utf-8")
     with open(out / "commands.txt", "a", encoding="utf-8") as handle:
         handle.write(f"{started} {'created' if created else 'joined'}: {command}\n")

@@ -53,21 +53,28 @@ def journal_path(storage: str | None, out: Path) -> Path | None:
 
 
 def storage_label(storage: str | None, out: Path) -> str:
-    """How ``tune.yaml`` names a study's storage: a journal's absolute path, or a database URL without its password."""
+    """A study's storage in messages: a journal's absolute path, or a database URL without its password."""
     if is_database_url(storage):
         return redacted_url(storage)  # type: ignore[arg-type]
     return os.path.abspath(journal_path(storage, out))  # type: ignore[arg-type]
+
+
+def recorded_storage(storage: str | None, out: Path) -> str:
+    """How ``tune.yaml`` names the storage: ``study.journal`` for ``--out``'s own (it moves with the folder), else
+    ``storage_label``."""
+    return JOURNAL_NAME if storage is None else storage_label(storage, out)
 
 
 def is_recorded_storage(recorded: str, storage: str | None, out: Path) -> bool:
     """Whether ``--storage`` (``None``: ``--out``'s own journal) is the storage a ``tune.yaml`` recorded.
 
     Journals are compared as files (a relative path in a record from before paths were absolute is taken from the
-    working directory), databases by their URL without the password.
+    working directory; ``study.journal`` alone is ``--out``'s own), databases by their URL without the password.
     """
     if is_database_url(recorded):
         return is_database_url(storage) and redacted_url(storage) == recorded  # type: ignore[arg-type]
-    return not is_database_url(storage) and os.path.realpath(recorded) == os.path.realpath(storage_label(storage, out))
+    path = out / JOURNAL_NAME if recorded == JOURNAL_NAME else Path(recorded)
+    return not is_database_url(storage) and os.path.realpath(path) == os.path.realpath(storage_label(storage, out))
 
 
 def open_storage(storage: str | None, out: Path, heartbeat_interval: int = 60) -> Any:
