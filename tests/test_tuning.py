@@ -847,6 +847,11 @@ def test_an_out_holds_one_study_another_storage_of_the_same_name_is_refused_and_
     moved = out.rename(tmp_path / "moved")
     tune(out=moved, config=config, n_trials=1, **TINY_OPTIONS)
     assert len(load_study(_journal(moved)).trials) == 3
+    # So does one whose record is older, naming the own journal by the path it had (docs/tune's does).
+    record = yaml.safe_load((moved / "tune.yaml").read_text()) | {"storage": "/work/runs/old-place/study.journal"}
+    (moved / "tune.yaml").write_text(yaml.safe_dump(record, sort_keys=False))
+    tune(out=moved, config=config, n_trials=1, **TINY_OPTIONS)
+    assert len(load_study(_journal(moved)).trials) == 4
     # A study in --storage is refused from the same --out without it, naming the storage to give.
     shared = tmp_path / "shared"
     tune(out=shared, config=config, n_trials=1, storage=str(elsewhere), **TINY_OPTIONS)

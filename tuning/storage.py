@@ -73,7 +73,11 @@ def is_recorded_storage(recorded: str, storage: str | None, out: Path) -> bool:
     """
     if is_database_url(recorded):
         return is_database_url(storage) and redacted_url(storage) == recorded  # type: ignore[arg-type]
-    path = out / JOURNAL_NAME if recorded == JOURNAL_NAME else Path(recorded)
+    own = out / JOURNAL_NAME
+    if storage is None and Path(recorded).name == JOURNAL_NAME and own.is_file():
+        # Records from before the own journal was recorded by name held its path then: a moved folder's is elsewhere.
+        return True
+    path = own if recorded == JOURNAL_NAME else Path(recorded)
     return not is_database_url(storage) and os.path.realpath(path) == os.path.realpath(storage_label(storage, out))
 
 
