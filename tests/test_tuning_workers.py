@@ -9,7 +9,17 @@ from collections import Counter
 
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from optuna.trial import TrialState
-from tuning_helpers import TINY_TRIAL, load_study, paused, run_tune, trials_in, wait_for, workers, write_tiny_config
+from tuning_helpers import (
+    TINY_TRIAL,
+    load_study,
+    paused,
+    run_tune,
+    start_tune,
+    trials_in,
+    wait_for,
+    workers,
+    write_tiny_config,
+)
 
 # Pruning is tested in test_tuning.py; here every trial runs to the end, so the counts are exact.
 UNPRUNED = ["--pruner", "none"]
@@ -114,3 +124,20 @@ def test_ctrl_c_queues_the_interrupted_trial_again(tmp_path):
     assert stopped.state == TrialState.FAIL
     assert (out / "report.md").exists()  # the results so far were written on the way out
     _resume_and_check(config, out, finished, stopped, "interrupted")
+
+
+def test_a_worker_takes_ctrl_c_even_when_the_test_run_was_started_ignoring_it(tmp_path):
+    # A shell without job control starts `cmd &` with SIGINT ignored; Python keeps that, and the Ctrl-C tests
+    # above then signalled workers that never saw it (CI's flake). start_tune gives its workers SIGINT's default.
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        worker = start_tune("--config", write_tiny_config(tmp_path), "--out", tmp_path / "out", "--n-trials", "1")
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    try:
+        status = open(f"/proc/{worker.pid}/status").read()  # noqa: SIM115 (read while the worker imports)
+        ignored = int(next(line for line in status.splitlines() if line.startswith("SigIgn:")).split()[1], 16)
+        assert not ignored & (1 << (signal.SIGINT - 1)), "the worker inherited an ignored SIGINT"
+    finally:
+        worker.kill()
+        worker.communicate()
