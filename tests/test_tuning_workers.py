@@ -7,6 +7,7 @@ import os
 import signal
 from collections import Counter
 
+import pytest
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from optuna.trial import TrialState
 from tuning_helpers import (
@@ -126,6 +127,7 @@ def test_ctrl_c_queues_the_interrupted_trial_again(tmp_path):
     _resume_and_check(config, out, finished, stopped, "interrupted")
 
 
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads the worker's signal mask from /proc")
 def test_a_worker_takes_ctrl_c_even_when_the_test_run_was_started_ignoring_it(tmp_path):
     # A shell without job control starts `cmd &` with SIGINT ignored; Python keeps that, and the Ctrl-C tests
     # above then signalled workers that never saw it (CI's flake). start_tune gives its workers SIGINT's default.
