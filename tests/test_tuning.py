@@ -107,24 +107,6 @@ def test_a_base_value_outside_the_space_is_refused(tmp_path):
         SearchSpace.from_file(path).base_values(load_base_config(None), lambda t: None)
 
 
-@pytest.mark.parametrize(
-    ("param", "message"),
-    [
-        # Off Optuna's grid: trial 0 would hold a value no trial of the space can draw.
-        ("tau: {target: drqn.tau, type: float, low: 0.0, high: 1.0, step: 0.25}", "tau = 0.3 in the base config is "
-         "outside [0.0, 1.0] in steps of 0.25; widen the range or move low so it is a step"),
-        ("gamma: {target: drqn.gamma, type: int, low: 0, high: 1}",
-         "gamma = 0.99 in the base config is outside [0.0, 1.0]"),
-    ],
-)  # fmt: skip
-def test_a_base_value_off_the_grid_is_refused(tmp_path, param, message):
-    path = tmp_path / "space.yaml"
-    path.write_text(f"params: {{{param}}}")
-    with pytest.raises(UserError) as error:
-        SearchSpace.from_file(path).base_values(load_base_config(None), lambda t: None)
-    assert message in str(error.value)
-
-
 def test_a_base_value_on_the_grid_is_trial_0(tmp_path):
     path = tmp_path / "space.yaml"
     path.write_text("params: {tau: {target: drqn.tau, type: float, low: 0.1, high: 0.9, step: 0.2}}")  # 0.3 = 0.1 + 0.2
@@ -569,6 +551,10 @@ def test_a_categorical_choice_of_the_wrong_type_is_refused_before_the_study_star
 @pytest.mark.parametrize(
     ("param", "message"),
     [
+        # Off Optuna's grid: trial 0 would hold a value no trial of the space can draw.
+        ("{target: drqn.tau, type: float, low: 0.0, high: 1.0, step: 0.25}", "ms = 0.3 in the base config is "
+         "outside [0.0, 1.0] in steps of 0.25; widen the range or move low so it is a step"),
+        ("{target: drqn.gamma, type: int, low: 0, high: 1}", "ms = 0.99 in the base config is outside [0.0, 1.0]"),
         # Every sampled trial failed on these (HarvestConfig refused them), after trial 0 had completed.
         ("{target: env.max_steps, type: float, low: 40, high: 60}",
          "ms: type float draws 40.0, but env.max_steps must be an integer, got 40.0"),
@@ -580,7 +566,7 @@ def test_a_categorical_choice_of_the_wrong_type_is_refused_before_the_study_star
          "ms: type float draws 8.0, but drqn.batch_size must be an integer, got 8.0"),
     ],
 )  # fmt: skip
-def test_values_a_setting_cannot_take_are_refused_before_the_study_starts(tmp_path, param, message):
+def test_values_trial_0_or_a_setting_cannot_take_are_refused_before_the_study_starts(tmp_path, param, message):
     space = tmp_path / "space.yaml"
     space.write_text(f"params: {{ms: {param}}}")
     out = tmp_path / "out"
