@@ -15,7 +15,16 @@ import uuid
 import optuna
 import pytest
 from optuna.trial import TrialState
-from tuning_helpers import TINY_TRIAL, dashboard_get, run_tune, trials_in, wait_for, workers, write_tiny_config
+from tuning_helpers import (
+    TINY_TRIAL,
+    dashboard_get,
+    paused,
+    run_tune,
+    trials_in,
+    wait_for,
+    workers,
+    write_tiny_config,
+)
 
 from tuning.storage import with_installed_driver
 
@@ -66,14 +75,22 @@ def test_heartbeats_retry_the_trial_of_a_killed_worker(tmp_path, study_name):
     config = write_tiny_config(tmp_path)
     args = ["--config", config, "--storage", URL, "--study-name", study_name, *TINY_TRIAL, *HEARTBEAT]
     with workers([*args, "--out", tmp_path / "a", "--n-trials", "3"]) as (worker,):
-        wait_for(
-            lambda: (
-                trials_in(lambda: _study(study_name), TrialState.COMPLETE)
-                and any("config" in t.user_attrs for t in trials_in(lambda: _study(study_name), TrialState.RUNNING))
-            ),
-            what="a finished trial and one training",
-        )
-        worker.send_signal(signal.SIGKILL)
+
+        def killed_while_training() -> bool:
+            # Read and kill with the worker stopped: unpaused, the trial seen training could finish and the next
+            # one be killed halfway through drawing its parameters (CI once saw that: the retry drew the rest).
+            with paused(worker):
+                training = [
+                    t
+                    for t in trials_in(lambda: _study(study_name), TrialState.RUNNING)
+                    if "config" in t.user_attrs and "metrics" not in t.user_attrs
+                ]
+                if not (trials_in(lambda: _study(study_name), TrialState.COMPLETE) and training):
+                    return False
+                worker.send_signal(signal.SIGKILL)
+                return True
+
+        wait_for(killed_while_training, what="a finished trial and one training")
         worker.communicate(timeout=30)
     (dead,) = _study(study_name).get_trials(states=(TrialState.RUNNING,))
     finished = {t.number: t.value for t in _study(study_name).get_trials(states=(TrialState.COMPLETE,))}
