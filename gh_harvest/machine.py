@@ -37,10 +37,13 @@ def cpu_model() -> str:
     return _cpuinfo_field("model name") or platform.processor() or platform.machine() or "unknown"
 
 
-def kernel_features() -> list[str]:
-    """Which of ``KERNEL_FEATURES`` the CPU has (empty where ``/proc/cpuinfo`` does not say)."""
-    flags = set((_cpuinfo_field("flags") or "").split())
-    return [feature for feature in KERNEL_FEATURES if feature in flags]
+def kernel_features() -> list[str] | None:
+    """Which of ``KERNEL_FEATURES`` the CPU has; None where ``/proc/cpuinfo`` does not say (not Linux, or no x86
+    flags line)."""
+    flags = _cpuinfo_field("flags")
+    if flags is None:
+        return None
+    return [feature for feature in KERNEL_FEATURES if feature in flags.split()]
 
 
 def _version(package: str) -> str:
@@ -69,6 +72,12 @@ def machine_line() -> str:
     versions = ", ".join(f"{package} {info[package]}" for package in PACKAGES)
     return (
         f"{info['cpu']} ({info['cores']} cores, torch kernels {info['torch_cpu_capability']}, "
-        f"features {' '.join(info['cpu_features']) or 'unknown'}); "
+        f"features {_features_text(info['cpu_features'])}); "
         f"Python {info['python']}, {versions}"
     )
+
+
+def _features_text(features: object) -> str:
+    if not isinstance(features, list):
+        return "unknown"
+    return " ".join(features) or "none of " + "/".join(KERNEL_FEATURES)

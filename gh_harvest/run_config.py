@@ -380,9 +380,20 @@ def text_number_hint(value: Any, integer: bool = False) -> str:
         with contextlib.suppress(ValueError):
             number = float(value)
             if math.isfinite(number) and not (integer and not number.is_integer()):
-                spelt = repr(int(number)) if integer else repr(number)
-                return f" (YAML reads a number such as {value} as text: write {spelt})"
+                return f" (YAML reads a number such as {value} as text: write {yaml_number(number, integer)})"
     return ""
+
+
+def yaml_number(number: float, integer: bool = False) -> str:
+    """``number`` spelt so that YAML 1.1 reads it as one: an exponent needs a dot and a sign (``1.0e-05``, not
+    Python's ``1e-05``)."""
+    if integer:
+        return str(int(number))
+    spelt = repr(float(number))
+    mantissa, e, exponent = spelt.partition("e")
+    if e and "." not in mantissa:
+        spelt = f"{mantissa}.0e{exponent}"  # repr's exponent always carries its sign
+    return spelt
 
 
 def model_env(model_path: str | Path | None, env_id: str | None = None) -> tuple[str, dict[str, Any]]:

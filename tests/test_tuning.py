@@ -18,6 +18,7 @@ from optuna.trial import TrialState
 from tuning_helpers import dashboard_get, load_study, run_tune, write_tiny_config
 
 from gh_harvest.errors import UserError
+from gh_harvest.machine import machine_line
 from gh_harvest.run_config import resolve
 from tuning.base import load_base_config
 from tuning.cli import tune
@@ -107,6 +108,35 @@ def test_a_base_value_outside_the_space_is_refused(tmp_path):
         SearchSpace.from_file(path).base_values(load_base_config(None), lambda t: None)
 
 
+@pytest.mark.parametrize("text", ["1e-5", "2e+20", "1.0e300", "3e-4", "1e5", "1.5e3"])
+def test_the_spelling_a_text_number_is_told_to_use_is_a_yaml_number(text):
+    from gh_harvest.run_config import text_number_hint
+
+    for integer in (False, True):
+        hint = text_number_hint(text, integer=integer)
+        if integer and not float(text).is_integer():
+            assert hint == ""
+            continue
+        spelt = hint.rsplit("write ", 1)[1].rstrip(")")
+        assert yaml.safe_load(spelt) == (int(float(text)) if integer else float(text)), spelt  # Python's 1e-05 is text
+
+
+@pytest.mark.parametrize(
+    ("param", "message"),
+    [
+        ("{target: drqn.tau, type: float, low: 0, high: 1, step: 1.0e-30}", "more than Optuna counts; use a larger"),
+        ("{target: drqn.batch_size, type: int, low: 2, high: 1000000000000, step: 3}", "set high to 999999999998 or"),
+        ("{target: drqn.batch_size, type: int, low: 2, high: 100, step: 1e1}", "write 10)"),  # text, for an int
+    ],
+)
+def test_steps_at_the_edges_of_decimal_arithmetic_are_one_line_errors(tmp_path, param, message):
+    path = tmp_path / "space.yaml"
+    path.write_text(f"params: {{x: {param}}}")
+    with pytest.raises(UserError) as error:  # not decimal.InvalidOperation (Optuna's, or the check's own)
+        SearchSpace.from_file(path)
+    assert message in str(error.value)
+
+
 def test_a_base_value_on_the_grid_is_trial_0(tmp_path):
     path = tmp_path / "space.yaml"
     path.write_text("params: {tau: {target: drqn.tau, type: float, low: 0.1, high: 0.9, step: 0.2}}")  # 0.3 = 0.1 + 0.2
@@ -177,6 +207,7 @@ def test_report_puts_the_base_config_beside_the_best_trial(tiny_study):
     assert record["study_name"] == "drqn" and record["episodes"] == 12
     assert record["command"] == "gh-harvest tune --out 'runs/tiny study' --n-trials 3"
     assert (out / "commands.txt").read_text().endswith(" created: " + record["command"] + "\n")
+    assert (out / "commands.txt").read_text().startswith(f"# on {machine_line()}\n")  # each worker's machine
 
 
 @pytest.mark.parametrize(
@@ -561,9 +592,11 @@ def test_a_categorical_choice_of_the_wrong_type_is_refused_before_the_study_star
         ("{target: env.max_steps, type: categorical, choices: [50, sixty]}",
          "ms: choice 'sixty': env.max_steps must be an integer, got 'sixty'"),
         ("{target: env.max_stepz, type: int, low: 40, high: 60}", "ms targets env.max_stepz, which is no greenhouse "
-         "setting; valid: height, width,"),
+         "setting; valid: capacity, fruits_per_plant,"),
         ("{target: drqn.batch_size, type: float, low: 8, high: 64}",
          "ms: type float draws 8.0, but drqn.batch_size must be an integer, got 8.0"),
+        ("{target: env.max_steps, relative_to: env.height, type: float, low: 10, high: 30}",
+         "ms: relative to env.height writes floats, but env.max_steps must be an integer, got 10.0"),
     ],
 )  # fmt: skip
 def test_values_trial_0_or_a_setting_cannot_take_are_refused_before_the_study_starts(tmp_path, param, message):
@@ -838,6 +871,16 @@ def test_an_out_holds_one_study_another_storage_of_the_same_name_is_refused_and_
     (moved / "tune.yaml").write_text(yaml.safe_dump(record, sort_keys=False))
     tune(out=moved, config=config, n_trials=1, **TINY_OPTIONS)
     assert len(load_study(_journal(moved)).trials) == 4
+    # A database is the same study with its password, hidden or not, and an SQLite path from any folder.
+    database = tmp_path / "db"
+    tune(out=database, config=config, n_trials=1, storage="sqlite:///study.db", **TINY_OPTIONS)  # from tmp_path
+    assert yaml.safe_load((database / "tune.yaml").read_text())["storage"] == f"sqlite:///{tmp_path}/study.db"
+    monkeypatch.chdir(database)
+    with pytest.raises(UserError) as error:  # another file, from this folder
+        tune(out=database, config=config, n_trials=1, storage="sqlite:///study.db", **TINY_OPTIONS)
+    assert "give the --storage URL it was started with" in _one_line(error)
+    tune(out=database, config=config, n_trials=1, storage=f"sqlite:///{tmp_path}/study.db", **TINY_OPTIONS)
+    monkeypatch.chdir(tmp_path)
     # A study in --storage is refused from the same --out without it, naming the storage to give.
     shared = tmp_path / "shared"
     tune(out=shared, config=config, n_trials=1, storage=str(elsewhere), **TINY_OPTIONS)

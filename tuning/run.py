@@ -18,6 +18,7 @@ from gh_harvest.console import say
 from gh_harvest.drqn import DRQN, resolve_policy
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import VALIDATION_SEED_START
+from gh_harvest.machine import machine_line
 from gh_harvest.run_config import MAX_SEED, load_yaml_file
 from tuning.base import build_model, load_base_config
 from tuning.cli import TUNE_RECORD
@@ -26,6 +27,7 @@ from tuning.report import PRUNED_REASON_ATTR, best_trial, write_results
 from tuning.space import SearchSpace, constructor_default
 from tuning.storage import (
     FAIL_REASON_ATTR,
+    is_database_url,
     is_recorded_storage,
     journal_path,
     local_lock,
@@ -188,6 +190,8 @@ def _check_record(out: Path, study_name: str, storage: str | None) -> None:
     if isinstance(where, str) and not is_recorded_storage(where, storage, out):
         if is_recorded_storage(where, None, out):
             where, same = storage_label(None, out), "leave out --storage"
+        elif is_database_url(where):
+            same = "give the --storage URL it was started with (with its password, where it has one)"
         else:
             same = f"give --storage {shlex.quote(where)}"
         raise UserError(
@@ -221,7 +225,8 @@ def _record(
         header = {"study_name": study_name, "storage": recorded_storage(storage, out), "command": command}
         record.write_text(yaml.safe_dump(header | settings, sort_keys=False), encoding="utf-8")
     with open(out / "commands.txt", "a", encoding="utf-8") as handle:
-        handle.write(f"{started} {'created' if created else 'joined'}: {command}\n")
+        # The machine of each worker: its trials' trainings are of its CPU and library versions.
+        handle.write(f"# on {machine_line()}\n{started} {'created' if created else 'joined'}: {command}\n")
 
 
 def _remove_if_only_locks(out: Path) -> None:

@@ -8,7 +8,7 @@ import json
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from decimal import Decimal
+from decimal import MAX_EMAX, MIN_EMIN, Context, Decimal, localcontext
 from pathlib import Path
 from typing import Any
 
@@ -154,6 +154,11 @@ class SearchSpace:
                     f"{self.source}: {p.name} targets {p.target} but the base config trains algo "
                     f"{config.get('algo')!r}; target env.* or {config.get('algo')}.*"
                 )
+            if section == "env" and key not in constructor_hints("env"):
+                raise UserError(
+                    f"{self.source}: {p.name} targets {p.target}, which is no greenhouse setting; valid: "
+                    f"{', '.join(sorted(constructor_hints('env')))}"
+                )
             try:  # as apply() will set it: a mapping is needed all the way to the target
                 set_path(copy.deepcopy(dict(config)), p.target, None)
             except NotAMapping as error:
@@ -163,24 +168,25 @@ class SearchSpace:
                     f"{self.source}: {p.name} targets {p.target}, but the base config's {error.parent} is {shown}, "
                     f"not a mapping; give it one ({error.parent}: {{}}) or search a space without {p.name}"
                 ) from None
-            if section == "env" and key not in constructor_hints("env"):
-                raise UserError(
-                    f"{self.source}: {p.name} targets {p.target}, which is no greenhouse setting; valid: "
-                    f"{', '.join(constructor_hints('env'))}"
-                )
             if p.kind == "categorical" and "." not in key:
                 for choice in p.choices:
                     try:
                         check_argument_types(section, {key: choice})
                     except UserError as error:
                         raise UserError(f"{self.source}: {p.name}: choice {choice!r}: {error}") from None
-            elif "." not in key and p.relative_to is None:
-                # What the trials will draw: Optuna's suggest_int gives ints, suggest_float floats (40.0 included).
-                drawn = int(p.low) if p.kind == "int" else float(p.low)  # type: ignore[arg-type]
+            elif "." not in key:
+                # What the trials will draw: Optuna's suggest_int gives ints, suggest_float floats (40.0 included);
+                # a value relative to another setting is always written as a float (apply).
+                drawn = int(p.low) if p.kind == "int" and p.relative_to is None else float(p.low)  # type: ignore[arg-type]
                 try:
                     check_argument_types(section, {key: drawn})
                 except UserError as error:
-                    raise UserError(f"{self.source}: {p.name}: type {p.kind} draws {drawn!r}, but {error}") from None
+                    how = (
+                        f"relative to {p.relative_to} writes floats"
+                        if p.relative_to
+                        else f"type {p.kind} draws {drawn!r}"
+                    )
+                    raise UserError(f"{self.source}: {p.name}: {how}, but {error}") from None
             if p.relative_to is not None:
                 try:
                     base = get_path(config, p.relative_to)
@@ -215,7 +221,8 @@ def _parse_parameter(source: str, name: str, spec: Any) -> Parameter:
     low, high = spec.get("low"), spec.get("high")
     for key, value in (("low", low), ("high", high)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise UserError(f"{where}: {key} must be a finite number, got {value!r}{text_number_hint(value)}")
+            hint = text_number_hint(value, integer=kind == "int")
+            raise UserError(f"{where}: {key} must be a finite number, got {value!r}{hint}")
         if kind == "int" and not isinstance(value, int):
             raise UserError(f"{where}: {key} must be an integer for type int, got {value!r}")
     if low > high:
@@ -226,25 +233,42 @@ def _parse_parameter(source: str, name: str, spec: Any) -> Parameter:
     step = spec.get("step")
     if step is not None:
         if log or isinstance(step, bool) or not isinstance(step, (int, float)) or not math.isfinite(step) or step <= 0:
-            raise UserError(f"{where}: step must be a positive number and cannot be combined with log")
+            hint = text_number_hint(step, integer=kind == "int")
+            raise UserError(f"{where}: step must be a positive number and cannot be combined with log{hint}")
         if kind == "int" and not isinstance(step, int):
             raise UserError(f"{where}: step must be an integer for type int, got {step!r}")
+        with localcontext(_EXACT):
+            d_low, d_step = _decimal(low), _decimal(step)
+            steps = (_decimal(high) - d_low) // d_step
+            top = f"{(steps * d_step + d_low).normalize():f}"
+        if steps >= _OPTUNA_MAX_STEPS:  # Optuna's own decimal arithmetic (28 digits) cannot divide the range
+            raise UserError(
+                f"{where}: high - low spans {steps:.3e} steps of {step}, more than Optuna counts; use a larger step"
+            )
         # Optuna would cut high down to the grid with a warning, and trial 0 could then lie outside the space.
         if not _on_grid(low, high, step):
-            top = (Decimal(str(high)) - Decimal(str(low))) // Decimal(str(step)) * Decimal(str(step)) + Decimal(
-                str(low)
-            )
             raise UserError(
                 f"{where}: high - low ({high} - {low}) must be a whole number of steps of {step}, as Optuna "
-                f"requires; set high to {top.normalize()} or change step"
+                f"requires; set high to {top} or change step"
             )
     return Parameter(name, target, kind, float(low), float(high), log, step, relative_to=spec.get("relative_to"))
+
+
+# Enough digits for any float's shortest decimal spelling at any exponent (the default 28 fails on a step of
+# 1.0e-30); Optuna divides in the default context, so a range of 10**28 steps or more is refused.
+_EXACT = Context(prec=1000, Emax=MAX_EMAX, Emin=MIN_EMIN)
+_OPTUNA_MAX_STEPS = Decimal(10) ** 28
+
+
+def _decimal(x: float) -> Decimal:
+    return Decimal(str(x))  # the number as written, as Optuna reads it (0.2, not 0.2000000000000000111)
 
 
 def _on_grid(low: float, value: float, step: float) -> bool:
     """Whether ``value`` is ``low`` plus a whole number of ``step``s, in decimal as Optuna counts (0.3 + 3 x 0.2 is
     0.9, not 0.8999999999999999)."""
-    return (Decimal(str(value)) - Decimal(str(low))) % Decimal(str(step)) == 0
+    with localcontext(_EXACT):
+        return (_decimal(value) - _decimal(low)) % _decimal(step) == 0
 
 
 def _check_targets(source: str, params: list[Parameter]) -> None:

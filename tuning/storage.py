@@ -53,10 +53,28 @@ def journal_path(storage: str | None, out: Path) -> Path | None:
 
 
 def storage_label(storage: str | None, out: Path) -> str:
-    """A study's storage in messages: a journal's absolute path, or a database URL without its password."""
+    """A study's storage in messages and records: a journal's absolute path, or a database URL with its password
+    hidden (and an SQLite file's path absolute: ``sqlite:///x.db`` is another file from another folder)."""
     if is_database_url(storage):
-        return redacted_url(storage)  # type: ignore[arg-type]
+        return redacted_url(_absolute_sqlite(storage))  # type: ignore[arg-type]
     return os.path.abspath(journal_path(storage, out))  # type: ignore[arg-type]
+
+
+def _absolute_sqlite(url: str) -> str:
+    """``sqlite:///relative.db`` with the path made absolute (``sqlite:////abs/relative.db``); other URLs as given."""
+    scheme, _, rest = url.partition("://")
+    if not scheme.startswith("sqlite") or not rest.startswith("/") or rest.startswith("//") or rest == "/":
+        return url  # another database, in-memory SQLite, or a path already absolute
+    path, query_mark, query = rest[1:].partition("?")
+    return f"{scheme}:///{os.path.abspath(path)}{query_mark}{query}"
+
+
+def _without_password(url: str) -> str:
+    """A database URL as a study's identity: the same server and database whether a password is given, hidden
+    (``***``, as records hold it) or read from PGPASSWORD / ``.pgpass``."""
+    scheme, sep, rest = _absolute_sqlite(url).partition("://")
+    credentials, at, host = rest.rpartition("@")
+    return f"{scheme}{sep}{credentials.split(':', 1)[0]}{at}{host}"
 
 
 def recorded_storage(storage: str | None, out: Path) -> str:
@@ -69,10 +87,11 @@ def is_recorded_storage(recorded: str, storage: str | None, out: Path) -> bool:
     """Whether ``--storage`` (``None``: ``--out``'s own journal) is the storage a ``tune.yaml`` recorded.
 
     Journals are compared as files (a relative path in a record from before paths were absolute is taken from the
-    working directory; ``study.journal`` alone is ``--out``'s own), databases by their URL without the password.
+    working directory; ``study.journal`` alone is ``--out``'s own), databases by their URL without the password
+    (an SQLite path made absolute, a relative one in an older record from the working directory).
     """
     if is_database_url(recorded):
-        return is_database_url(storage) and redacted_url(storage) == recorded  # type: ignore[arg-type]
+        return is_database_url(storage) and _without_password(storage) == _without_password(recorded)  # type: ignore[arg-type]
     own = out / JOURNAL_NAME
     if storage is None and Path(recorded).name == JOURNAL_NAME and own.is_file():
         # Records from before the own journal was recorded by name held its path then: a moved folder's is elsewhere.
