@@ -6,7 +6,7 @@ linear map on the steps of half of the episodes and reports R^2 on the steps of 
 the steps of one episode are too alike to fit on some and test on others). The way home needs this displacement:
 a state that explains little of it cannot steer the robot back.
 
-    python benchmarks/probe_odometry.py models/drqn-paper.zip
+    python benchmarks/probe_odometry.py models/drqn-paper-network.zip
     python benchmarks/probe_odometry.py runs/x.zip --episodes 300
 """
 

@@ -6,7 +6,7 @@ this machine; evaluation episode k plays the layout of
 ``HarvestEnv.reset(seed=1_000_000 + k)``, never trained on. Goal: success >= 95 %, collisions <= 0.05 per
 episode, mean return >= 700, within 20 minutes of training.
 
-    python benchmarks/train_paper.py --out models/drqn-paper          # writes .zip and .json
+    python benchmarks/train_paper.py --out runs/drqn-paper            # writes .zip and .json
     python benchmarks/train_paper.py --out /tmp/try --set seq_len=60 --set policy_kwargs.lstm_hidden_size=96
     python benchmarks/train_paper.py --out /tmp/try --previous-action-reward     # R2D2's extra LSTM inputs
     python benchmarks/train_paper.py --out /tmp/try --preset odometry --save-snapshots   # + OUT.snapshots.pt

@@ -398,7 +398,7 @@ def test_probe_odometry_says_it_needs_a_recurrent_model(bench, monkeypatch, caps
 @pytest.mark.parametrize("args", [["--episodes", "0"], ["--episodes", "-5"], ["--tail", "0"], ["--tail", "-5"]])
 def test_failure_modes_refuses_counts_below_one(bench, monkeypatch, capsys, args):
     module = bench("failure_modes")
-    code, _, err = run(monkeypatch, capsys, module, MODELS / "drqn-paper.zip", "--episodes", "2", *args)
+    code, _, err = run(monkeypatch, capsys, module, MODELS / "drqn-paper-network.zip", "--episodes", "2", *args)
     assert_usage_error(code, err, args[0])
 
 
@@ -408,7 +408,9 @@ def test_probe_and_failure_modes_outputs_name_their_command_and_commit(bench, mo
     probed = ast.literal_eval(out)
     assert "probe_odometry.py" in probed["command"] and re.fullmatch(r"[0-9a-f]{40}(-dirty)?", probed["git_commit"])
     assert probed["seed_start"] == 2_000_000 and "r2_row" in probed
-    code, out, err = run(monkeypatch, capsys, bench("failure_modes"), MODELS / "drqn-paper.zip", "--episodes", "2")
+    code, out, err = run(
+        monkeypatch, capsys, bench("failure_modes"), MODELS / "drqn-paper-network.zip", "--episodes", "2"
+    )
     assert code == 0, err
     counted = json.loads(out)
     assert "failure_modes.py" in counted["command"] and re.fullmatch(r"[0-9a-f]{40}(-dirty)?", counted["git_commit"])

@@ -1,4 +1,5 @@
-"""The shipped models (``models/drqn-{paper,odometry,visits}.zip``) load and still play as recorded."""
+"""The shipped models (``models/drqn-{visits,odometry,paper-network}.zip``; ``drqn-paper.zip``, the issue's
+deliverable, is a link to the visits one) load and still play as recorded."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ MODELS = Path(__file__).resolve().parents[1] / "models"
 EPISODES = 50  # the first held-out episodes of the recorded 1,000
 
 
-@pytest.mark.parametrize("name", ["drqn-paper", "drqn-odometry", "drqn-visits"])
+@pytest.mark.parametrize("name", ["drqn-paper", "drqn-odometry", "drqn-paper-network"])
 def test_shipped_model_loads_and_reproduces_its_recorded_episodes(name):
     record = json.loads((MODELS / f"{name}.json").read_text())
     for key in ("seed", "command", "git_commit", "metrics", "drqn_kwargs"):
@@ -29,6 +30,14 @@ def test_shipped_model_loads_and_reproduces_its_recorded_episodes(name):
     differ = np.flatnonzero(~np.isclose(np.array(result.returns), recorded_returns))
     assert len(differ) <= 2, f"episodes {differ.tolist()} of the first {EPISODES} no longer replay as recorded"
     assert abs(result.success_rate - recorded_successes.mean()) <= 2 / EPISODES
+
+
+def test_the_paper_protocol_s_deliverable_is_the_visits_model_that_meets_its_goals():
+    # models/drqn-paper.zip is what the DRQN issue asks to ship: the model meeting the paper-protocol goals.
+    for suffix in (".zip", ".json"):
+        assert (MODELS / f"drqn-paper{suffix}").resolve() == (MODELS / f"drqn-visits{suffix}").resolve()
+    record = json.loads((MODELS / "drqn-paper.json").read_text())
+    assert record["episodes"] == 20_000 and all(record["goals_met"].values()), record["goals_met"]
 
 
 def test_the_visits_preset_holds_the_settings_the_shipped_visits_model_was_trained_with():
@@ -61,7 +70,7 @@ def test_failure_modes_count_the_same_failures_as_evaluate(monkeypatch):
     monkeypatch.syspath_prepend(str(MODELS.parent / "benchmarks"))
     from failure_modes import failure_modes
 
-    path = MODELS / "drqn-paper.zip"
+    path = MODELS / "drqn-paper-network.zip"  # the paper's network alone: 37 % success, so failures to count
     result = failure_modes(str(path), episodes=30)
     played = evaluate(DRQN.load(path, device="cpu"), 30)
     assert result["failures"] == round(30 * (1 - played.success_rate)) > 0
