@@ -72,9 +72,7 @@ def _absolute_sqlite(url: str) -> str:
 def _without_password(url: str) -> str:
     """A database URL as a study's identity: the same server and database whether a password is given, hidden
     (``***``, as records hold it) or read from PGPASSWORD / ``.pgpass``."""
-    scheme, sep, rest = _absolute_sqlite(url).partition("://")
-    credentials, at, host = rest.rpartition("@")
-    return f"{scheme}{sep}{credentials.split(':', 1)[0]}{at}{host}"
+    return redacted_url(_absolute_sqlite(url), mask="")
 
 
 def recorded_storage(storage: str | None, out: Path) -> str:
@@ -241,13 +239,13 @@ def with_installed_driver(url: str) -> str:
     return url
 
 
-def redacted_url(url: str) -> str:
-    """The URL without its password (for messages and records)."""
+def redacted_url(url: str, mask: str = ":***") -> str:
+    """The URL with its password replaced by ``mask`` (for messages and records; ``""`` drops it, to compare)."""
     scheme, sep, rest = url.partition("://")
     credentials, at, host = rest.rpartition("@")
     if not at or ":" not in credentials:
         return url
-    return f"{scheme}{sep}{credentials.split(':', 1)[0]}:***@{host}"
+    return f"{scheme}{sep}{credentials.split(':', 1)[0]}{mask}@{host}"
 
 
 def worker_id() -> str:
