@@ -121,4 +121,4 @@ def header_line(script: str, argv: Sequence[str] | None = None, **settings: obje
     parts = [f"command: {made['command']}", f"commit: {made['git_commit']}"]
     parts += [f"{key.replace('_', ' ')}: {value}" for key, value in settings.items()]
     parts.append(f"load average (1 min): {made['load_average']:.2f} on {made['cores']} cores")
-    return "# " + "; ".join(parts) + f"\n# machine: {machine_line()}"
+    return "# " + "; ".join(parts) + f"\n# machine: {machine_line(made['machine'])}"  # type: ignore[arg-type]

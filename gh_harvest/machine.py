@@ -66,9 +66,10 @@ def describe_machine() -> dict[str, object]:
     }
 
 
-def machine_line() -> str:
-    """``describe_machine()`` as one line, for the head of a text record."""
-    info = describe_machine()
+def machine_line(info: dict[str, object] | None = None) -> str:
+    """``describe_machine()`` (or the description ``info`` already made) as one line, for the head of a text
+    record."""
+    info = describe_machine() if info is None else info
     versions = ", ".join(f"{package} {info[package]}" for package in PACKAGES)
     return (
         f"{info['cpu']} ({info['cores']} cores, torch kernels {info['torch_cpu_capability']}, "

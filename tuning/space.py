@@ -147,6 +147,7 @@ class SearchSpace:
         from gh_harvest.run_config import check_argument_types, constructor_hints
 
         sections = {"env", config.get("algo")}
+        env_settings = constructor_hints("env")
         for p in self.params:
             section, _, key = p.target.partition(".")
             if section not in sections:
@@ -154,10 +155,10 @@ class SearchSpace:
                     f"{self.source}: {p.name} targets {p.target} but the base config trains algo "
                     f"{config.get('algo')!r}; target env.* or {config.get('algo')}.*"
                 )
-            if section == "env" and key not in constructor_hints("env"):
+            if section == "env" and key not in env_settings:
                 raise UserError(
                     f"{self.source}: {p.name} targets {p.target}, which is no greenhouse setting; valid: "
-                    f"{', '.join(sorted(constructor_hints('env')))}"
+                    f"{', '.join(sorted(env_settings))}"
                 )
             try:  # as apply() will set it: a mapping is needed all the way to the target
                 set_path(copy.deepcopy(dict(config)), p.target, None)
@@ -239,14 +240,14 @@ def _parse_parameter(source: str, name: str, spec: Any) -> Parameter:
             raise UserError(f"{where}: step must be an integer for type int, got {step!r}")
         with localcontext(_EXACT):
             d_low, d_step = _decimal(low), _decimal(step)
-            steps = (_decimal(high) - d_low) // d_step
-            top = f"{(steps * d_step + d_low).normalize():f}"
+            steps, rest = divmod(_decimal(high) - d_low, d_step)
+            top = f"{(steps * d_step + d_low).normalize():f}"  # formatted here: the default context rounds it
         if steps >= _OPTUNA_MAX_STEPS:  # Optuna's own decimal arithmetic (28 digits) cannot divide the range
             raise UserError(
                 f"{where}: high - low spans {steps:.3e} steps of {step}, more than Optuna counts; use a larger step"
             )
         # Optuna would cut high down to the grid with a warning, and trial 0 could then lie outside the space.
-        if not _on_grid(low, high, step):
+        if rest != 0:
             raise UserError(
                 f"{where}: high - low ({high} - {low}) must be a whole number of steps of {step}, as Optuna "
                 f"requires; set high to {top} or change step"
