@@ -29,8 +29,9 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
-from gh_harvest import DRQN, HarvestVecEnv
+from gh_harvest.drqn import DRQN
 from gh_harvest.errors import UserError
+from gh_harvest.vec_env import HarvestVecEnv
 
 # The three rows the goal lines judge; ``--drqn-variant`` rows are added beside them, for scale only.
 DRQN_ROW, DQN_ROW, PPO_ROW = "DRQN (LstmQPolicy)", "DQN (MlpPolicy)", "RecurrentPPO (MlpLstmPolicy)"

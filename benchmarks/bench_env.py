@@ -20,8 +20,8 @@ import numpy as np
 from script_args import header_line, positive_float, user_errors_exit_2
 
 import gh_harvest
-from gh_harvest import HarvestVecEnv
-from gh_harvest.run_config import check_env_id, greenhouse_env_ids
+from gh_harvest.env_ids import check_env_id, greenhouse_env_ids
+from gh_harvest.vec_env import HarvestVecEnv
 
 
 def steps_per_second(step: Callable[[np.ndarray], object], n_envs: int, n_actions: int, seconds: float) -> float:

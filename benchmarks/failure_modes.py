@@ -24,9 +24,11 @@ from script_args import positive_int, provenance, user_errors_exit_2
 
 from gh_harvest import HarvestConfig
 from gh_harvest.algorithms import load_model
+from gh_harvest.env_ids import model_env
 from gh_harvest.episode import GreedyEpisode
-from gh_harvest.evaluation import EVAL_SEED_START, episode_layouts, observation_wrapping
-from gh_harvest.run_config import model_env
+from gh_harvest.evaluation import episode_layouts
+from gh_harvest.model_wrapping import observation_wrapping
+from gh_harvest.seeds import EVAL_SEED_START
 
 # At most this many distinct cells in the tail: a cycle (a search or a way home moves on to new cells).
 LOOP_CELLS = 10

@@ -22,10 +22,12 @@ from script_args import at_least, provenance, user_errors_exit_2
 
 from gh_harvest import HarvestConfig
 from gh_harvest.algorithms import detect_algorithm, load_model
+from gh_harvest.env_ids import model_env
 from gh_harvest.episode import GreedyEpisode
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import VALIDATION_SEED_START, evaluation_layouts, observation_wrapping
-from gh_harvest.run_config import model_env
+from gh_harvest.evaluation import evaluation_layouts
+from gh_harvest.model_wrapping import observation_wrapping
+from gh_harvest.seeds import VALIDATION_SEED_START
 
 
 def probe(model_path: str, episodes: int, env_id: str | None = None) -> dict[str, float]:

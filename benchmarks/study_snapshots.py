@@ -31,10 +31,12 @@ from typing import Any
 import torch as th
 from script_args import RUN_SUFFIXES, non_negative_float, positive_int, provenance, user_errors_exit_2
 
-from gh_harvest import DRQN
 from gh_harvest.callbacks import validation_rank
+from gh_harvest.drqn import DRQN
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, EvaluationResult, evaluate
+from gh_harvest.evaluation import evaluate
+from gh_harvest.evaluation_report import EvaluationResult
+from gh_harvest.seeds import EVAL_SEED_START, VALIDATION_SEED_START
 
 
 def average(state_dicts: list[dict[str, th.Tensor]]) -> dict[str, th.Tensor]:

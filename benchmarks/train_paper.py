@@ -35,14 +35,17 @@ import yaml
 from script_args import RUN_SUFFIXES, command_line, git_commit, non_negative_int, positive_int, user_errors_exit_2
 from stable_baselines3.common.callbacks import BaseCallback
 
-from gh_harvest import DRQN, HarvestConfig
+from gh_harvest import HarvestConfig
 from gh_harvest.algorithms import build_algorithm, run_wrapping
 from gh_harvest.callbacks import KeepBestOnValidation
+from gh_harvest.drqn import DRQN
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START, evaluate
+from gh_harvest.evaluation import evaluate
 from gh_harvest.machine import describe_machine
 from gh_harvest.make import make_vec_env
-from gh_harvest.run_config import NotAMapping, load_preset, set_path, validate
+from gh_harvest.overrides import NotAMapping, set_path
+from gh_harvest.run_config import load_preset, validate
+from gh_harvest.seeds import EVAL_SEED_START, VALIDATION_SEED_START
 
 GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}
 HELD_OUT_CHECK_EPISODES = 200  # each --eval-every check's held-out episodes

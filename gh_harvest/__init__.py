@@ -1,16 +1,16 @@
 """gh-harvest: deep recurrent Q-learning for fruit-harvesting robots in greenhouses.
 
-Importing the package registers the greenhouse environments with gymnasium (as Minigrid does:
-gymnasium 1.x has no plugin entry points for environments).
+Importing the package registers the greenhouse environments with gymnasium (as Minigrid does: gymnasium 1.x has
+no plugin entry points for environments), and loads neither torch nor Stable-Baselines3. The learners live in
+submodules: ``from gh_harvest.drqn import DRQN``, ``from gh_harvest.vec_env import HarvestVecEnv``.
 """
 
 from gymnasium.envs.registration import register
 
 from gh_harvest.config import ConfigError, HarvestConfig
-from gh_harvest.drqn import DRQN
 from gh_harvest.env import VARIANTS, HarvestEnv
-from gh_harvest.layout import Layout, LayoutError, random_layout
-from gh_harvest.vec_env import HarvestVecEnv
+from gh_harvest.layout import Layout, LayoutError
+from gh_harvest.random_layouts import random_layout
 
 __version__ = "0.1.0"
 
@@ -29,10 +29,8 @@ for _env_id, _kwargs in VARIANTS.items():
 
 __all__ = [
     "ConfigError",
-    "DRQN",
     "HarvestConfig",
     "HarvestEnv",
-    "HarvestVecEnv",
     "Layout",
     "LayoutError",
     "VARIANTS",

@@ -16,10 +16,12 @@ from sb3_contrib import RecurrentPPO
 from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from gh_harvest.drqn import DRQN
 from gh_harvest.drqn.arguments import ARGUMENT_RANGES, check_arguments
 from gh_harvest.drqn.drqn import wrap_env_in_its_layout
+from gh_harvest.drqn.policy_registry import resolve_policy
 from gh_harvest.errors import UserError
-from gh_harvest.run_config import learning_rate
+from gh_harvest.schedules import learning_rate
 from gh_harvest.wrappers import extra_inputs
 
 
@@ -79,11 +81,7 @@ SB3_ARGUMENT_RANGES: dict[str, dict[str, tuple[Callable[[Any], bool], str]]] = {
 
 def algorithm_class(algo: str) -> type[BaseAlgorithm]:
     """The class that trains ``algo`` (``drqn``, ``recurrent-ppo`` or ``dqn``)."""
-    if algo == "drqn":
-        from gh_harvest.drqn import DRQN
-
-        return DRQN
-    classes: dict[str, type[BaseAlgorithm]] = {"recurrent-ppo": WindowRecurrentPPO, "dqn": EpisodicDQN}
+    classes: dict[str, type[BaseAlgorithm]] = {"drqn": DRQN, "recurrent-ppo": WindowRecurrentPPO, "dqn": EpisodicDQN}
     if algo not in classes:
         raise UserError(f"unknown algorithm {algo!r}; choose one of drqn, recurrent-ppo, dqn")
     return classes[algo]
@@ -212,9 +210,15 @@ def _policy_hint(error: Exception, config: dict[str, Any]) -> str:
     key = found.group(1)
     if key in _ADDED_POLICY_ARGUMENTS:
         return f" (gh-harvest passes {key} with {_ADDED_POLICY_ARGUMENTS[key]}: the policy must accept it)"
-    from policies import LstmQPolicy
-
     given = (config.get("drqn") or {}).get("policy_kwargs")
-    if isinstance(given, dict) and key in given and key in inspect.signature(LstmQPolicy).parameters:
+    if isinstance(given, dict) and key in given and key in _preset_policy_arguments():
         return " (policy_kwargs merge into the preset's LstmQPolicy ones: accept that key, or set policy_kwargs: null)"
     return ""
+
+
+def _preset_policy_arguments() -> set[str]:
+    """The arguments of the presets' DRQN policy, ``LstmQPolicy``, found as any plugin is (none if it is not)."""
+    try:
+        return set(inspect.signature(resolve_policy("LstmQPolicy", DRQN.policy_aliases)).parameters)
+    except ValueError:
+        return set()

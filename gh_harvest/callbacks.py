@@ -23,7 +23,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from gh_harvest.config import HarvestConfig
-from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
+from gh_harvest.evaluation import evaluate
+from gh_harvest.seeds import VALIDATION_SEED_START
 
 # The ``EvaluationResult`` figures where higher is better and that every validation has (never None).
 VALIDATION_METRICS = ("mean_return", "success_rate", "fruits_per_100_steps")

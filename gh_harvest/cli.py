@@ -1,6 +1,8 @@
 """``gh-harvest``: train, evaluate and tune greenhouse harvesting agents.
 
-Every bad input ends in ``main`` as one line on stderr and exit status 2 (no traceback).
+Every bad input ends in ``main`` as one line on stderr and exit status 2 (no traceback). ``tune`` is a command of
+the ``gh_harvest.commands`` entry-point group, as another package's commands would be. A command imports its
+torch and SB3 modules when it runs, so ``--help`` and a one-line error come without them.
 """
 
 from __future__ import annotations
@@ -8,6 +10,7 @@ from __future__ import annotations
 import os
 import shlex
 import sys
+from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Annotated, Any, Self
 
@@ -19,8 +22,9 @@ from rich.table import Table
 from gh_harvest.config import ConfigError, HarvestConfig
 from gh_harvest.console import console, say
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import EVAL_SEED_START, METRICS, EvaluationResult, format_metric
+from gh_harvest.evaluation_report import METRICS, EvaluationResult, format_metric
 from gh_harvest.layout import Layout, LayoutError
+from gh_harvest.seeds import EVAL_SEED_START
 
 app = typer.Typer(
     help="Deep recurrent Q-learning for fruit-harvesting robots in partially observable greenhouses.",
@@ -28,6 +32,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 BASELINES = ("random", "frontier", "oracle")
+COMMAND_ENTRY_POINT_GROUP = "gh_harvest.commands"
 _invocation: list[str] = []  # the arguments ``main`` was called with, recorded in a run's command.txt
 _interrupt_reported: list[bool] = []  # set by a command that said itself how it was stopped (Ctrl-C)
 
@@ -76,7 +81,9 @@ def train(
 ) -> None:
     """Train an agent for N episodes; the run directory gets the model, config, curves and an evaluation."""
     from gh_harvest import run_config
+    from gh_harvest.overrides import merge, parse_settings
     from gh_harvest.training import train as run_training
+    from gh_harvest.yaml_files import read_yaml
 
     flags = {"algo": algo, "episodes": episodes, "seed": seed, "n_envs": n_envs, "device": device, "env_id": env_id}
     flags |= {"eval_episodes": eval_episodes, "checkpoint_every": checkpoint_every}
@@ -95,12 +102,12 @@ def train(
         saved = resume / "config.yaml"
         if not saved.is_file():
             raise UserError(f"{resume} is not a run directory (no config.yaml); pass the directory of a stopped run")
-        saved_settings = run_config.with_defaults(run_config.read_yaml(saved))  # a run from before a setting existed
-        resolved = run_config.merge(saved_settings, {k: v for k, v in flags.items() if v is not None})
+        saved_settings = run_config.with_defaults(read_yaml(saved))  # a run from before a setting existed
+        resolved = merge(saved_settings, {k: v for k, v in flags.items() if v is not None})
         run_config.validate(resolved)
         target = resume
     else:
-        resolved = run_config.resolve(preset or "paper", config, flags, run_config.parse_settings(set_ or []))
+        resolved = run_config.resolve(preset or "paper", config, flags, parse_settings(set_ or []))
         target = run_dir or Path("runs") / f"{resolved['algo']}-seed{resolved['seed']}"  # checked by training
     command = shlex.join(["gh-harvest", *(_invocation or sys.argv[1:])])
 
@@ -167,10 +174,13 @@ def evaluate(
     """Measure a model or a planner on held-out layouts, beside the frontier and oracle planners."""
     import torch
 
-    from gh_harvest import run_config
-    from gh_harvest.algorithms import load_model
-    from gh_harvest.evaluation import episode_layouts, observation_wrapping, write_evaluation
+    from gh_harvest.algorithms import detect_algorithm, load_model
+    from gh_harvest.devices import check_device
+    from gh_harvest.env_ids import model_env
+    from gh_harvest.evaluation import episode_layouts
     from gh_harvest.evaluation import evaluate as run_evaluation
+    from gh_harvest.evaluation_report import write_evaluation
+    from gh_harvest.model_wrapping import observation_wrapping
     from gh_harvest.planners import make_planner
 
     torch.set_num_threads(1)
@@ -180,7 +190,7 @@ def evaluate(
         raise UserError(f"unknown baseline {baseline!r}; choose one of {', '.join(BASELINES)}")
     if episodes < 1:
         raise UserError(f"--episodes must be a positive number of episodes, got {episodes}")
-    run_config.check_device(device)
+    check_device(device)
     if seed < 0:
         raise UserError(f"--seed must be >= 0 (episode k plays the layout of reset(seed=SEED + k)), got {seed}")
 
@@ -191,14 +201,12 @@ def evaluate(
     if json_path is not None and gif is not None and json_path.resolve() == gif.resolve():
         raise UserError(f"--json and --gif are both {gif}; give them different paths")
     command = shlex.join(["gh-harvest", *(_invocation or sys.argv[1:])])
-    env_id, env_kwargs = run_config.model_env(model, env_id)
+    env_id, env_kwargs = model_env(model, env_id)
     if layout is not None:
         env_kwargs["layout"] = Layout.from_file(layout).to_string()
     harvest_config = HarvestConfig.from_kwargs(**env_kwargs)
 
     if model is not None:
-        from gh_harvest.algorithms import detect_algorithm
-
         name, agent = detect_algorithm(model), load_model(model, device=device)
         observation_wrapping(agent, harvest_config)  # a model of another observation or action space fails here
     else:
@@ -259,22 +267,25 @@ def _check_output_file(option: str, path: Path, example: str, force: bool, input
         raise UserError(f"{option} {path}: {writable} is not writable; choose another path")
 
 
-def _register_tune() -> None:
-    try:
-        from tuning.cli import tune
-    except ImportError as error:  # the tuning package is optional; say so instead of failing everything
-        reason = str(error)
-
-        @app.command("tune")
-        def tune_missing() -> None:
-            """Tune the DRQN's hyperparameters (unavailable: the tuning package failed to import)."""
-            raise UserError(f"gh-harvest tune is unavailable here ({reason}); reinstall gh-harvest with tuning/")
-
-        return
-    app.command("tune")(tune)
+def _register_plugin_commands() -> None:
+    """Add each command of the ``gh_harvest.commands`` entry-point group (``tune``, from the tuning package)."""
+    for entry_point in entry_points(group=COMMAND_ENTRY_POINT_GROUP):
+        try:
+            command = entry_point.load()
+        except ImportError as error:  # an optional package: say so instead of failing every command
+            _register_missing(entry_point.name, entry_point.value, str(error))
+        else:
+            app.command(entry_point.name)(command)
 
 
-_register_tune()
+def _register_missing(name: str, value: str, reason: str) -> None:
+    @app.command(name)
+    def missing() -> None:
+        """Unavailable: its package failed to import."""
+        raise UserError(f"gh-harvest {name} is unavailable here ({value}: {reason}); reinstall gh-harvest")
+
+
+_register_plugin_commands()
 
 
 class _ShownProgress(Progress):

@@ -8,118 +8,21 @@ batches through ``HarvestVecEnv`` (env ``i`` of a batch plays exactly one episod
 
 from __future__ import annotations
 
-import json
-import math
 import numbers
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
-from stable_baselines3.common.preprocessing import is_image_space
 
-from gh_harvest.actions import action_names
 from gh_harvest.config import HarvestConfig
-from gh_harvest.env import VARIANTS, HarvestEnv, observation_space
+from gh_harvest.env import HarvestEnv
 from gh_harvest.errors import UserError
+from gh_harvest.evaluation_report import EvaluationResult
 from gh_harvest.layout import Layout
-from gh_harvest.make import DEFAULT_ENV_ID, make_vec_env
+from gh_harvest.make import make_vec_env
+from gh_harvest.model_wrapping import observation_wrapping
 from gh_harvest.planners import Planner
-from gh_harvest.wrappers import is_augmented
-
-EVAL_SEED_START = 1_000_000
-# Layouts for choosing among a run's snapshots (``KeepBestOnValidation``): disjoint from training and evaluation.
-VALIDATION_SEED_START = 2_000_000
-
-METRICS = {
-    "success_rate": "success",
-    "mean_return": "mean return",
-    "min_return": "min",
-    "max_return": "max",
-    "collisions_per_episode": "collisions/ep",
-    "steps_per_success": "steps/success",
-    "fruits_per_100_steps": "fruits/100 steps",
-}
-
-
-@dataclass(frozen=True)
-class EvaluationResult:
-    """Summary of ``episodes`` held-out episodes, and the per-episode figures behind it.
-
-    ``fruits_per_100_steps`` counts fruits delivered to the base (a successful episode delivers its
-    load; a failed one delivers nothing) per 100 steps over all episodes. ``steps_per_success`` is
-    the mean length of the successful episodes (None if there was none). ``fruits_collected`` is the
-    number of fruits picked up in each episode, delivered or not (what ``reward_fruit`` pays for; empty
-    for a result made without it).
-    """
-
-    episodes: int
-    success_rate: float
-    mean_return: float
-    min_return: float
-    max_return: float
-    collisions_per_episode: float
-    steps_per_success: float | None
-    fruits_per_100_steps: float
-    returns: tuple[float, ...]
-    successes: tuple[bool, ...]
-    steps: tuple[int, ...]
-    collisions: tuple[int, ...]
-    fruits_collected: tuple[int, ...] = ()
-
-    @classmethod
-    def from_episodes(
-        cls,
-        returns: np.ndarray,
-        successes: np.ndarray,
-        steps: np.ndarray,
-        collisions: np.ndarray,
-        delivered: np.ndarray,
-        collected: np.ndarray | None = None,
-    ) -> EvaluationResult:
-        """Summarise per-episode arrays (``collected``: fruits picked up per episode, if counted)."""
-        return cls(
-            episodes=len(returns),
-            success_rate=float(successes.mean()),
-            mean_return=float(returns.mean()),
-            min_return=float(returns.min()),
-            max_return=float(returns.max()),
-            collisions_per_episode=float(collisions.mean()),
-            steps_per_success=float(steps[successes].mean()) if successes.any() else None,
-            fruits_per_100_steps=float(100.0 * delivered.sum() / max(1, steps.sum())),
-            returns=tuple(float(v) for v in returns),
-            successes=tuple(bool(v) for v in successes),
-            steps=tuple(int(v) for v in steps),
-            collisions=tuple(int(v) for v in collisions),
-            fruits_collected=() if collected is None else tuple(int(v) for v in collected),
-        )
-
-    def summary(self) -> dict[str, Any]:
-        """The headline figures (``METRICS`` keys and ``episodes``), JSON-ready."""
-        return {"episodes": self.episodes, **{key: getattr(self, key) for key in METRICS}}
-
-    def returns_under(self, rewards: dict[str, float]) -> np.ndarray:
-        """Each episode's return had it been paid ``rewards`` (``reward_move``, ``reward_collision``,
-        ``reward_fruit``, ``reward_goal``), recounted from what happened in it.
-
-        ``World.step`` pays ``reward_move + reward_collision * collided + reward_fruit * collected + reward_goal *
-        terminated`` per step, and an episode terminates exactly when it succeeds, so the return is linear in the
-        episode's steps, collisions, fruits collected and success (tests check it against played returns).
-        """
-        if len(self.fruits_collected) != self.episodes:
-            raise ValueError("this result has no per-episode fruit counts; play it with evaluate()")
-        return (
-            rewards["reward_move"] * np.asarray(self.steps, dtype=np.float64)
-            + rewards["reward_collision"] * np.asarray(self.collisions, dtype=np.float64)
-            + rewards["reward_fruit"] * np.asarray(self.fruits_collected, dtype=np.float64)
-            + rewards["reward_goal"] * np.asarray(self.successes, dtype=np.float64)
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Everything, per-episode figures included, JSON-ready."""
-        return asdict(self) | {key: list(value) for key, value in asdict(self).items() if isinstance(value, tuple)}
+from gh_harvest.seeds import EVAL_SEED_START
 
 
 def episode_layouts(n_episodes: int, seed: int = EVAL_SEED_START, **env_kwargs: Any) -> list[Layout | None]:
@@ -142,82 +45,6 @@ def evaluation_layouts(n_episodes: int, seed: int = EVAL_SEED_START, **env_kwarg
         env.reset(seed=seed + k)
         layouts.append(env.layout)
     return layouts
-
-
-def observation_wrapping(agent: Any, config: HarvestConfig) -> dict[str, Any]:
-    """The ``make_vec_env`` wrapping ``agent`` was trained with, from its observation space; error if none fits.
-
-    ``{"frame_stack": k, "previous_action_reward": bool}``: k stacked observations (1 for none), and whether the
-    observation carries the previous action and reward (``gh_harvest.wrappers``). An agent whose action space is
-    not this greenhouse's (a model of another variant) is an error too (``check_action_space``).
-    """
-    check_action_space(agent, config)
-    space = getattr(agent, "observation_space", None)
-    env_space = observation_space(config)
-    env_shape = env_space.shape
-    if space is None or space.shape == env_shape:
-        return {"frame_stack": 1, "previous_action_reward": False}
-    shape = tuple(space.shape)
-    if sb3_transposed(space):
-        # A plain SB3 model (DQN, RecurrentPPO): SB3 trained it on the window turned to (C, H, W) and its predict
-        # turns the env's (H, W, C) one the same way, so it plays the env's observations as it was trained.
-        shape = (*shape[1:], shape[0])
-    if len(shape) == 3 and shape[:2] == env_shape[:2] and shape[2] % env_shape[2] == 0:
-        return {"frame_stack": shape[2] // env_shape[2], "previous_action_reward": False}
-    if is_augmented(space, env_space, spaces.Discrete(len(action_names(config)))):
-        return {"frame_stack": 1, "previous_action_reward": True}
-    raise UserError(
-        f"the model was trained on observations of shape {shape}, but this greenhouse gives {env_shape} "
-        f"(view_radius {config.view_radius}); evaluate it with the env settings it was trained with"
-    )
-
-
-def sb3_transposed(space: spaces.Space) -> bool:
-    """Whether ``space`` is a window that SB3's ``VecTransposeImage`` turned from (H, W, C) to (C, H, W).
-
-    SB3 takes a uint8 image's smallest axis for its channels and transposes one whose smallest axis is not the
-    first. The models trained here keep the env's layout (``gh_harvest.drqn.drqn.wrap_env_in_its_layout``), plain
-    SB3 ones do not; their predict transposes (H, W, C) observations for them (``maybe_transpose``). The windows
-    are square, so no (H, W, C) shape reads as a transposed one.
-    """
-    if not isinstance(space, spaces.Box) or not is_image_space(space):
-        return False
-    channels, height, width = space.shape
-    return int(np.argmin(space.shape)) == 0 and int(np.argmin((height, width, channels))) != 0
-
-
-def check_action_space(agent: Any, config: HarvestConfig) -> None:
-    """Error (one line) if ``agent`` has an action space and it is not this greenhouse's (planners have none)."""
-    space = getattr(agent, "action_space", None)
-    names = action_names(config)
-    env_space = spaces.Discrete(len(names))
-    if space is None or space == env_space:
-        return
-    n = getattr(space, "n", None)
-    registered = {DEFAULT_ENV_ID: {}, **VARIANTS}
-    variants = [
-        env_id for env_id, kwargs in registered.items() if len(action_names(HarvestConfig.from_kwargs(**kwargs))) == n
-    ]
-    # Read from the library (env_kwargs) and from the command line (--env-id) alike: name both.
-    if len(variants) == 1:
-        hint = f"the env settings of {variants[0]} ({_env_kwargs_of(variants[0])}; --env-id {variants[0]})"
-    elif variants:
-        default = f", none for {DEFAULT_ENV_ID}" if DEFAULT_ENV_ID in variants else ""
-        hint = (
-            f"the env settings of its variant, one of {', '.join(variants)} "
-            f"(env_kwargs=gh_harvest.VARIANTS[<id>]{default}; --env-id <id>)"
-        )
-    else:
-        hint = "the env settings it was trained with (env_kwargs; its run's env, or --env-id)"
-    raise UserError(
-        f"the model acts in {space}, but this greenhouse's action space is {env_space} ({', '.join(names)}): "
-        f"it was trained on another variant or other env settings; evaluate it with {hint}"
-    )
-
-
-def _env_kwargs_of(env_id: str) -> str:
-    """How the library spells a registered env's settings, for error messages."""
-    return "no env_kwargs" if env_id == DEFAULT_ENV_ID else f"env_kwargs=gh_harvest.VARIANTS[{env_id!r}]"
 
 
 def _check_count(what: str, value: Any) -> None:
@@ -308,62 +135,3 @@ def _play_batch(
         episode_start = done
         if on_episodes is not None and len(finished):
             on_episodes(len(finished))
-
-
-def format_markdown(rows: dict[str, EvaluationResult]) -> str:
-    """A Markdown table, one row per agent, of the headline figures."""
-    header = "| agent | " + " | ".join(METRICS.values()) + " |"
-    lines = [header, "|" + "---|" * (len(METRICS) + 1)]
-    for name, result in rows.items():
-        lines.append(f"| {name} | " + " | ".join(format_metric(key, getattr(result, key)) for key in METRICS) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def format_metric(key: str, value: float | None) -> str:
-    """One figure as printed in tables: percentages, returns to one decimal, the rest to two."""
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "-"
-    if key == "success_rate":
-        return f"{100 * value:.1f} %"
-    if key.endswith("return"):
-        return f"{value:.1f}"
-    return f"{value:.2f}"
-
-
-def write_evaluation(
-    rows: dict[str, EvaluationResult],
-    json_path: Path,
-    markdown_path: Path | None,
-    env_id: str,
-    seed: int = EVAL_SEED_START,
-    layout_file: str | Path | None = None,
-    layout_map: str | None = None,
-    model: str | Path | None = None,
-    baseline: str | None = None,
-    command: str | None = None,
-) -> None:
-    """Write the rows as JSON (headline figures per agent, and what produced them) and as a Markdown table.
-
-    ``seed`` is the seed start the episodes were played with (episode k: ``HarvestEnv.reset(seed=seed + k)``);
-    ``layout_map`` (read from ``layout_file``) the map played every episode instead, if one was. ``model`` or
-    ``baseline`` and ``command`` say what was evaluated and how. ``env_id``, ``layouts`` and ``agents`` are the
-    record's keys since its first version; the others were added beside them.
-    """
-    from gh_harvest import __version__
-
-    episodes = next(iter(rows.values())).episodes
-    if layout_map is None:
-        layouts = f"HarvestEnv.reset(seed={seed} + k), k < {episodes}"
-    else:
-        where = f"the map {layout_file}" if layout_file is not None else "the env's layout setting"
-        layouts = f"{where} every episode, reset with seed={seed} + k (its randomness), k < {episodes}"
-    record: dict[str, Any] = {"env_id": env_id, "layouts": layouts, "seed_start": seed, "episodes": episodes}
-    if layout_map is not None:
-        record["layout"] = {"file": None if layout_file is None else str(layout_file), "map": layout_map}
-    produced_by = {"model": None if model is None else str(model), "baseline": baseline, "command": command}
-    record |= {key: value for key, value in produced_by.items() if value is not None}
-    record["gh_harvest_version"] = __version__
-    record["agents"] = {name: result.summary() for name, result in rows.items()}
-    json_path.write_text(json.dumps(record, indent=2) + "\n")
-    if markdown_path is not None:
-        markdown_path.write_text(format_markdown(rows))

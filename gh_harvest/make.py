@@ -1,38 +1,20 @@
-"""Building the batched greenhouse for training and evaluation, and reading a registered env id's settings.
+"""Building the batched greenhouse for training and evaluation.
 
 Training and evaluation must see the same observations, so both build their envs here: ``HarvestVecEnv`` for
-the batch, on the ``HarvestConfig`` keyword arguments a run resolved (an env id's registered ones, read by
-``registered_kwargs``, under the run's overrides: ``run_config.env_kwargs``),
-frame stacking (along the colour axis) for the memoryless DQN baseline, the previous action and
-reward as inputs for recurrent agents that ask for them, and DRQN's visit targets.
+the batch, on the ``HarvestConfig`` keyword arguments a run resolved (``env_ids.env_kwargs``), frame stacking
+(along the colour axis) for the memoryless DQN baseline, the previous action and reward as inputs for recurrent
+agents that ask for them, and DRQN's visit targets.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
-from gh_harvest.errors import UserError
 from gh_harvest.vec_env import HarvestVecEnv
 from gh_harvest.visits import VecVisitTargets
 from gh_harvest.wrappers import VecPreviousActionReward
-
-DEFAULT_ENV_ID = "GreenhouseHarvest-v0"
-
-
-def registered_kwargs(env_id: str) -> dict[str, Any]:
-    """The ``HarvestConfig`` keyword arguments an env id was registered with."""
-    try:
-        spec = gym.spec(env_id)
-    except gym.error.Error:
-        ids = sorted(name for name in gym.registry if name.startswith("GreenhouseHarvest"))
-        raise UserError(f"unknown env id {env_id!r}; registered greenhouse ids: {', '.join(ids)}") from None
-    entry = spec.entry_point if isinstance(spec.entry_point, str) else ""
-    if not entry.startswith("gh_harvest."):
-        raise UserError(f"env id {env_id!r} is not a greenhouse environment of gh_harvest (entry point {entry!r})")
-    return dict(spec.kwargs)
 
 
 def make_vec_env(

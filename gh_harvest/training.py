@@ -31,11 +31,11 @@ from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.config import HarvestConfig
 from gh_harvest.curves import plot_curves
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import VALIDATION_SEED_START, EvaluationResult, evaluate, write_evaluation
+from gh_harvest.evaluation import evaluate
+from gh_harvest.evaluation_report import EvaluationResult, write_evaluation
 from gh_harvest.machine import machine_line
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
-from gh_harvest.run_config import to_yaml
 from gh_harvest.run_dir import (
     CHECKPOINTS,
     EPISODE_COLUMNS,
@@ -49,6 +49,8 @@ from gh_harvest.run_dir import (
     save_checkpoint,
     truncate_episode_log,
 )
+from gh_harvest.seeds import VALIDATION_SEED_START
+from gh_harvest.yaml_files import to_yaml
 
 
 @dataclass

@@ -22,7 +22,8 @@ import numpy as np
 
 from gh_harvest.actions import MOVES, PICK
 from gh_harvest.config import HarvestConfig
-from gh_harvest.layout import Layout, random_layout
+from gh_harvest.layout import Layout
+from gh_harvest.random_layouts import random_layout
 
 # Cell codes; the order matters: every code >= OBSTACLE blocks the robot.
 PLANT, FRUIT, BASE, OBSTACLE, OUTSIDE = 0, 1, 2, 3, 4

@@ -19,8 +19,9 @@ from types import ModuleType
 import pytest
 import torch as th
 
-from gh_harvest import DRQN, HarvestVecEnv
+from gh_harvest.drqn import DRQN
 from gh_harvest.machine import machine_line
+from gh_harvest.vec_env import HarvestVecEnv
 
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"

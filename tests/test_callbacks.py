@@ -9,9 +9,12 @@ import numpy as np
 import pytest
 import torch as th
 
-from gh_harvest import DRQN, HarvestConfig, HarvestVecEnv
+from gh_harvest import HarvestConfig
 from gh_harvest.callbacks import KeepBestOnValidation, training_env_kwargs
-from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
+from gh_harvest.drqn import DRQN
+from gh_harvest.evaluation import evaluate
+from gh_harvest.seeds import VALIDATION_SEED_START
+from gh_harvest.vec_env import HarvestVecEnv
 
 SMALL = {
     "height": 5,

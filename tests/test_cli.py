@@ -14,12 +14,14 @@ from cli_helpers import run_cli
 from PIL import Image
 from stable_baselines3.common.save_util import load_from_pkl
 
-from gh_harvest import DRQN, HarvestVecEnv
 from gh_harvest.algorithms import load_model
-from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
+from gh_harvest.drqn import DRQN
+from gh_harvest.evaluation import evaluate
 from gh_harvest.machine import machine_line
 from gh_harvest.run_dir import LOCK_FILE
+from gh_harvest.seeds import VALIDATION_SEED_START
 from gh_harvest.training import train as run_training
+from gh_harvest.vec_env import HarvestVecEnv
 
 TINY = ["--episodes", "8", "--n-envs", "2", "--eval-episodes", "3", "--checkpoint-every", "4", "--no-progress"]
 FAST_PPO = {
@@ -629,7 +631,7 @@ def test_curves_of_a_first_episode_show_its_point_and_say_why_a_panel_is_empty()
     ("value", "start", "end"), [(0.001, 0.001, 0.001), ("lin_0.002", 0.002, 0.0), ("lin_0.001_0.0001", 0.001, 0.0001)]
 )
 def test_learning_rate_values_are_a_number_or_a_linear_schedule_to_zero_or_to_an_end(value, start, end):
-    from gh_harvest.run_config import learning_rate
+    from gh_harvest.schedules import learning_rate
 
     rate = learning_rate(value)
     schedule = rate if callable(rate) else (lambda progress_remaining: rate)
@@ -641,7 +643,7 @@ def test_learning_rate_values_are_a_number_or_a_linear_schedule_to_zero_or_to_an
 @pytest.mark.parametrize("value", ["lin_", "lin_0.001_x", "cos_0.001", True, None])
 def test_a_bad_learning_rate_value_is_a_user_error(value):
     from gh_harvest.errors import UserError
-    from gh_harvest.run_config import learning_rate
+    from gh_harvest.schedules import learning_rate
 
     with pytest.raises(UserError, match="lin_<start>_<end>"):
         learning_rate(value)

@@ -12,12 +12,15 @@ import yaml
 from test_cli import run_cli
 
 import gh_harvest.evaluation
-from gh_harvest import DRQN, VARIANTS, HarvestConfig
+from gh_harvest import VARIANTS, HarvestConfig
 from gh_harvest.cli import app
+from gh_harvest.drqn import DRQN
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import EVAL_SEED_START, evaluate, write_evaluation
+from gh_harvest.evaluation import evaluate
+from gh_harvest.evaluation_report import write_evaluation
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import make_planner
+from gh_harvest.seeds import EVAL_SEED_START
 
 MULTI_FRUIT = "GreenhouseHarvest-MultiFruit-v0"
 QUICK = ["--episodes", "5", "--no-progress", "--no-compare"]
@@ -237,7 +240,8 @@ WIDE = {
 def test_every_algorithm_trains_and_evaluates_a_wider_window_in_the_envs_layout(capsys, tmp_path, case):
     from gh_harvest.algorithms import load_model
     from gh_harvest.animation import play_frames
-    from gh_harvest.evaluation import episode_layouts, observation_wrapping
+    from gh_harvest.evaluation import episode_layouts
+    from gh_harvest.model_wrapping import observation_wrapping
 
     algo, (radius, settings) = case.removesuffix("-stacked"), WIDE[case]
     env_kwargs = {"view_radius": radius}

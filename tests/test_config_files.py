@@ -15,10 +15,12 @@ import pytest
 import yaml
 from cli_helpers import run_cli
 
-from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
+from gh_harvest import HarvestEnv
 from gh_harvest.config import ConfigError, HarvestConfig
+from gh_harvest.drqn import DRQN
 from gh_harvest.errors import UserError
 from gh_harvest.run_config import PRESETS_DIR, load_preset, resolve
+from gh_harvest.vec_env import HarvestVecEnv
 
 MODELS = Path(__file__).parent.parent / "models"
 # Short enough that a check which let the run start would end quickly instead of training the paper's length.

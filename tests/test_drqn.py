@@ -15,9 +15,11 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.save_util import save_to_pkl
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
+from gh_harvest import HarvestEnv
+from gh_harvest.drqn import DRQN
 from gh_harvest.drqn.buffers import SequenceSamples
 from gh_harvest.drqn.drqn import greedy_accuracy, next_state_values
+from gh_harvest.vec_env import HarvestVecEnv
 from gh_harvest.visits import VecVisitTargets
 from gh_harvest.wrappers import VecPreviousActionReward
 

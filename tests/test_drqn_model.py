@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gh_harvest import DRQN
+from gh_harvest.drqn import DRQN
 from gh_harvest.evaluation import evaluate
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -87,7 +87,8 @@ def test_failure_modes_of_an_agent_whose_failures_are_known(monkeypatch):
     monkeypatch.syspath_prepend(str(MODELS.parent / "benchmarks"))
     from failure_modes import count_failures
 
-    from gh_harvest.evaluation import EVAL_SEED_START, episode_layouts
+    from gh_harvest.evaluation import episode_layouts
+    from gh_harvest.seeds import EVAL_SEED_START
 
     result = count_failures(AlwaysUp(), {}, episodes=60)
     assert result["failures"] == 60 and result["cycling (<= 10 cells in the last 50 steps)"] == 60

@@ -7,18 +7,14 @@ import pytest
 from sb3_contrib import RecurrentPPO
 from stable_baselines3 import DQN
 
-from gh_harvest import HarvestConfig, HarvestEnv, HarvestVecEnv
+from gh_harvest import HarvestConfig, HarvestEnv
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import (
-    EVAL_SEED_START,
-    EvaluationResult,
-    episode_layouts,
-    evaluate,
-    evaluation_layouts,
-    format_markdown,
-)
+from gh_harvest.evaluation import episode_layouts, evaluate, evaluation_layouts
+from gh_harvest.evaluation_report import EvaluationResult, format_markdown
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
+from gh_harvest.seeds import EVAL_SEED_START
+from gh_harvest.vec_env import HarvestVecEnv
 
 
 def test_episode_k_plays_the_layout_of_reset_with_seed_start_plus_k():
@@ -81,7 +77,7 @@ def test_a_plain_recurrent_ppo_on_a_window_sb3_transposed_plays_as_trained():
 
 def test_a_plain_frame_stacked_dqn_on_a_window_sb3_transposed_plays_and_replays_as_trained():
     from gh_harvest.episode import GreedyEpisode
-    from gh_harvest.evaluation import observation_wrapping
+    from gh_harvest.model_wrapping import observation_wrapping
 
     env_kwargs = {"view_radius": 3}
     model = DQN("MlpPolicy", make_vec_env(2, seed=0, env_kwargs=env_kwargs, frame_stack=2), seed=0, device="cpu",

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from gh_harvest import HarvestEnv
-from gh_harvest.evaluation import EVAL_SEED_START, evaluate
+from gh_harvest.evaluation import evaluate
 from gh_harvest.planners import FrontierPlanner, OraclePlanner, RandomPlanner, make_planner
+from gh_harvest.seeds import EVAL_SEED_START
 
 
 def play_single(planner, text: str, bind: bool = False, **kwargs):

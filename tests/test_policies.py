@@ -12,8 +12,10 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecTransposeImage, is_vecenv_wrapped
 
-from gh_harvest import DRQN, HarvestEnv, HarvestVecEnv
+from gh_harvest import HarvestEnv
+from gh_harvest.drqn import DRQN
 from gh_harvest.drqn.policy_registry import policy_entry_points
+from gh_harvest.vec_env import HarvestVecEnv
 from policies import GruQPolicy, LstmQPolicy
 
 EXTERNAL_MODULE = '''
@@ -202,7 +204,8 @@ def test_policies_reject_unsupported_spaces():
 
 
 def test_the_policy_alone_saves_and_loads(tmp_path):
-    from gh_harvest import DRQN, HarvestVecEnv
+    from gh_harvest.drqn import DRQN
+    from gh_harvest.vec_env import HarvestVecEnv
 
     policy = DRQN(
         "LstmQPolicy", HarvestVecEnv(2, seed=0), policy_kwargs={"net_arch": [8], "lstm_hidden_size": 8}

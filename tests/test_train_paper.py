@@ -14,7 +14,7 @@ import numpy as np
 import torch as th
 
 import gh_harvest.callbacks
-from gh_harvest import DRQN
+from gh_harvest.drqn import DRQN
 from gh_harvest.evaluation import evaluate
 from gh_harvest.machine import describe_machine
 

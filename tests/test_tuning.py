@@ -110,7 +110,7 @@ def test_a_base_value_outside_the_space_is_refused(tmp_path):
 
 @pytest.mark.parametrize("text", ["1e-5", "2e+20", "1.0e300", "3e-4", "1e5", "1.5e3"])
 def test_the_spelling_a_text_number_is_told_to_use_is_a_yaml_number(text):
-    from gh_harvest.run_config import text_number_hint
+    from gh_harvest.yaml_files import text_number_hint
 
     for integer in (False, True):
         hint = text_number_hint(text, integer=integer)
@@ -432,7 +432,7 @@ def test_layer_lists_are_searched_as_categorical_choices(tmp_path):
 
 
 def test_a_study_is_scored_on_validation_layouts_and_refuses_one_scored_on_held_out_ones(tiny_study, tmp_path):
-    from gh_harvest.evaluation import EVAL_SEED_START, VALIDATION_SEED_START
+    from gh_harvest.seeds import EVAL_SEED_START, VALIDATION_SEED_START
 
     record = yaml.safe_load((tiny_study / "tune.yaml").read_text())
     assert record["eval_seed"] == VALIDATION_SEED_START != EVAL_SEED_START
@@ -452,7 +452,8 @@ def test_a_study_is_scored_on_validation_layouts_and_refuses_one_scored_on_held_
 
 def test_a_trial_plays_with_its_own_rewards_and_is_scored_with_the_base_ones(tmp_path, monkeypatch):
     import tuning.objective as objective_module
-    from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
+    from gh_harvest.evaluation import evaluate
+    from gh_harvest.seeds import VALIDATION_SEED_START
     from tuning.base import build_model
     from tuning.objective import Objective
 
@@ -490,8 +491,9 @@ def test_a_trial_plays_with_its_own_rewards_and_is_scored_with_the_base_ones(tmp
 
 @pytest.mark.parametrize("agent", ["frontier planner", "untrained drqn"])
 def test_recounting_an_episode_s_return_with_other_rewards_equals_playing_them(tmp_path, agent):
-    from gh_harvest.evaluation import VALIDATION_SEED_START, evaluate
+    from gh_harvest.evaluation import evaluate
     from gh_harvest.planners import FrontierPlanner
+    from gh_harvest.seeds import VALIDATION_SEED_START
     from tuning.base import build_model
     from tuning.objective import REWARD_FIELDS
 

@@ -17,9 +17,11 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import gh_harvest
-from gh_harvest import VARIANTS, ConfigError, HarvestConfig, HarvestEnv, HarvestVecEnv, Layout, LayoutError
+from gh_harvest import VARIANTS, ConfigError, HarvestConfig, HarvestEnv, Layout, LayoutError
 from gh_harvest.actions import PICK
-from gh_harvest.layout import NAMED_LAYOUTS, plant_rows, random_layout
+from gh_harvest.layout import NAMED_LAYOUTS, plant_rows
+from gh_harvest.random_layouts import random_layout
+from gh_harvest.vec_env import HarvestVecEnv
 from gh_harvest.world import OBSTACLE, counter_uniforms
 
 GREEN, WHITE = (0, 255, 0), (255, 255, 255)

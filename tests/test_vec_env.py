@@ -8,8 +8,9 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 import gh_harvest
-from gh_harvest import ConfigError, HarvestConfig, HarvestVecEnv
+from gh_harvest import ConfigError, HarvestConfig
 from gh_harvest.layout import NAMED_LAYOUTS
+from gh_harvest.vec_env import HarvestVecEnv
 
 
 @pytest.mark.parametrize(

@@ -6,8 +6,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from gh_harvest import HarvestVecEnv
 from gh_harvest.make import make_vec_env
+from gh_harvest.vec_env import HarvestVecEnv
 from gh_harvest.visits import HOME_TARGETS, VISIT_TARGETS, VecVisitTargets
 from gh_harvest.wrappers import VecPreviousActionReward
 

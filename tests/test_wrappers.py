@@ -9,11 +9,13 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import gh_harvest
-from gh_harvest import DRQN, HarvestVecEnv
+from gh_harvest.drqn import DRQN
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import evaluate, evaluation_layouts, observation_wrapping
+from gh_harvest.evaluation import evaluate, evaluation_layouts
 from gh_harvest.make import make_vec_env
+from gh_harvest.model_wrapping import observation_wrapping
 from gh_harvest.run_config import resolve
+from gh_harvest.vec_env import HarvestVecEnv
 from gh_harvest.wrappers import PreviousActionReward, VecPreviousActionReward
 
 N_PIXELS = 27  # the 3x3 view's colour pixels

@@ -6,10 +6,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from gh_harvest.algorithms import build_algorithm, run_wrapping
 from gh_harvest.config import HarvestConfig
 from gh_harvest.errors import UserError
 from gh_harvest.make import make_vec_env
-from gh_harvest.run_config import parse_settings, resolve
+from gh_harvest.overrides import parse_settings
+from gh_harvest.run_config import resolve
 
 
 def load_base_config(path: str | Path | None, settings: Sequence[str] = ()) -> dict[str, Any]:
@@ -29,7 +31,5 @@ def load_base_config(path: str | Path | None, settings: Sequence[str] = ()) -> d
 
 def build_model(config: dict[str, Any], seed: int) -> Any:
     """A fresh DRQN of ``config`` on ``HarvestVecEnv(config['n_envs'], seed=seed)``, built as ``train`` does."""
-    from gh_harvest.algorithms import build_algorithm, run_wrapping
-
     env = make_vec_env(config["n_envs"], seed=seed, env_kwargs=config["env"], **run_wrapping(config))
     return build_algorithm(config, env, seed)

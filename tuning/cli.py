@@ -1,6 +1,7 @@
 """``gh-harvest tune``: an Optuna study of the rewards, the epsilon schedule and the network, against Table I.
 
-Importing this module is cheap (Optuna, torch and SB3 load when the command runs), so the CLI starts fast.
+Importing this module is cheap (Optuna, torch and SB3 load when the command runs), so the CLI starts fast. It is
+the ``tune`` command of the ``gh_harvest.commands`` entry-point group.
 """
 
 from __future__ import annotations
@@ -14,9 +15,8 @@ from typing import Annotated
 import typer
 
 from gh_harvest.errors import UserError
-from gh_harvest.run_config import MAX_SEED
-
-TUNE_RECORD = "tune.yaml"
+from gh_harvest.seeds import MAX_SEED
+from tuning.options import TuneOptions, check_out
 
 
 def tune(
@@ -88,8 +88,9 @@ def tune(
         raise UserError(f"--n-evals ({n_evals}) cannot exceed --episodes ({episodes})")
     if not study_name.strip():
         raise UserError("--study-name must not be empty")
-    _check_out(out, storage)
+    check_out(out, storage)
 
+    # Optuna, torch and SB3 load here, once the options passed: --help and a bad option stay fast.
     from tuning.run import run_study
     from tuning.study import make_pruner, make_sampler
 
@@ -97,7 +98,7 @@ def tune(
     make_sampler(sampler, 0)
     make_pruner(pruner)
 
-    run_study(
+    options = TuneOptions(
         out=out,
         storage=storage,
         study_name=study_name,
@@ -114,20 +115,9 @@ def tune(
         seed=seed,
         space_file=space,
         config_file=config,
-        settings=set_ or [],
+        set_items=tuple(set_ or ()),
         heartbeat=heartbeat,
         command=shlex.join(["gh-harvest", *sys.argv[1:]]),  # as train records its command
         started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     )
-
-
-def _check_out(out: Path, storage: str | None) -> None:
-    """``--out`` must be new, empty, or a tuning directory: never a training run or other files to overwrite."""
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out} is a file; give a directory")
-    if out.is_dir() and any(out.iterdir()) and not (out / TUNE_RECORD).exists():
-        if (out / "study.journal").exists() and storage is None:
-            return  # a study whose first worker was stopped before it wrote its record
-        raise UserError(
-            f"--out {out} holds files but no {TUNE_RECORD}: it is not a tuning directory; choose a new --out"
-        )
+    run_study(options)

@@ -31,7 +31,9 @@ import optuna
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
-from gh_harvest.evaluation import VALIDATION_SEED_START, EvaluationResult, evaluate
+from gh_harvest.evaluation import evaluate
+from gh_harvest.evaluation_report import EvaluationResult
+from gh_harvest.seeds import VALIDATION_SEED_START
 from tuning.report import CONFIG_ATTR, METRICS_ATTR, PRUNED_REASON_ATTR, SEEDS_ATTR
 from tuning.space import SearchSpace
 from tuning.storage import FAIL_REASON_ATTR, WORKER_ATTR, enqueue_retry, worker_id

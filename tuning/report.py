@@ -12,7 +12,7 @@ import optuna
 import yaml
 from optuna.trial import FrozenTrial, TrialState
 
-from gh_harvest.evaluation import format_metric
+from gh_harvest.evaluation_report import format_metric
 from tuning.storage import BASE_TRIAL_ATTR, FAIL_REASON_ATTR, RETRY_ATTR
 from tuning.study import SETTINGS_ATTR
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import shlex
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,12 +16,12 @@ from optuna.trial import FrozenTrial, TrialState
 from gh_harvest.console import say
 from gh_harvest.drqn import DRQN, resolve_policy
 from gh_harvest.errors import UserError
-from gh_harvest.evaluation import VALIDATION_SEED_START
 from gh_harvest.machine import machine_line
-from gh_harvest.run_config import MAX_SEED, load_yaml_file
+from gh_harvest.seeds import MAX_SEED, VALIDATION_SEED_START
+from gh_harvest.yaml_files import load_yaml_file
 from tuning.base import build_model, load_base_config
-from tuning.cli import TUNE_RECORD
 from tuning.objective import Objective
+from tuning.options import TUNE_RECORD, TuneOptions
 from tuning.report import PRUNED_REASON_ATTR, best_trial, write_results
 from tuning.space import SearchSpace, constructor_default
 from tuning.storage import (
@@ -44,39 +43,18 @@ FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
 TRIAL_ERRORS = (RuntimeError, ValueError, FloatingPointError, UserError)
 
 
-def run_study(
-    out: Path,
-    storage: str | None,
-    study_name: str,
-    sampler: str,
-    pruner: str,
-    n_trials: int,
-    max_trials: int | None,
-    timeout: float | None,
-    n_jobs: int,
-    episodes: int,
-    seeds: int,
-    n_evals: int,
-    eval_episodes: int,
-    seed: int | None,
-    space_file: Path | None,
-    config_file: Path | None,
-    settings: Sequence[str],
-    heartbeat: int,
-    command: str,
-    started: str,
-) -> None:
-    """Run ``n_trials`` trials of study ``study_name`` in ``storage`` (created if new) and write ``out``'s results."""
-    seed_given = seed is not None
+def run_study(options: TuneOptions) -> None:
+    """Run ``options.n_trials`` trials of its study (created if new) and write the results under ``options.out``."""
+    out, storage, study_name, seeds = options.out, options.storage, options.study_name, options.seeds
     th.set_num_threads(1)
     optuna.logging.set_verbosity(optuna.logging.ERROR)  # trials are reported by _print_trial
-    base_config = load_base_config(config_file, settings)
-    space = SearchSpace.from_file(space_file)
+    base_config = load_base_config(options.config_file, options.set_items)
+    space = SearchSpace.from_file(options.space_file)
     space.check_config(base_config)
     _check_record(out, study_name, storage)
-    seed = base_config["seed"] if seed is None else seed
+    seed = base_config["seed"] if options.seed is None else options.seed
     if seed + seeds - 1 > MAX_SEED:  # a trial trains seed .. seed + seeds - 1; numpy's seeds are 32-bit
-        source = "--seed" if seed_given else "the base config's seed"
+        source = "--seed" if options.seed is not None else "the base config's seed"
         raise UserError(f"{source} {seed} + --seeds {seeds} - 1 exceeds the largest seed, {MAX_SEED}; lower it")
     try:
         policy_class = resolve_policy(base_config["drqn"].get("policy", "LstmQPolicy"), DRQN.policy_aliases)
@@ -86,16 +64,16 @@ def run_study(
     settings = {
         "base_config": base_config,
         "space": space.text,
-        "episodes": episodes,
+        "episodes": options.episodes,
         "seeds": seeds,
-        "n_evals": n_evals,
-        "eval_episodes": eval_episodes,
+        "n_evals": options.n_evals,
+        "eval_episodes": options.eval_episodes,
         # Validation layouts, never the held-out ones: a study scored on those (1_000_000) is refused on join.
         "eval_seed": VALIDATION_SEED_START,
         "seed": seed,
         # Workers with another sampler or pruner would draw or stop their trials by other rules.
-        "sampler": sampler,
-        "pruner": pruner,
+        "sampler": options.sampler,
+        "pruner": options.pruner,
     }
     new_out = not out.exists()
     try:
@@ -103,46 +81,62 @@ def run_study(
     except OSError as error:
         raise UserError(f"cannot create --out {out}: {error.strerror}; choose another directory") from None
     try:
-        study_storage = open_storage(storage, out, heartbeat)
+        study_storage = open_storage(storage, out, options.heartbeat)
         journal = journal_path(storage, out)
         lock_file = (journal.parent / f".{journal.name}.workers.lock") if journal else out / ".workers.lock"
         with local_lock(lock_file):
             study, created = create_or_join(
-                study_storage, study_name, settings, base_params, make_sampler(sampler, seed), make_pruner(pruner)
+                study_storage,
+                study_name,
+                settings,
+                base_params,
+                make_sampler(options.sampler, seed),
+                make_pruner(options.pruner),
             )
             retried = retry_dead_local_workers(study) if journal else []
     except UserError:
         if new_out:
             _remove_if_only_locks(out)  # a failed start leaves no empty --out behind
         raise
-    _record(out, study_name, storage, settings, command, started, created)
+    _record(out, study_name, storage, settings, options.command, options.started, created)
     done_before = len(study.get_trials(deepcopy=False, states=FINISHED))
-    if max_trials is not None and done_before >= max_trials:
+    if options.max_trials is not None and done_before >= options.max_trials:
         write_results(study, out)
-        say(f"study {study_name} already has {done_before} finished trial(s) (--max-trials {max_trials})")
+        say(f"study {study_name} already has {done_before} finished trial(s) (--max-trials {options.max_trials})")
         return
     say(
         f"{'created' if created else 'joined'} study {study_name} "
         f"({done_before} finished trial(s){f', retrying {retried}' if retried else ''}); "
-        f"this worker runs {_trials_to_run(n_trials, max_trials, done_before)} of {episodes} episodes x {seeds} seed(s)"
+        f"this worker runs {_trials_to_run(options.n_trials, options.max_trials, done_before)} "
+        f"of {options.episodes} episodes x {seeds} seed(s)"
     )
-    if n_jobs > 1:
+    if options.n_jobs > 1:
         say(
-            f"--n-jobs {n_jobs}: trials train in threads that share numpy's and torch's random streams, so a trial's "
-            "training does not repeat from its seed; for parallel trials that do, run several workers on this --out"
+            f"--n-jobs {options.n_jobs}: trials train in threads that share numpy's and torch's random streams, so a "
+            "trial's training does not repeat from its seed; for parallel trials that do, run several workers on this "
+            "--out"
         )
     objective = Objective(
-        base_config, space, build_model, episodes, seeds, n_evals, eval_episodes, seed, settings["eval_seed"]
+        base_config,
+        space,
+        build_model,
+        options.episodes,
+        seeds,
+        options.n_evals,
+        options.eval_episodes,
+        seed,
+        settings["eval_seed"],
     )
     try:
         try:
             study.optimize(
                 objective,
-                n_trials=n_trials,
-                timeout=timeout,
-                n_jobs=n_jobs,
+                n_trials=options.n_trials,
+                timeout=options.timeout,
+                n_jobs=options.n_jobs,
                 catch=TRIAL_ERRORS,
-                callbacks=[_print_trial] + ([MaxTrialsCallback(max_trials, states=FINISHED)] if max_trials else []),
+                callbacks=[_print_trial]
+                + ([MaxTrialsCallback(options.max_trials, states=FINISHED)] if options.max_trials else []),
                 gc_after_trial=True,
             )
         finally:

@@ -12,8 +12,10 @@ from decimal import MAX_EMAX, MIN_EMIN, Context, Decimal, localcontext
 from pathlib import Path
 from typing import Any
 
+from gh_harvest.algorithm_arguments import check_argument_types, constructor_hints
 from gh_harvest.errors import UserError
-from gh_harvest.run_config import NotAMapping, load_yaml_file, set_path, text_number_hint
+from gh_harvest.overrides import NotAMapping, set_path
+from gh_harvest.yaml_files import load_yaml_file, text_number_hint
 
 DEFAULT_SPACE = "space.yaml"
 _KEYS = {
@@ -144,8 +146,6 @@ class SearchSpace:
         greenhouse refuses (an unknown ``exploration_decay``, a negative ``max_steps``) fails only the trials that
         draw it.
         """
-        from gh_harvest.run_config import check_argument_types, constructor_hints
-
         sections = {"env", config.get("algo")}
         env_settings = constructor_hints("env")
         for p in self.params:

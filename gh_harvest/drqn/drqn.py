@@ -32,7 +32,6 @@ from torch.nn import functional as F
 from gh_harvest.drqn.arguments import check_arguments
 from gh_harvest.drqn.buffers import SequenceReplayBuffer, SequenceSamples
 from gh_harvest.drqn.policy_registry import check_recurrent_q_policy, resolve_policy
-from policies.lstm_q import LstmQNetwork, LstmQPolicy
 
 SelfDRQN = TypeVar("SelfDRQN", bound="DRQN")
 
@@ -143,15 +142,16 @@ class DRQN(OffPolicyAlgorithm):
         setting alone); one thread is much faster for these small networks on a shared CPU.
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"LstmQPolicy": LstmQPolicy}
-    policy: LstmQPolicy
-    q_net: LstmQNetwork
-    q_net_target: LstmQNetwork
+    # Empty: every policy, LstmQPolicy included, comes from the gh_harvest.policies entry-point group.
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {}
+    policy: BasePolicy
+    q_net: th.nn.Module
+    q_net_target: th.nn.Module
     replay_buffer: SequenceReplayBuffer
 
     def __init__(
         self,
-        policy: str | type[LstmQPolicy],
+        policy: str | type[BasePolicy],
         env: GymEnv | str,
         learning_rate: float | Schedule = 1e-3,
         buffer_size: int = 100_000,
