@@ -151,7 +151,7 @@ def test_the_import_benchmark_names_its_command_and_commit_and_finds_no_torch_in
 
 @pytest.mark.parametrize(
     ("args", "phrase"),
-    [(["--repeats", "0"], "must be 1 or more"), (["--baseline", "nowhere"], "holds no gh_harvest package")],
+    [(["--repeats", "0"], "must be 1 or more"), (["--baseline", "no-such-commit"], "is no commit of this repository")],
 )
 def test_the_import_benchmark_refuses_bad_options_in_one_line(args, phrase):
     done = run_bench_import(*args)
