@@ -336,15 +336,15 @@ def test_replay_comes_out_normalized_as_the_network_acts_with_vec_normalize():
     model = small_drqn(venv)
     model.learn(400)
     buffer = model.replay_buffer
-    np.random.seed(3)
+    buffer.rng = np.random.default_rng(3)
     raw = buffer.sample(8)
-    np.random.seed(3)
+    buffer.rng = np.random.default_rng(3)
     normalized = buffer.sample(8, env=venv)
     np.testing.assert_allclose(normalized.observations.numpy(), venv.normalize_obs(raw.observations.numpy()), rtol=1e-6)
     np.testing.assert_allclose(normalized.rewards.numpy(), venv.normalize_reward(raw.rewards.numpy()), rtol=1e-6)
     seen = []
     sample = buffer.sample
-    buffer.sample = lambda batch_size, env=None: seen.append(env) or sample(batch_size, env)  # type: ignore[method-assign]
+    buffer.sample = lambda batch_size, env=None, extent=None: seen.append(env) or sample(batch_size, env, extent)  # type: ignore[method-assign]
     model.train(1, 8)
     assert seen == [venv], "the learner samples through the VecNormalize that the acting network sees through"
 

@@ -30,6 +30,8 @@ ARGUMENT_RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "action_count_loss": (lambda v: 0 <= v < math.inf, "a finite weight >= 0"),
     "auxiliary_loss": (lambda v: 0 <= v < math.inf, "a finite weight >= 0"),
     "auxiliary_targets": (lambda v: v >= 0, "0 or more entries"),
+    "priority_exponent": (lambda v: 0 <= v < math.inf, "a finite exponent >= 0 (0: uniform replay)"),
+    "importance_exponent": (lambda v: 0 <= v <= 1, "between 0 and 1 (1: unbiased importance weights)"),
     "stats_window_size": (lambda v: v >= 1, "a positive number of episodes"),
     "n_torch_threads": (lambda v: v >= 1, "a positive number of threads, or None (YAML: null; torch's own setting)"),
 }

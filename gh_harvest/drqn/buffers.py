@@ -11,6 +11,18 @@ from stable_baselines3.common.buffers import BaseBuffer
 from stable_baselines3.common.vec_env import VecNormalize
 
 
+class Extent(NamedTuple):
+    """What ``sample`` may read: the write pointer and fullness at a moment, less ``reserve`` oldest steps per env.
+
+    A learner sampling while collection goes on reads a frozen extent, and reserves the steps the collector
+    will overwrite meanwhile (the oldest ones, once the buffer is full).
+    """
+
+    pos: int
+    full: bool
+    reserve: int = 0
+
+
 class SequenceSamples(NamedTuple):
     """A batch of ``batch`` windows of ``window = burn_in + seq_len`` steps, time first.
 
@@ -30,6 +42,13 @@ class SequenceSamples(NamedTuple):
     state: tuple[th.Tensor, th.Tensor]  # (h, c), each (n_layers, batch, hidden): the stored state before step 0
     action_counts: th.Tensor  # (window, batch, n_actions) float32: each action's count in the episode before the step
     auxiliary_targets: th.Tensor | None = None  # (window, batch, k) float32: each step's info["auxiliary_target"]
+    weights: th.Tensor | None = None  # (batch,) float32: importance weights of prioritized sampling (None: uniform)
+    starts: tuple[np.ndarray, np.ndarray] | None = None  # (physical step, env) of each window's first trained step
+
+
+def tensor_of(x: np.ndarray, device: th.device | str) -> th.Tensor:
+    """A float32 tensor of ``x`` on ``device``."""
+    return th.as_tensor(np.asarray(x, dtype=np.float32), device=device)
 
 
 class SequenceReplayBuffer(BaseBuffer):
@@ -60,6 +79,12 @@ class SequenceReplayBuffer(BaseBuffer):
         200-step episode is trained on as often as a 20-step one (instead of ten times as often).
     :param auxiliary_targets: entries of each step's ``info["auxiliary_target"]`` to store (0: none stored).
     :param optimize_memory_usage: unsupported (accepted for SB3's constructor call); must be False.
+    :param priority_exponent: prioritized replay (R2D2's): a training start is drawn with probability proportional
+        to its priority to this power (0: uniformly); a new step's priority is the highest of the last update, and
+        ``update_priorities`` sets the priorities of the windows just trained on.
+    :param importance_exponent: the importance-sampling exponent of prioritized draws' loss weights (1: unbiased).
+    :param seed: seed of the buffer's own generator of windows (``rng``), apart from numpy's global one, so
+        sampling on a learner thread draws the same windows however the threads interleave.
     """
 
     def __init__(
@@ -75,6 +100,9 @@ class SequenceReplayBuffer(BaseBuffer):
         balance_episodes: bool = False,
         auxiliary_targets: int = 0,
         optimize_memory_usage: bool = False,
+        priority_exponent: float = 0.0,
+        importance_exponent: float = 0.6,
+        seed: int | None = None,
     ):
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
         self.buffer_size = max(buffer_size // n_envs, 1)  # steps per env, as SB3's ReplayBuffer counts them
@@ -86,6 +114,14 @@ class SequenceReplayBuffer(BaseBuffer):
         self.burn_in = 0 if episode_windows else burn_in
         self.episode_windows = episode_windows
         self.balance_episodes = balance_episodes
+        self.rng = np.random.default_rng(seed)
+        if priority_exponent and (episode_windows or balance_episodes):
+            raise ValueError(
+                "prioritized replay draws training starts anywhere: not with episode_windows or balance_episodes"
+            )
+        self.priority_exponent = priority_exponent
+        self.importance_exponent = importance_exponent
+        self.max_priority = 1.0
         shape = (self.buffer_size, self.n_envs)
         self.observations = np.zeros((*shape, *self.obs_shape), dtype=observation_space.dtype)
         self.next_observations = np.zeros_like(self.observations)
@@ -99,6 +135,8 @@ class SequenceReplayBuffer(BaseBuffer):
         self.action_counts = np.zeros((*shape, self.n_actions), dtype=np.float32)
         self._running_counts = np.zeros((self.n_envs, self.n_actions), dtype=np.float32)
         self.auxiliary_targets = np.zeros((*shape, auxiliary_targets), dtype=np.float32) if auxiliary_targets else None
+        # Priorities to the exponent; NaN until the learner first samples the step (it then gets max_priority).
+        self.scaled_priorities = np.full(shape, np.nan, dtype=np.float64) if priority_exponent else None
         # The LSTM state arrays take their size from the first state stored.
         self.hidden: np.ndarray | None = None
         self.cell: np.ndarray | None = None
@@ -139,6 +177,8 @@ class SequenceReplayBuffer(BaseBuffer):
         self.terminated[p] = done & ~timeout
         self.episode_end[p] = done
         self.episode_step[p] = episode_step
+        if self.scaled_priorities is not None:
+            self.scaled_priorities[p] = np.nan
         self.hidden[p] = h
         self.cell[p] = c
         self._running_counts[np.asarray(episode_step).reshape(self.n_envs) == 0] = 0.0
@@ -167,29 +207,66 @@ class SequenceReplayBuffer(BaseBuffer):
             newest = (self.pos - 1) % self.buffer_size
             self.episode_end[newest] = True
 
-    def _window_starts(self, batch_size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def extent(self, reserve: int = 0) -> Extent:
+        """The steps stored now, for a later ``sample``; ``reserve``: steps per env about to be overwritten."""
+        return Extent(self.pos, self.full, reserve if self.full else 0)
+
+    def _stored(self, extent: Extent | None) -> tuple[int, int]:
+        """How many steps per env ``extent`` (None: now) holds, and the physical index of its oldest."""
+        pos, full, reserve = extent or self.extent()
+        if not full:
+            return pos, 0
+        return self.buffer_size - reserve, (pos + reserve) % self.buffer_size
+
+    def _window_starts(self, batch_size: int, count: int, oldest: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per window: env, logical index (0 = oldest stored step) of its first step, and of its first trained step."""
-        count = self.size()
-        oldest = self.pos if self.full else 0
+        rng = self.rng
         if self.episode_windows:
             # Logical positions of stored episode starts (an episode whose start was overwritten is never drawn).
             starts = np.flatnonzero(np.roll(self.episode_step[:count], -oldest, axis=0).ravel() == 0)
             if len(starts) == 0:
                 raise self._no_episode_start()
-            pick = starts[np.random.randint(0, len(starts), size=batch_size)]
+            pick = starts[rng.integers(0, len(starts), size=batch_size)]
             first, env = np.divmod(pick, self.n_envs)
             return env, first, first
         if self.balance_episodes:
             env, episode_start, length = self._episode_spans(count, oldest)
-            pick = np.random.randint(0, len(env), size=batch_size)
+            pick = rng.integers(0, len(env), size=batch_size)
             env, episode_start = env[pick], episode_start[pick]
-            train_start = episode_start + (np.random.rand(batch_size) * length[pick]).astype(np.int64)
+            train_start = episode_start + (rng.random(batch_size) * length[pick]).astype(np.int64)
             return env, np.maximum(train_start - self.burn_in, episode_start), train_start
-        env = np.random.randint(0, self.n_envs, size=batch_size)
-        train_start = np.random.randint(0, count, size=batch_size)
+        if self.scaled_priorities is not None:
+            env, train_start = self._prioritized_starts(batch_size, count, oldest)
+        else:
+            env = rng.integers(0, self.n_envs, size=batch_size)
+            train_start = rng.integers(0, count, size=batch_size)
         steps_into_episode = self.episode_step[(oldest + train_start) % self.buffer_size, env]
         first = np.maximum.reduce([train_start - self.burn_in, train_start - steps_into_episode, np.zeros_like(env)])
         return env, first, train_start
+
+    def _prioritized_starts(self, batch_size: int, count: int, oldest: int) -> tuple[np.ndarray, np.ndarray]:
+        """Envs and logical training starts drawn by priority (``priority_exponent``); keeps their probabilities."""
+        assert self.scaled_priorities is not None
+        rows = (oldest + np.arange(count)) % self.buffer_size
+        scaled = self.scaled_priorities[rows]
+        unset = np.isnan(scaled)
+        if unset.any():  # steps stored since the last draw
+            scaled[unset] = self.max_priority**self.priority_exponent
+            self.scaled_priorities[rows] = scaled
+        cumulative = np.cumsum(scaled.ravel())
+        picks = np.searchsorted(cumulative, self.rng.random(batch_size) * cumulative[-1], side="right")
+        picks = np.minimum(picks, cumulative.size - 1)  # a draw of exactly the total
+        self._draw_probability = scaled.ravel()[picks] / cumulative[-1]
+        self._draw_population = cumulative.size
+        train_start, env = np.divmod(picks, self.n_envs)
+        return env, train_start
+
+    def update_priorities(self, starts: tuple[np.ndarray, np.ndarray], priorities: np.ndarray) -> None:
+        """Set the priorities of training starts ``(physical step, env)`` (those of a sample's ``starts``)."""
+        assert self.scaled_priorities is not None
+        priorities = np.maximum(np.asarray(priorities, dtype=np.float64), 1e-6)
+        self.scaled_priorities[starts] = priorities**self.priority_exponent
+        self.max_priority = float(priorities.max())  # the latest batch's: an early outlier would outweigh all
 
     def _no_episode_start(self) -> RuntimeError:
         """The error for sampling whole episodes from a buffer that holds no episode's first step."""
@@ -220,17 +297,20 @@ class SequenceReplayBuffer(BaseBuffer):
     def _get_samples(self, batch_inds: np.ndarray, env: Any = None) -> SequenceSamples:  # type: ignore[override]
         raise NotImplementedError("SequenceReplayBuffer samples windows, not single steps: use sample()")
 
-    def sample(self, batch_size: int, env: VecNormalize | None = None) -> SequenceSamples:  # type: ignore[override]
+    def sample(  # type: ignore[override]
+        self, batch_size: int, env: VecNormalize | None = None, extent: Extent | None = None
+    ) -> SequenceSamples:
         """``batch_size`` windows, drawn as ``_window_starts`` does (the class docstring says where they open).
 
         :param env: the ``VecNormalize`` that collected the steps, if any: the stored original observations and
             rewards come out normalized by its current statistics, as SB3's ``ReplayBuffer`` does.
+        :param extent: read only these steps (``extent()``'s), not those stored since; None: all stored now.
         """
-        if self.size() == 0:
+        count, oldest = self._stored(extent)
+        if count <= 0:
             raise RuntimeError("cannot sample from an empty replay buffer")
         assert self.hidden is not None and self.cell is not None
-        env_idx, first, train_start = self._window_starts(batch_size)
-        count, oldest = self.size(), (self.pos if self.full else 0)
+        env_idx, first, train_start = self._window_starts(batch_size, count, oldest)
         offsets = np.arange(self.window)
         logical = first[:, None] + offsets[None, :]  # (batch, window)
         physical = (oldest + logical) % self.buffer_size
@@ -241,6 +321,11 @@ class SequenceReplayBuffer(BaseBuffer):
         ended_before = np.cumsum(episode_end, axis=1) - episode_end
         valid = stored & (ended_before == 0)
         trained = (logical >= train_start[:, None]) & (logical < train_start[:, None] + self.seq_len)
+        weights = starts = None
+        if self.scaled_priorities is not None:
+            weights = (self._draw_population * self._draw_probability) ** -self.importance_exponent
+            weights = tensor_of(weights / weights.max(), self.device)
+            starts = ((oldest + train_start) % self.buffer_size, env_idx)
 
         # Gathered time first, (window, batch, ...), as the LSTM takes them: indexing with the transposed
         # indices writes that layout directly.
@@ -269,4 +354,6 @@ class SequenceReplayBuffer(BaseBuffer):
             auxiliary_targets=None
             if self.auxiliary_targets is None
             else tensor(self.auxiliary_targets[steps, step_envs]),
+            weights=weights,
+            starts=starts,
         )

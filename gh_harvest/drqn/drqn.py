@@ -24,13 +24,21 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_pkl
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, RolloutReturn, Schedule, TrainFreq
+from stable_baselines3.common.type_aliases import (
+    GymEnv,
+    MaybeCallback,
+    RolloutReturn,
+    Schedule,
+    TrainFreq,
+    TrainFrequencyUnit,
+)
 from stable_baselines3.common.utils import polyak_update, safe_mean, should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv, VecTransposeImage
 from torch.nn import functional as F
 
 from gh_harvest.drqn.arguments import check_arguments
-from gh_harvest.drqn.buffers import SequenceReplayBuffer, SequenceSamples
+from gh_harvest.drqn.background import BackgroundLearner
+from gh_harvest.drqn.buffers import Extent, SequenceReplayBuffer, SequenceSamples
 from gh_harvest.drqn.policy_registry import check_recurrent_q_policy, resolve_policy
 
 SelfDRQN = TypeVar("SelfDRQN", bound="DRQN")
@@ -65,6 +73,13 @@ def next_state_values(online_q: th.Tensor, target_q: th.Tensor, double_q: bool) 
     if double_q:
         return target_q.gather(-1, online_q.argmax(dim=-1, keepdim=True)).squeeze(-1)
     return target_q.max(dim=-1).values
+
+
+def sequence_priorities(q_values: th.Tensor, targets: th.Tensor, mask: th.Tensor, eta: float = 0.9) -> np.ndarray:
+    """R2D2's priority of each window (batch,): ``eta * max + (1 - eta) * mean`` of its trained steps' |TD errors|."""
+    errors = (q_values.detach() - targets).abs() * mask
+    mean = errors.sum(dim=0) / mask.sum(dim=0).clamp(min=1.0)
+    return (eta * errors.max(dim=0).values + (1.0 - eta) * mean).cpu().numpy()
 
 
 def greedy_accuracy(q_values: th.Tensor, actions: th.Tensor, targets: th.Tensor, mask: th.Tensor) -> float:
@@ -140,6 +155,14 @@ class DRQN(OffPolicyAlgorithm):
         policy gets an ``auxiliary_head`` of that size.
     :param n_torch_threads: torch intra-op threads set when the model is built or loaded (None leaves torch's
         setting alone); one thread is much faster for these small networks on a shared CPU.
+    :param priority_exponent: prioritized sequence replay (R2D2's; 0: uniform): a window's training start is
+        drawn with probability proportional to its priority to this power, the priority being
+        ``0.9 * max + 0.1 * mean`` of its last absolute TD errors; losses carry importance weights.
+    :param importance_exponent: the exponent of those importance weights (1: unbiased; R2D2: 0.6).
+    :param learner_thread: inside ``learn``, run each training's gradient steps on a second thread while the
+        next ``train_freq`` env steps are collected (Ape-X's actor-learner split, on two cores): acting then
+        uses the weights of one training earlier. Results still repeat from the seed. Needs ``train_freq``
+        in steps; off, the two alternate as in SB3's DQN.
     """
 
     # Empty: every policy, LstmQPolicy included, comes from the gh_harvest.policies entry-point group.
@@ -184,6 +207,9 @@ class DRQN(OffPolicyAlgorithm):
         seed: int | None = None,
         device: th.device | str = "auto",
         n_torch_threads: int | None = 1,
+        priority_exponent: float = 0.0,
+        importance_exponent: float = 0.6,
+        learner_thread: bool = True,
         _init_setup_model: bool = True,
     ) -> None:
         check_arguments(locals())
@@ -196,6 +222,9 @@ class DRQN(OffPolicyAlgorithm):
         if auxiliary_targets:
             policy_kwargs = {"auxiliary_targets": auxiliary_targets, **(policy_kwargs or {})}
             replay_buffer_kwargs = {"auxiliary_targets": auxiliary_targets, **(replay_buffer_kwargs or {})}
+        if priority_exponent:
+            priorities = {"priority_exponent": priority_exponent, "importance_exponent": importance_exponent}
+            replay_buffer_kwargs = priorities | (replay_buffer_kwargs or {})
         super().__init__(
             policy,
             env,
@@ -236,9 +265,15 @@ class DRQN(OffPolicyAlgorithm):
         self.auxiliary_loss = auxiliary_loss
         self.auxiliary_targets = auxiliary_targets
         self.n_torch_threads = n_torch_threads
+        self.priority_exponent = priority_exponent
+        self.importance_exponent = importance_exponent
+        self.learner_thread = learner_thread
         self.exploration_rate = 0.0  # greedy until learn starts the schedule, as SB3's DQN
         self._n_calls = 0
         self._total_episodes: int | None = None  # the episode count at which learn stops, when it got one
+        self._target_updates_due = 0  # polyak updates owed since the last training (applied at its start)
+        self._learner = BackgroundLearner()
+        self._in_learn = False
         if _init_setup_model:
             self._setup_model()
 
@@ -264,6 +299,7 @@ class DRQN(OffPolicyAlgorithm):
                 device=self.device,
                 n_envs=self.n_envs,
                 **{"seq_len": self.seq_len, "burn_in": self.burn_in, "episode_windows": self.episode_windows}
+                | {"seed": self.seed}
                 | self.replay_buffer_kwargs,
             )
         self.policy = self.policy_class(
@@ -276,6 +312,8 @@ class DRQN(OffPolicyAlgorithm):
             raise ValueError("train_freq in episodes needs a single env; count it in steps with several envs")
         self.q_net = self.policy.q_net
         self.q_net_target = self.policy.q_net_target
+        # The learner thread trains the policy while the collection acts with this copy, synced each training.
+        self._acting_policy = deepcopy(self.policy) if self._threaded() else self.policy
         if self.action_count_loss > 0 and getattr(self.q_net, "count_head", None) is None:
             raise ValueError("action_count_loss needs a policy with a count_head (LstmQPolicy: action_count_head=True)")
         if self.auxiliary_loss > 0 and getattr(self.q_net, "auxiliary_head", None) is None:
@@ -343,6 +381,7 @@ class DRQN(OffPolicyAlgorithm):
 
         The state advances on every call, whether the action taken is greedy or random.
         """
+        self._wait_for_learner()  # the weights of every training so far
         actions, state = self.policy.predict(observation, state, episode_start, deterministic)
         if not deterministic and self.exploration_rate > 0.0:
             flat = np.atleast_1d(actions)
@@ -364,7 +403,7 @@ class DRQN(OffPolicyAlgorithm):
                 h[:, starts] = 0.0  # in place: the previous step's state was already copied into the buffer
                 c[:, starts] = 0.0
         self._acting_state = (h, c)
-        actions, self._lstm_state = self.policy.act(self._last_obs, self._acting_state)  # type: ignore[arg-type]
+        actions, self._lstm_state = self._acting_policy.act(self._last_obs, self._acting_state)  # type: ignore[arg-type]
         rate = 1.0 if self.num_timesteps < learning_starts else self.exploration_rate
         if rate > 0.0:
             explore = np.flatnonzero(np.random.rand(n_envs) < rate)
@@ -473,10 +512,14 @@ class DRQN(OffPolicyAlgorithm):
         return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training=True)
 
     def _on_step(self) -> None:
-        """Update the target network every ``target_update_interval`` env steps, and epsilon."""
+        """Count a target-network update every ``target_update_interval`` env steps, and update epsilon.
+
+        The update itself waits for the next training: the online network changes only there, so it is
+        the update SB3's DQN makes at this step, and it never races the learner thread.
+        """
         self._n_calls += 1
         if self._n_calls % max(self.target_update_interval // self.n_envs, 1) == 0:
-            polyak_update(self.q_net.parameters(), self.q_net_target.parameters(), self.tau)
+            self._target_updates_due += 1
         self.exploration_rate = self.epsilon(self.exploration_progress())
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
 
@@ -514,17 +557,37 @@ class DRQN(OffPolicyAlgorithm):
     def train(self, gradient_steps: int, batch_size: int = 16) -> None:
         """``gradient_steps`` updates of the online network, each on ``batch_size`` windows from the replay buffer.
 
+        Inside ``learn`` with ``learner_thread``, they start on the learner thread and this returns at once;
+        their figures are logged at the next training. Elsewhere they run here, before this returns.
+        """
+        if not (self._in_learn and self._threaded()):
+            self._update_learning_rate(self.policy.optimizer)
+            self._log_training(self._gradient_steps(gradient_steps, batch_size, self._take_target_updates(), None))
+            return
+        self._wait_for_learner()
+        self._update_learning_rate(self.policy.optimizer)
+        self._sync_acting_policy()
+        # The next collection overwrites up to train_freq steps per env: the job must not read them.
+        extent = self.replay_buffer.extent(reserve=self.train_freq.frequency)
+        self._learner.submit(self._gradient_steps, gradient_steps, batch_size, self._take_target_updates(), extent)
+
+    def _gradient_steps(
+        self, gradient_steps: int, batch_size: int, target_updates: int, extent: Extent | None
+    ) -> dict[str, Any]:
+        """The owed target updates, then the gradient steps on windows of ``extent``; their figures, for the logger.
+
         Shapes (W the window's steps, B the windows, A the actions): the observations have W + 1 rows, the
         window's first observation then each step's next one, so one LSTM call per network gives Q-values of
         shape (W + 1, B, A) whose rows 0..W-1 score the steps taken and rows 1..W their next observations. The
         loss is the Huber TD error of the actions taken, over ``loss_mask`` (valid steps after the burn-in),
-        plus the weighted auxiliary losses; ``train/loss`` logs the TD part, as SB3's DQN logs its loss.
+        plus the weighted auxiliary losses; ``train/loss`` is the TD part, as SB3's DQN logs its loss.
         """
+        for _ in range(target_updates):
+            polyak_update(self.q_net.parameters(), self.q_net_target.parameters(), self.tau)
         self.policy.set_training_mode(True)
-        self._update_learning_rate(self.policy.optimizer)
         losses, accuracies, q_means, count_losses, auxiliary_losses = [], [], [], [], []
         for _ in range(gradient_steps):
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, extent=extent)
             # One LSTM call per network over the whole window: rows 0..W-1 are the steps, rows 1..W their next obs.
             features, _ = self.q_net.features(data.observations, data.state)
             q_values = self.q_net.q_head(features)
@@ -535,7 +598,11 @@ class DRQN(OffPolicyAlgorithm):
             taken_q = step_q.gather(2, data.actions.unsqueeze(2)).squeeze(2)
             mask = data.loss_mask
             n_trained = mask.sum().clamp(min=1.0)
-            td_loss = (F.smooth_l1_loss(taken_q, targets, reduction="none") * mask).sum() / n_trained
+            td_errors = F.smooth_l1_loss(taken_q, targets, reduction="none") * mask
+            if data.weights is not None:  # prioritized: importance-weighted, and the windows' new priorities
+                self.replay_buffer.update_priorities(data.starts, sequence_priorities(taken_q, targets, mask))
+                td_errors = td_errors * data.weights
+            td_loss = td_errors.sum() / n_trained
             loss = td_loss
             if self.action_count_loss > 0:
                 # Row j's LSTM output chose action j: it should know the counts of the actions before it.
@@ -562,16 +629,43 @@ class DRQN(OffPolicyAlgorithm):
                 accuracies.append(greedy_accuracy(step_q, data.actions, targets, mask))
                 q_means.append(((taken_q.detach() * mask).sum() / n_trained).item())
             losses.append(td_loss.item())
+        figures = {"loss": losses, "accuracy": accuracies, "q_mean": q_means}
+        figures |= {"action_count_loss": count_losses, "auxiliary_loss": auxiliary_losses}
+        return {"n_updates": gradient_steps} | {name: float(np.mean(v)) for name, v in figures.items() if v}
 
-        self._n_updates += gradient_steps
+    def _log_training(self, figures: dict[str, Any] | None) -> None:
+        """Count and log a finished training's gradient steps (``_gradient_steps``' figures)."""
+        if not figures:
+            return
+        self._n_updates += figures.pop("n_updates")
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/loss", float(np.mean(losses)))
-        self.logger.record("train/accuracy", float(np.mean(accuracies)))
-        self.logger.record("train/q_mean", float(np.mean(q_means)))
-        if count_losses:
-            self.logger.record("train/action_count_loss", float(np.mean(count_losses)))
-        if auxiliary_losses:
-            self.logger.record("train/auxiliary_loss", float(np.mean(auxiliary_losses)))
+        for name, value in figures.items():
+            self.logger.record(f"train/{name}", value)
+
+    def _take_target_updates(self) -> int:
+        """The target-network updates owed since the last training, now handed to the next one."""
+        owed, self._target_updates_due = self._target_updates_due, 0
+        return owed
+
+    def _threaded(self) -> bool:
+        """Whether ``learn`` trains on the learner thread (VecNormalize's statistics move during collection)."""
+        return (
+            self.learner_thread and self.train_freq.unit == TrainFrequencyUnit.STEP and self._vec_normalize_env is None
+        )
+
+    def _wait_for_learner(self) -> None:
+        """Let the learner thread's training finish, and log it: the policy then holds every training so far."""
+        self._log_training(self._learner.wait())
+
+    def _sync_acting_policy(self) -> None:
+        """Give the acting copy the online network's current weights."""
+        if self._acting_policy is self.policy:
+            return
+        with th.no_grad():
+            for acting, online in zip(
+                self._acting_policy.q_net.state_dict().values(), self.q_net.state_dict().values(), strict=True
+            ):
+                acting.copy_(online)
 
     def learn(
         self: SelfDRQN,
@@ -603,14 +697,30 @@ class DRQN(OffPolicyAlgorithm):
             self._reset_rollout_state()
         if reset_num_timesteps:  # a fresh schedule; a continued learn keeps the rate it reached
             self.exploration_rate = self.exploration_initial_eps
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
+        self._sync_acting_policy()  # weights loaded or set since the last learn
+        self._in_learn = True
+        try:
+            return super().learn(
+                total_timesteps=total_timesteps,
+                callback=callback,
+                log_interval=log_interval,
+                tb_log_name=tb_log_name,
+                reset_num_timesteps=reset_num_timesteps,
+                progress_bar=progress_bar,
+            )
+        finally:
+            self._in_learn = False
+            self._wait_for_learner()
+
+    def save(self, path: str | pathlib.Path | io.BufferedIOBase, *args: Any, **kwargs: Any) -> None:
+        """SB3's ``save``, once the learner thread's training is done."""
+        self._wait_for_learner()
+        super().save(path, *args, **kwargs)
+
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """SB3's ``save_replay_buffer``, once the learner thread no longer reads the buffer."""
+        self._wait_for_learner()
+        super().save_replay_buffer(path)
 
     def _init_callback(self, callback: MaybeCallback, progress_bar: bool = False) -> BaseCallback:
         """SB3's, with the progress bar counted in episodes when ``learn`` got ``total_episodes``."""
@@ -629,6 +739,7 @@ class DRQN(OffPolicyAlgorithm):
         :param truncate_last_traj: end each env's newest stored episode there (as a truncation), since collection
             continues from a fresh reset; False only when the env's episodes really continue.
         """
+        self._wait_for_learner()
         buffer = load_from_pkl(path, self.verbose)
         if not isinstance(buffer, SequenceReplayBuffer):
             raise TypeError(f"DRQN needs a SequenceReplayBuffer, {path} holds a {type(buffer).__name__}")
@@ -658,7 +769,10 @@ class DRQN(OffPolicyAlgorithm):
             self.ep_info_buffer = saved
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "q_net", "q_net_target", "_lstm_state", "_acting_state"]
+        return [
+            *super()._excluded_save_params(),
+            *("q_net", "q_net_target", "_lstm_state", "_acting_state", "_acting_policy", "_learner", "_in_learn"),
+        ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []
