@@ -150,6 +150,7 @@ def run_wrapping(config: dict[str, Any]) -> dict[str, Any]:
         "previous_action_reward": config["previous_action_reward"],
         "visit_targets": config["visit_targets"],
         "home_targets": config["home_targets"],
+        "training_rewards": config["training_rewards"],
     }
 
 

@@ -25,9 +25,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from gh_harvest.config import HarvestConfig
 from gh_harvest.evaluation import evaluate
 from gh_harvest.seeds import VALIDATION_SEED_START
-
-# The ``EvaluationResult`` figures where higher is better and that every validation has (never None).
-VALIDATION_METRICS = ("mean_return", "success_rate", "fruits_per_100_steps")
+from gh_harvest.validation_goal import GOAL_UPPER_BOUNDS, VALIDATION_METRICS, meets_goal
 
 
 def validation_rank(summary: dict[str, Any], metric: str, max_collisions: float | None) -> tuple[bool, float]:
@@ -67,6 +65,9 @@ class KeepBestOnValidation(BaseCallback):
     :param metric: ``EvaluationResult`` field to maximise; ``mean_return`` weighs success, speed and collisions.
     :param max_collisions: if set, snapshots with at most this many collisions per validation episode are preferred.
     :param episodes_done: episodes the run trained before this ``learn`` (a resumed run): counts are run-wide.
+    :param stop_at: stop training at the first check whose figures reach all of these bounds, e.g.
+        ``{"success_rate": 0.96, "collisions_per_episode": 0.02}``: at least for ``VALIDATION_METRICS``, at most
+        for ``GOAL_UPPER_BOUNDS``. None: train to the end.
     """
 
     def __init__(
@@ -78,6 +79,7 @@ class KeepBestOnValidation(BaseCallback):
         metric: str = "mean_return",
         max_collisions: float | None = None,
         episodes_done: int = 0,
+        stop_at: dict[str, float] | None = None,
         verbose: int = 0,
     ):
         super().__init__(verbose)
@@ -91,6 +93,11 @@ class KeepBestOnValidation(BaseCallback):
             )
         self.every, self.n_episodes, self.metric = every, n_episodes, metric
         self.max_collisions = max_collisions
+        unknown = set(stop_at or {}) - {*VALIDATION_METRICS, *GOAL_UPPER_BOUNDS}
+        if unknown:
+            raise ValueError(f"stop_at bounds {', '.join(sorted(unknown))}: not validation figures")
+        self.stop_at = dict(stop_at or {})
+        self.goal_met_at: int | None = None  # the episode count of the check that met stop_at
         self.env_kwargs = dict(env_kwargs or {})
         self._env_kwargs_given = env_kwargs is not None
         self.first_check = max(start, every)
@@ -115,6 +122,7 @@ class KeepBestOnValidation(BaseCallback):
             config["validate_from"],
             max_collisions=config["validation_max_collisions"],
             episodes_done=episodes_done,
+            stop_at=config.get("validation_goal"),
         )
 
     def _init_callback(self) -> None:
@@ -139,7 +147,7 @@ class KeepBestOnValidation(BaseCallback):
         if self.episodes >= self.next_check:
             self.next_check = self._due_after(self.episodes)  # once, however many checks one step passed
             self.validate()
-        return True
+        return self.goal_met_at is None
 
     def validate(self) -> float:
         """Play the validation layouts now; keep the weights if they beat the best so far. Returns the score."""
@@ -149,6 +157,8 @@ class KeepBestOnValidation(BaseCallback):
         rank = validation_rank(summary, self.metric, self.max_collisions)
         score = rank[1]
         self.history.append({**summary, "training_episodes": self.episodes})
+        if self.stop_at and meets_goal(summary, self.stop_at):
+            self.goal_met_at = self.episodes
         self._checked_at_timesteps = self.num_timesteps
         if rank > self.best_rank:
             self.best_rank, self.best_episodes = rank, self.episodes
@@ -167,6 +177,7 @@ class KeepBestOnValidation(BaseCallback):
             "best_weights": self.best_weights,
             "history": self.history,
             "seconds": self.seconds,
+            "goal_met_at": self.goal_met_at,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -181,6 +192,7 @@ class KeepBestOnValidation(BaseCallback):
         self.best_rank, self.best_episodes = (bool(within), float(score)), state["best_episodes"]
         self.best_weights, self.history = state["best_weights"], list(state["history"])
         self.seconds = float(state["seconds"])
+        self.goal_met_at = state.get("goal_met_at")  # absent from checkpoints made before the goal existed
         self.next_check = self._due_after(self.history[-1]["training_episodes"]) if self.history else self.first_check
 
     def _on_training_start(self) -> None:

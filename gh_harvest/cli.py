@@ -146,7 +146,9 @@ def train(
     elif result.evaluated_only:
         say(f"evaluated the model of {target} ({result.episodes} episodes, trained before)")
     else:
-        say(f"trained {result.episodes} episodes ({result.timesteps:,} steps) in {result.seconds:.0f} s -> {target}")
+        goal = ", stopped at its validation goal" if result.goal_met else ""
+        steps = f"{result.timesteps:,} steps{goal}"
+        say(f"trained {result.episodes} episodes ({steps}) in {result.seconds:.0f} s -> {target}")
     _print_table(result.evaluation, f"held-out layouts ({resolved['eval_episodes']} episodes)")
 
 

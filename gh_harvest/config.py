@@ -22,6 +22,9 @@ SETTING_HINTS = {
     "TimeLimit wrapper, not a setting of the greenhouse)",
 }
 
+# The rewards of a step's events (Table I): a move, a collision, a fruit collected, the delivery at the base.
+REWARD_FIELDS = ("reward_move", "reward_collision", "reward_fruit", "reward_goal")
+
 
 class ConfigError(ValueError):
     """A configuration value is out of range or unknown; the message names the field and what is allowed."""
@@ -105,7 +108,7 @@ class HarvestConfig:
                 f"max_fruits + max_obstacles + 1 (the base) = {1 + self.max_fruits + self.max_obstacles} "
                 f"does not fit on a {self.height}x{self.width} field of {cells} cells; lower them or enlarge the field"
             )
-        for name in ("reward_goal", "reward_fruit", "reward_collision", "reward_move"):
+        for name in REWARD_FIELDS:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ConfigError(f"{name} must be a number, not infinite or NaN, got {value!r}")  # inf: NaN returns

@@ -12,6 +12,7 @@ from typing import Any
 
 from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
 
+from gh_harvest.training_rewards import VecTrainingRewards
 from gh_harvest.vec_env import HarvestVecEnv
 from gh_harvest.visits import VecVisitTargets
 from gh_harvest.wrappers import VecPreviousActionReward
@@ -25,11 +26,13 @@ def make_vec_env(
     previous_action_reward: bool = False,
     visit_targets: bool = False,
     home_targets: bool = False,
+    training_rewards: dict[str, float] | None = None,
 ) -> VecEnv:
     """``n_envs`` greenhouses in one ``HarvestVecEnv``, stacking the last ``frame_stack`` observations if > 1,
     and appending each env's previous action and reward (``VecPreviousActionReward``) if asked; ``visit_targets``
     adds DRQN's ``auxiliary_loss`` targets to the infos (``VecVisitTargets``, on the raw windows), ``home_targets``
-    the direction of the base to them."""
+    the direction of the base to them; ``training_rewards`` pays the learner otherwise (``VecTrainingRewards``,
+    outermost: what the agent observes keeps the task's rewards)."""
     harvest = HarvestVecEnv(n_envs, seed=seed, **(env_kwargs or {}))
     venv: VecEnv = harvest
     if visit_targets:
@@ -38,4 +41,6 @@ def make_vec_env(
         venv = VecFrameStack(venv, frame_stack, channels_order="last")
     if previous_action_reward:
         venv = VecPreviousActionReward(venv)
+    if training_rewards:
+        venv = VecTrainingRewards(venv, training_rewards)
     return venv

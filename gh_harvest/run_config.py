@@ -13,16 +13,18 @@ from pathlib import Path
 from typing import Any
 
 from gh_harvest.algorithm_arguments import check_argument_types, constructor_arguments
-from gh_harvest.config import ConfigError, HarvestConfig
+from gh_harvest.config import REWARD_FIELDS, ConfigError, HarvestConfig
 from gh_harvest.devices import check_device
 from gh_harvest.env_ids import env_kwargs
 from gh_harvest.errors import UserError
 from gh_harvest.overrides import merge
 from gh_harvest.schedules import learning_rate
 from gh_harvest.seeds import MAX_SEED
+from gh_harvest.validation_goal import GOAL_UPPER_BOUNDS, VALIDATION_METRICS
 from gh_harvest.yaml_files import check_names, kind_of, read_yaml
 
 PRESETS_DIR = Path(__file__).parent / "presets"
+DEFAULT_PRESET = "fast"  # what gh-harvest train trains without --preset
 ALGORITHMS = ("drqn", "recurrent-ppo", "dqn")
 RUN_KEYS = {
     "env_id": str,
@@ -41,7 +43,12 @@ RUN_KEYS = {
     "validation_episodes": int,
 }
 # Settings a run directory written before they existed lacks, with the value that means "off" (``with_defaults``).
-OPTIONAL_RUN_KEYS: dict[str, Any] = {"validation_max_collisions": None, "home_targets": False}
+OPTIONAL_RUN_KEYS: dict[str, Any] = {
+    "validation_max_collisions": None,
+    "home_targets": False,
+    "validation_goal": None,
+    "training_rewards": {},
+}
 _DEFAULT_POLICIES = {"drqn": "LstmQPolicy", "recurrent-ppo": "MlpLstmPolicy", "dqn": "MlpPolicy"}
 
 
@@ -127,6 +134,8 @@ def validate(config: dict[str, Any]) -> None:
         isinstance(limit, bool) or not isinstance(limit, (int, float)) or not math.isfinite(limit) or limit < 0
     ):  # finite: validation.json records it, and JSON has no NaN or infinity
         raise UserError(f"validation_max_collisions must be a finite number >= 0 or null (no limit), got {limit!r}")
+    check_validation_goal(config)
+    check_training_rewards(config["training_rewards"])
     if config["algo"] not in ALGORITHMS:
         raise UserError(f"unknown algorithm {config['algo']!r}; choose one of {', '.join(ALGORITHMS)}")
     if config["previous_action_reward"] and config["algo"] == "dqn":
@@ -159,3 +168,31 @@ def validate(config: dict[str, Any]) -> None:
         policy = section.get("policy", _DEFAULT_POLICIES[algo])
         if not (isinstance(policy, type) or (isinstance(policy, str) and policy.strip())):
             raise UserError(f"{algo}.policy must be a policy's name (e.g. {_DEFAULT_POLICIES[algo]}), got {policy!r}")
+
+
+def check_validation_goal(config: dict[str, Any]) -> None:
+    """``validation_goal``: null, or a mapping of validation figures to finite bounds, with validation on."""
+    goal = config["validation_goal"]
+    if goal is None:
+        return
+    figures = [*VALIDATION_METRICS, *GOAL_UPPER_BOUNDS]
+    if not isinstance(goal, dict) or not goal:
+        raise UserError(f"validation_goal must be a mapping of figures to bounds ({', '.join(figures)}) or null")
+    for metric, bound in goal.items():
+        if metric not in figures:
+            raise UserError(f"validation_goal: unknown figure {metric!r}; choose among {', '.join(figures)}")
+        if isinstance(bound, bool) or not isinstance(bound, (int, float)) or not math.isfinite(bound):
+            raise UserError(f"validation_goal: {metric} must be a finite number, got {bound!r}")
+    if not config["validate_every"]:
+        raise UserError("validation_goal is checked at each validation: set validate_every to a number of episodes")
+
+
+def check_training_rewards(rewards: Any) -> None:
+    """``training_rewards``: a mapping of ``REWARD_FIELDS`` to finite numbers (empty: the task's own)."""
+    if not isinstance(rewards, dict):
+        raise UserError(f"training_rewards must be a mapping of {', '.join(REWARD_FIELDS)} to numbers, got {rewards!r}")
+    for name, value in rewards.items():
+        if name not in REWARD_FIELDS:
+            raise UserError(f"training_rewards: unknown reward {name!r}; choose among {', '.join(REWARD_FIELDS)}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise UserError(f"training_rewards: {name} must be a finite number, got {value!r}")

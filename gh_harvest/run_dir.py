@@ -147,6 +147,7 @@ def save_checkpoint(
         torch.save(validation.state_dict(), partial)
         partial.replace(state)
         progress["validation"] = state.name
+        progress["goal_met"] = validation.goal_met_at is not None
     partial = folder / (PROGRESS_FILE + ".partial")
     partial.write_text(json.dumps(progress, indent=2) + "\n")
     partial.replace(folder / PROGRESS_FILE)
@@ -162,7 +163,8 @@ def read_progress(run_dir: Path) -> dict[str, Any] | None:
         progress = json.loads(path.read_text())
         validation = progress.get("validation")  # checkpoints before it was kept have none
         progress = {"episodes": int(progress["episodes"]), "timesteps": int(progress["timesteps"]),
-                    "model": str(progress["model"]), "validation": validation and str(validation)}  # fmt: skip
+                    "model": str(progress["model"]), "validation": validation and str(validation),
+                    "goal_met": bool(progress.get("goal_met", False))}  # fmt: skip
     except (ValueError, TypeError, KeyError, AttributeError, OSError) as error:
         raise UserError(
             f"the checkpoint record {path} is damaged ({type(error).__name__}); the run cannot be resumed from it: "

@@ -64,6 +64,7 @@ class RunResult:
     interrupted: bool
     evaluation: dict[str, EvaluationResult] | None
     evaluated_only: bool = False  # a resume that wrote the evaluation of a run stopped during it, training nothing
+    goal_met: bool = False  # training stopped early: a validation met the run's validation_goal
     ended_from_checkpoint: bool = False  # ... and, first, the end files of a run killed before it wrote them
 
 
@@ -218,7 +219,7 @@ def end_pending(run_dir: Path, config: dict[str, Any]) -> bool:
     """Whether the run in ``run_dir`` trained all its episodes but was stopped before its end was written: its
     evaluation (a Ctrl-C during it), or its model.zip and the rest (killed after its last checkpoint)."""
     progress = read_progress(run_dir)
-    if progress is None or progress["episodes"] < config["episodes"]:
+    if progress is None or (progress["episodes"] < config["episodes"] and not progress["goal_met"]):
         return False
     # model.zip is the end of this stretch of training, not of an earlier one that a longer --episodes extended.
     ended = saved_episodes(run_dir / "model.zip") == progress["episodes"]
@@ -344,7 +345,8 @@ def _train(
     if not interrupted:
         monitor.report()
     seconds = time.perf_counter() - started
-    finished = monitor.episodes >= total  # every episode trained (a Ctrl-C at the very end too)
+    goal_met = keep_best is not None and keep_best.goal_met_at is not None
+    finished = monitor.episodes >= total or goal_met  # every episode trained (a Ctrl-C at the very end too)
     with interrupts_deferred() as pressed:
         # The checkpoint continues the run: its last weights, not the kept snapshot that model.zip holds.
         with keep_best.last_weights() if keep_best is not None else contextlib.nullcontext():
@@ -352,6 +354,7 @@ def _train(
         model._episode_num = monitor.episodes
         if finished:
             write_run_end(model, config, run_dir, keep_best)
+            write_training_record(run_dir, monitor.episodes, int(model.num_timesteps), seconds, keep_best)
     interrupted = interrupted or bool(pressed)
     evaluation = None
     if finished and not interrupted:
@@ -359,7 +362,23 @@ def _train(
             evaluation = evaluate_run(model, config, run_dir, on_evaluation)
         except KeyboardInterrupt:  # the model is saved: --resume writes the evaluation (finish_run)
             interrupted = True
-    return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
+    return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation,
+                     goal_met=goal_met)  # fmt: skip
+
+
+def write_training_record(
+    run_dir: Path, episodes: int, timesteps: int, seconds: float, keep_best: KeepBestOnValidation | None
+) -> None:
+    """``training.json``: how long this stretch of training took (validation included), and how it stopped."""
+    record = {
+        "episodes": episodes,
+        "timesteps": timesteps,
+        "seconds": round(seconds, 2),
+        "goal_met_at_episodes": None if keep_best is None else keep_best.goal_met_at,
+        "validation_seconds": None if keep_best is None else round(keep_best.seconds, 2),
+        "machine": machine_line(),
+    }
+    (run_dir / "training.json").write_text(json.dumps(record, indent=2) + "\n")
 
 
 def write_run_end(
@@ -423,6 +442,11 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
         missing = run_dir / CHECKPOINTS / PROGRESS_FILE
         raise UserError(f"{run_dir} has no checkpoint to resume ({missing} is missing); start a new run instead")
     episodes_done = progress["episodes"]
+    if progress["goal_met"]:  # and its end was written (``end_pending``)
+        raise UserError(
+            f"{run_dir} stopped at its validation_goal after {episodes_done} episodes; to train on, start a new run "
+            "with a stricter validation_goal (or none)"
+        )
     if episodes_done >= config["episodes"]:  # and its end was written (``end_pending``)
         raise UserError(
             f"{run_dir} has trained all {episodes_done} of its episodes; pass --episodes N with N > "

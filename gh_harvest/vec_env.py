@@ -68,6 +68,8 @@ class HarvestVecEnv(VecEnv):
         # The seed of each env's generator (drawn when unseeded): gymnasium's ``np_random_seed``.
         self.rng_seeds = [rng_seed for _, rng_seed in rngs]
         self._actions = np.zeros(n_envs, dtype=np.int64)
+        none = np.zeros(n_envs, dtype=bool)
+        self.last_events = (none, none, none)  # the last step's collisions, fruits collected, deliveries
         self._action_names = action_names(self.config)
         super().__init__(n_envs, observation_space(self.config), spaces.Discrete(len(self._action_names)))
 
@@ -140,7 +142,8 @@ class HarvestVecEnv(VecEnv):
         return non_integer_action(first, actions.dtype, self._action_names, " (env 0)" if n > 1 else "")
 
     def step_wait(self) -> VecEnvStepReturn:
-        reward, terminated, truncated, _, _ = self.world.step(self._actions)
+        reward, terminated, truncated, collided, collected = self.world.step(self._actions)
+        self.last_events = (collided, collected, terminated)  # for reward wrappers (VecTrainingRewards)
         obs = self.world.observe()
         done = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
