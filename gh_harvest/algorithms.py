@@ -144,12 +144,14 @@ def saved_episodes(model_path: Path) -> int | None:
 
 def run_wrapping(config: dict[str, Any]) -> dict[str, Any]:
     """``make_vec_env``'s wrapping for a run, from its config: frame stacking for dqn, the previous action and reward
-    if asked (``evaluation.observation_wrapping`` reads the same back from a trained model's observation space)."""
+    if asked (``model_wrapping.observation_wrapping`` reads the same back from a trained model's observation space),
+    and SB3's ``VecMonitor`` for the two SB3 algorithms (DRQN counts its episodes itself)."""
     return {
         "frame_stack": config["frame_stack"] if config["algo"] == "dqn" else 1,
         "previous_action_reward": config["previous_action_reward"],
         "visit_targets": config["visit_targets"],
         "home_targets": config["home_targets"],
+        "monitor": config["algo"] != "drqn",
     }
 
 

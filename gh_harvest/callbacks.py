@@ -150,6 +150,7 @@ class KeepBestOnValidation(BaseCallback):
         score = rank[1]
         self.history.append({**summary, "training_episodes": self.episodes})
         self._checked_at_timesteps = self.num_timesteps
+        self._log(summary)
         if rank > self.best_rank:
             self.best_rank, self.best_episodes = rank, self.episodes
             self.best_weights = copy.deepcopy(self.model.policy.state_dict())
@@ -157,6 +158,18 @@ class KeepBestOnValidation(BaseCallback):
         if self.verbose:
             print(f"validation at {self.episodes} episodes: {self.metric} {score:.1f} (best {self.best_score:.1f})")
         return score
+
+    def _log(self, summary: dict[str, Any]) -> None:
+        """The check's figures as ``validation/*`` in SB3's logger (TensorBoard), as EvalCallback logs ``eval/*``."""
+        try:
+            logger = self.model.logger
+        except AttributeError:  # a model loaded to end a stopped run has no logger: validation.json has the check
+            return
+        for key, value in summary.items():
+            if key != "episodes" and value is not None:
+                logger.record(f"validation/{key}", value)
+        logger.record("validation/training_episodes", self.episodes)
+        logger.dump(self.num_timesteps)
 
     def state_dict(self) -> dict[str, Any]:
         """What a checkpoint keeps of the choice so far (the kept weights, the checks), for ``load_state_dict``."""

@@ -56,11 +56,13 @@ def train(
     episodes: Annotated[
         int | None, typer.Option(help="Training episodes (default: the preset's; paper: 20,000, about 20 min).")
     ] = None,
-    seed: Annotated[int | None, typer.Option(help="Seed of the envs and the learner, >= 0 (default 0).")] = None,
+    seed: Annotated[
+        int | None, typer.Option(help="Seed of the envs and the learner, 0 to 2^32 - 1 (default 0).")
+    ] = None,
     n_envs: Annotated[
         int | None, typer.Option(help="Greenhouses stepped together (HarvestVecEnv; default 16).")
     ] = None,
-    device: Annotated[str | None, typer.Option(help="torch device: cpu (default), cuda, cuda:N.")] = None,
+    device: Annotated[str | None, typer.Option(help="torch device: cpu (default), cuda, cuda:N, mps or auto.")] = None,
     env_id: Annotated[str | None, typer.Option(help="A registered variant, e.g. GreenhouseHarvest-Static-v0.")] = None,
     run_dir: Annotated[Path | None, typer.Option(help="Output directory (default runs/ALGO-seedSEED).")] = None,
     resume: Annotated[

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+import sys
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 from gymnasium.error import ResetNeeded
 
 from gh_harvest.actions import action_names, as_action
-from gh_harvest.config import HarvestConfig
+from gh_harvest.config import ConfigError, HarvestConfig
 from gh_harvest.layout import Layout
 from gh_harvest.render import render_ansi, render_rgb
 from gh_harvest.world import World
@@ -64,9 +67,14 @@ class HarvestEnv(gym.Env):
 
     With ``persistent=True`` a reset without a seed or a layout option goes on in the greenhouse as
     the last episode left it; a seeded reset starts it afresh.
+
+    The env ends its episodes itself after ``max_steps``, so the spec ``gym.make`` gives it says so in
+    ``max_episode_steps``; ``gym.make(..., max_episode_steps=N)`` (gymnasium's ``TimeLimit``) may end them
+    sooner, and a longer N, which would never be reached, is refused (pass ``max_steps=N``).
     """
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
+    _spec: EnvSpec | None = None
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any):
         self.config = HarvestConfig.from_kwargs(**kwargs)
@@ -78,9 +86,26 @@ class HarvestEnv(gym.Env):
         self.action_space = spaces.Discrete(len(self._action_names))
         self._fixed_layout = Layout.from_string(self.config.layout) if self.config.layout else None
         self.world = World(self.config, 1)
-        # As gymnasium's OrderEnforcing, for the env used without gym.make: before the first reset
-        # the world holds no episode (it would step an unseeded field, and render nothing).
-        self._has_reset = False
+        self._has_reset = False  # OrderEnforcing's check, for use without gym.make
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The spec ``gym.make`` made this env from (None without it), ``max_episode_steps`` at ``max_steps``."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, spec: EnvSpec | None) -> None:
+        # make's frame is the only sight of the TimeLimit it adds next.
+        make = sys._getframe(1)
+        if make.f_globals.get("__name__") == "gymnasium.envs.registration" and make.f_code.co_name == "make":
+            made_from = make.f_locals.get("env_spec")
+            limit = make.f_locals.get("max_episode_steps") or getattr(made_from, "max_episode_steps", None)
+            if isinstance(limit, int) and limit > self.config.max_steps:
+                raise ConfigError(
+                    f"max_episode_steps={limit} (gymnasium's TimeLimit) is never reached: the greenhouse ends its "
+                    f"episodes after max_steps={self.config.max_steps}; pass max_steps={limit} instead"
+                )
+        self._spec = None if spec is None else dataclasses.replace(spec, max_episode_steps=self.config.max_steps)
 
     @property
     def layout(self) -> Layout:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from stable_baselines3.common.vec_env import VecEnv, VecFrameStack
+from stable_baselines3.common.vec_env import VecEnv, VecFrameStack, VecMonitor
 
 from gh_harvest.vec_env import HarvestVecEnv
 from gh_harvest.visits import VecVisitTargets
@@ -25,15 +25,17 @@ def make_vec_env(
     previous_action_reward: bool = False,
     visit_targets: bool = False,
     home_targets: bool = False,
+    monitor: bool = False,
 ) -> VecEnv:
     """``n_envs`` greenhouses in one ``HarvestVecEnv``, stacking the last ``frame_stack`` observations if > 1,
     and appending each env's previous action and reward (``VecPreviousActionReward``) if asked; ``visit_targets``
     adds DRQN's ``auxiliary_loss`` targets to the infos (``VecVisitTargets``, on the raw windows), ``home_targets``
-    the direction of the base to them."""
+    the direction of the base to them. ``monitor`` records each episode's return and length for SB3's
+    ``rollout/ep_rew_mean`` and ``ep_len_mean`` (``VecMonitor``, on the raw rewards)."""
     harvest = HarvestVecEnv(n_envs, seed=seed, **(env_kwargs or {}))
-    venv: VecEnv = harvest
+    venv: VecEnv = VecMonitor(harvest) if monitor else harvest
     if visit_targets:
-        venv = VecVisitTargets(harvest, (harvest.world.height, harvest.world.width), home_direction=home_targets)
+        venv = VecVisitTargets(venv, (harvest.world.height, harvest.world.width), home_direction=home_targets)
     if frame_stack > 1:
         venv = VecFrameStack(venv, frame_stack, channels_order="last")
     if previous_action_reward:

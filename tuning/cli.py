@@ -51,7 +51,8 @@ def tune(
     seed: Annotated[
         int | None,
         typer.Option(
-            help="First training seed (default: the base config's); trial n's sampler: seed + n, with any --n-jobs."
+            help="First training seed (default: the base config's); trial n's sampler is seeded "
+            "n + seed * 0x9E3779B9 mod 2^32, with any --n-jobs."
         ),
     ] = None,
     heartbeat: Annotated[

@@ -23,7 +23,8 @@ SETTINGS_ADDED_LATER = ("sampler", "pruner")
 
 
 def make_sampler(name: str, seed: int) -> Any:
-    """``--sampler``: TPE (with the constant liar, for parallel workers) or random; trial n is seeded ``seed + n``."""
+    """``--sampler``: TPE (with the constant liar, for parallel workers) or random; trial n is seeded
+    ``trial_sampler_seed(seed, n)``."""
     if name == "tpe":
         return TrialSeededSampler(
             lambda s: optuna.samplers.TPESampler(n_startup_trials=5, constant_liar=True, seed=s), seed
