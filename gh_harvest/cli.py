@@ -33,8 +33,8 @@ app = typer.Typer(
 )
 BASELINES = ("random", "frontier", "oracle")
 COMMAND_ENTRY_POINT_GROUP = "gh_harvest.commands"
-_invocation: list[str] = []  # the arguments ``main`` was called with, recorded in a run's command.txt
-_interrupt_reported: list[bool] = []  # set by a command that said itself how it was stopped (Ctrl-C)
+_invocation: list[str] = []  # main's arguments, for command.txt
+_interrupt_reported: list[bool] = []  # a command said how Ctrl-C stopped it
 
 
 @app.command()
@@ -104,7 +104,7 @@ def train(
         saved = resume / "config.yaml"
         if not saved.is_file():
             raise UserError(f"{resume} is not a run directory (no config.yaml); pass the directory of a stopped run")
-        saved_settings = run_config.with_defaults(read_yaml(saved))  # a run from before a setting existed
+        saved_settings = run_config.with_defaults(read_yaml(saved))  # an older run directory
         resolved = merge(saved_settings, {k: v for k, v in flags.items() if v is not None})
         run_config.validate(resolved)
         target = resume
@@ -114,7 +114,7 @@ def train(
     command = shlex.join(["gh-harvest", *(_invocation or sys.argv[1:])])
 
     with _progress() as bar:
-        tasks: dict[str, Any] = {}  # added on their first report, so that an error before training is one line
+        tasks: dict[str, Any] = {}  # added late: an early error stays one line
         evaluations: dict[str, Any] = {}
 
         def on_progress(status: dict[str, Any]) -> None:
@@ -210,7 +210,7 @@ def evaluate(
 
     if model is not None:
         name, agent = detect_algorithm(model), load_model(model, device=device)
-        observation_wrapping(agent, harvest_config)  # a model of another observation or action space fails here
+        observation_wrapping(agent, harvest_config)  # a model of other spaces fails here
     else:
         name, agent = baseline, make_planner(baseline, harvest_config, seed=seed)
     agents = {name: agent}
@@ -236,7 +236,7 @@ def evaluate(
     if gif is not None:
         from gh_harvest.animation import play_frames, write_gif
 
-        wrapping = observation_wrapping(agent, harvest_config)  # the first evaluated episode itself, replayed
+        wrapping = observation_wrapping(agent, harvest_config)  # the first episode, replayed
         first = episode_layouts(1, seed, **env_kwargs)[0]
         frames, info = play_frames(agent, first, env_kwargs, **wrapping, seed=seed)
         try:
@@ -251,7 +251,7 @@ def _check_output_file(option: str, path: Path, example: str, force: bool, input
     """Refuse, before anything runs, an output path that cannot be written or would replace a file unasked."""
     try:
         path.exists()
-    except OSError as error:  # a name too long, say: the file system refuses to look it up
+    except OSError as error:  # a name too long, say
         raise UserError(f"{option} {path}: {error.strerror}; choose another path") from None
     if path.is_dir():
         raise UserError(f"{option} {path} is a directory; pass a file path, e.g. {path / example}")
@@ -264,7 +264,7 @@ def _check_output_file(option: str, path: Path, example: str, force: bool, input
             raise UserError(f"{option} {path} is the {source} file; choose another path")
     if path.exists() and not force:
         raise UserError(f"{option} {path} exists already; pass --force to overwrite it, or choose another path")
-    writable = path if path.exists() else path.parent  # overwriting needs the file writable, creating the directory
+    writable = path if path.exists() else path.parent  # to overwrite, or to create
     if not os.access(writable, os.W_OK):
         raise UserError(f"{option} {path}: {writable} is not writable; choose another path")
 
@@ -274,7 +274,7 @@ def _register_plugin_commands() -> None:
     for entry_point in entry_points(group=COMMAND_ENTRY_POINT_GROUP):
         try:
             command = entry_point.load()
-        except ImportError as error:  # an optional package: say so instead of failing every command
+        except ImportError as error:  # fail this command, not all
             _register_missing(entry_point.name, entry_point.value, str(error))
         else:
             app.command(entry_point.name)(command)
@@ -303,7 +303,7 @@ class _ShownProgress(Progress):
         return super().add_task(description, *args, visible=visible, **kwargs)
 
     def stop(self) -> None:
-        if self.live.is_started:  # rich's stop prints an empty line off a terminal even if never started
+        if self.live.is_started:  # else rich prints an empty line
             super().stop()
 
 
@@ -350,7 +350,7 @@ def main(argv: list[str] | None = None) -> None:
     except (UserError, ConfigError, LayoutError) as error:
         print(f"gh-harvest: error: {error}", file=sys.stderr)
         sys.exit(2)
-    except typer.TyperException as error:  # typer's own usage errors: one line too, not a usage panel
+    except typer.TyperException as error:  # one line, not a usage panel
         if type(error).__name__ == "NoArgsIsHelpError":
             error.show()
             sys.exit(0)
@@ -361,7 +361,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(130)
     except typer.Exit as error:
         sys.exit(error.exit_code)
-    if code == 130 and not any(_interrupt_reported):  # typer's answer to a Ctrl-C that nothing caught
+    if code == 130 and not any(_interrupt_reported):  # typer's code for an uncaught Ctrl-C
         print("gh-harvest: interrupted", file=sys.stderr)
     sys.exit(code if isinstance(code, int) else 0)
 

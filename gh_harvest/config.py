@@ -16,7 +16,7 @@ from gh_harvest.layout import NAMED_LAYOUTS, Layout, LayoutError, as_layout, rea
 
 LAYOUT_KINDS = ("random", "rows")
 
-# Keyword arguments of other APIs that users reach for, and the setting that does their job here.
+# Other APIs' keywords users reach for, pointed to ours.
 SETTING_HINTS = {
     "max_episode_steps": "to limit the episode length use max_steps (max_episode_steps is gymnasium.make's "
     "TimeLimit wrapper, not a setting of the greenhouse)",
@@ -35,6 +35,23 @@ class HarvestConfig:
     a carrying capacity of 2, at most 200 steps, and the rewards r_g, r_f, r_o, r_m. The fields
     after ``layout`` are the paper's future work (Section IV); their defaults switch each one off,
     so the defaults play exactly the paper's greenhouse.
+
+    :param layout: a fixed greenhouse played every episode instead of a random one: a map text (see
+        ``Layout.from_string``), the name of one of ``NAMED_LAYOUTS`` or the path of a map file (a str or a Path);
+        stored as the map text it names, so a run's recorded config replays the same greenhouse.
+    :param layout_kind: how random greenhouses are drawn: ``"random"`` scatters fruit and obstacles (the paper),
+        ``"rows"`` lays out a commercial pipe-rail greenhouse (plant rows, aisles, a headland path; ``rows_layout``).
+    :param persistent: the greenhouse carries over between episodes: a reset without a seed (and without a layout
+        option) keeps the field as the last episode left it; only the robot goes back to the base.
+    :param regrow_steps: steps after its last fruit is picked until a plant bears ``fruits_per_plant`` fruits
+        again (0: never).
+    :param staggered: a fresh greenhouse starts mid-season, as one harvested for a while: each fruit plant bears
+        with chance 1/2, else it is regrowing with 1..regrow_steps steps to go (uniformly).
+    :param fruits_per_plant: fruits on a fruit plant (the paper's k: 1).
+    :param pick_action: an explicit pick action (action 4) collects one fruit from the plant the robot stands on;
+        entering a plant then collects nothing, so the robot decides how many fruits to take.
+    :param ripeness_levels: ripeness stages of a fruit; only the last (ripe) can be picked (1: all fruit is ripe).
+    :param ripen_prob: the chance per step that an unripe fruit advances one ripeness stage.
     """
 
     height: int = 10
@@ -50,29 +67,14 @@ class HarvestConfig:
     reward_fruit: float = 250.0
     reward_collision: float = -300.0
     reward_move: float = -10.0
-    # Fixed greenhouse played every episode instead of a random one: a map text (see ``Layout.from_string``),
-    # the name of one of ``NAMED_LAYOUTS`` or the path of a map file (a str or a Path); stored as the map text it names,
-    # so a run's recorded config replays the same greenhouse.
     layout: str | None = field(default=None, repr=False)
-    # How random greenhouses are drawn: "random" scatters fruit and obstacles (the paper), "rows" lays
-    # out a commercial pipe-rail greenhouse (plant rows, aisles, a headland path; see ``rows_layout``).
     layout_kind: str = "random"
-    # A persistent greenhouse carries over between episodes: a reset without a seed (and without a
-    # layout option) keeps the field as the last episode left it; only the robot goes back to the base.
     persistent: bool = False
-    # Steps after its last fruit is picked until a plant bears ``fruits_per_plant`` fruits again (0: never).
     regrow_steps: int = 0
-    # A fresh greenhouse starts mid-season, as one harvested for a while: each fruit plant of the layout
-    # bears with chance 1/2, else it is regrowing with 1..regrow_steps steps to go (uniformly).
     staggered: bool = False
-    # Fruits on a fruit plant (the paper's k; 1 in the paper).
     fruits_per_plant: int = 1
-    # An explicit pick action (action 4) collects one fruit from the plant the robot stands on;
-    # entering a plant then collects nothing, so the robot decides how many fruits to take.
     pick_action: bool = False
-    # Ripeness stages of a fruit; only the last (ripe) can be picked. 1: all fruit is ripe (the paper).
     ripeness_levels: int = 1
-    # Chance per step that an unripe fruit advances one ripeness stage.
     ripen_prob: float = 0.1
 
     def __post_init__(self) -> None:
@@ -138,7 +140,7 @@ class HarvestConfig:
                 object.__setattr__(self, f.name, bool(value))
                 continue
             if type(value) in (int, float, bool) or not isinstance(value, numbers.Real):
-                continue  # plain already, or not a number: the checks below judge it
+                continue  # plain, or no number: checked below
             if f.type == "int" and isinstance(value, numbers.Integral):
                 object.__setattr__(self, f.name, int(value))
             elif f.type == "float":

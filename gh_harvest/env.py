@@ -1,4 +1,15 @@
-"""``GreenhouseHarvest-v0``: the paper's partially observable greenhouse as a gymnasium environment; its variants."""
+"""``GreenhouseHarvest-v0``: the paper's partially observable greenhouse as a gymnasium environment; its variants.
+
+``VARIANTS`` holds the paper's future work (Section IV) as registered variants, each the same environment under
+its keyword arguments (``gym.spec(env_id).kwargs``, which ``HarvestVecEnv`` takes too):
+
+- ``Static``: one fixed greenhouse; unpicked fruit stays for the next episode and a picked plant bears again 100
+  steps later; a seeded reset starts it mid-season (about half the plants regrowing);
+- ``Ripening``: fruit ripens in 4 stages, one per step with chance 0.1, and only ripe fruit can be picked; the
+  observation shades fruit from pale (unripe) to green (ripe);
+- ``MultiFruit``: three fruits per plant, room for four, and a pick action: the robot decides how many to take;
+- ``Rows``: a commercial pipe-rail greenhouse, 10 aisles between long plant rows off a headland path.
+"""
 
 from __future__ import annotations
 
@@ -18,25 +29,16 @@ from gh_harvest.layout import Layout
 from gh_harvest.render import render_ansi, render_rgb
 from gh_harvest.world import World
 
-# The paper's future work (Section IV) as registered variants of ``GreenhouseHarvest-v0``: each is the
-# same environment under these keyword arguments, so ``gym.spec(env_id).kwargs`` builds any of them,
-# batched too (``HarvestVecEnv(n, **gym.spec(env_id).kwargs)``).
 VARIANTS: dict[str, dict[str, Any]] = {
-    # The greenhouse stays put: fixed benches and posts, fruit left unpicked stays for the next
-    # episode, and a picked plant bears again 100 steps later. A seeded reset starts it mid-season
-    # (about half the plants regrowing), so held-out episodes differ in which plants bear.
     "GreenhouseHarvest-Static-v0": {
+        # Staggered: held-out episodes differ in which plants bear.
         "layout": "greenhouse-10x10",
         "persistent": True,
         "regrow_steps": 100,
         "staggered": True,
     },
-    # Fruit ripens in 4 stages, a stage per step with chance 0.1, and only ripe fruit can be picked;
-    # the observation shades fruit from pale (unripe) to green (ripe).
     "GreenhouseHarvest-Ripening-v0": {"ripeness_levels": 4, "ripen_prob": 0.1},
-    # Three fruits per plant, room for four, and a pick action: the robot decides how many to take.
     "GreenhouseHarvest-MultiFruit-v0": {"fruits_per_plant": 3, "capacity": 4, "pick_action": True},
-    # A commercial pipe-rail greenhouse: 10 aisles between long plant rows off a headland path.
     "GreenhouseHarvest-Rows-v0": {
         "layout_kind": "rows",
         "height": 20,
@@ -117,7 +119,6 @@ class HarvestEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """A new episode (``options={"layout": ...}`` plays a given greenhouse); the observation and info."""
         option = (options or {}).get("layout")
-        # An option layout passes the config's checks of the ``layout`` field (before anything changes).
         layout = self._fixed_layout if option is None else self.config.option_layout(option)
         super().reset(seed=seed)
         fresh = seed is not None or option is not None

@@ -21,15 +21,15 @@ from pathlib import Path
 
 import numpy as np
 
-# The characters of a text map (world.py's integer cell codes BASE, FRUIT, PLANT, OBSTACLE are another thing).
+# Map text characters (not world.py's cell codes).
 BASE_CHAR, FRUIT_CHAR, PLANT_CHAR, OBSTACLE_CHAR, UNRIPE_CHAR = "B", "F", ".", "#", "f"
 COUNTS = "23456789"
-MAX_FRUITS_PER_PLANT = 9  # the most a map character (2-9) can write
+MAX_FRUITS_PER_PLANT = 9  # the largest count character
 MAP_CHARS = (BASE_CHAR, FRUIT_CHAR, PLANT_CHAR, OBSTACLE_CHAR, UNRIPE_CHAR, *COUNTS)
 
-# Greenhouses that ``HarvestConfig(layout=NAME)`` plays by name.
+# Played by name: ``HarvestConfig(layout=NAME)``.
 NAMED_LAYOUTS = {
-    # A small greenhouse with fixed benches and posts, for the persistent (Static) variant.
+    # Fixed benches and posts, for the Static variant.
     "greenhouse-10x10": """
         F...#....F
         .##.#.##..

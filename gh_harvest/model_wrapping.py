@@ -32,8 +32,7 @@ def observation_wrapping(agent: Any, config: HarvestConfig) -> dict[str, Any]:
         return {"frame_stack": 1, "previous_action_reward": False}
     shape = tuple(space.shape)
     if sb3_transposed(space):
-        # A plain SB3 model (DQN, RecurrentPPO): SB3 trained it on the window turned to (C, H, W) and its predict
-        # turns the env's (H, W, C) one the same way, so it plays the env's observations as it was trained.
+        # A plain SB3 model's predict transposes (H, W, C) itself.
         shape = (*shape[1:], shape[0])
     if len(shape) == 3 and shape[:2] == env_shape[:2] and shape[2] % env_shape[2] == 0:
         return {"frame_stack": shape[2] // env_shape[2], "previous_action_reward": False}
@@ -71,7 +70,7 @@ def check_action_space(agent: Any, config: HarvestConfig) -> None:
     variants = [
         env_id for env_id, kwargs in registered.items() if len(action_names(HarvestConfig.from_kwargs(**kwargs))) == n
     ]
-    # Read from the library (env_kwargs) and from the command line (--env-id) alike: name both.
+    # Library and command-line users alike: name both.
     if len(variants) == 1:
         hint = f"the env settings of {variants[0]} ({_env_kwargs_of(variants[0])}; --env-id {variants[0]})"
     elif variants:

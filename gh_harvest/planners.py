@@ -32,7 +32,7 @@ from gh_harvest.config import HarvestConfig
 from gh_harvest.errors import UserError
 from gh_harvest.world import FRUIT, GRAY, GREEN, OBSTACLE, RED, ROBOT_FULL_COLOR, WHITE
 
-# What the frontier planner believes of a cell it has seen.
+# What the frontier planner knows of a seen cell.
 FREE, FRUIT_CELL, HOME, BLOCKED, UNRIPE_CELL = "free", "fruit", "home", "blocked", "unripe"
 PASSABLE = (FREE, FRUIT_CELL, HOME, UNRIPE_CELL)
 _COLOUR_TO_BELIEF = {WHITE: FREE, GREEN: FRUIT_CELL, GRAY: HOME, RED: BLOCKED}
@@ -46,7 +46,7 @@ def _belief(colour: tuple[int, ...]) -> str:
     red, green, blue = colour
     if red == blue < green:
         return FRUIT_CELL if red == 0 else UNRIPE_CELL
-    return FREE  # an unknown colour is taken as passable ground without fruit
+    return FREE  # an unknown colour: passable, no fruit
 
 
 class Planner:
@@ -142,15 +142,14 @@ class FrontierPlanner(Planner):
 
     def bind(self, env: Any) -> None:
         """Play by ``env.config``'s rules (``HarvestEnv``, ``HarvestVecEnv``); a ``UserError`` if built for others."""
-        # gymnasium's wrappers (gym.make's) do not pass attributes through; SB3's VecEnvWrappers have unwrapped too.
+        # gymnasium's wrappers pass no attributes through.
         config = getattr(getattr(env, "unwrapped", env), "config", None)
         if not isinstance(config, HarvestConfig):
-            return  # an env that does not say: the rules it was built with
+            return  # unknown rules: keep its own
         if not self.config_given:
             self._play_by(config)
             return
-        # Planning for another window size or load misreads every window: it drives into obstacles or never
-        # goes home. The other settings (rewards, sizes, ripening) change nothing it does.
+        # Another window or load misreads every view; nothing else matters.
         built = {"capacity": self.capacity, "view_radius": self.radius, "pick_action": self.pick_action}
         wrong = [
             f"{key} {value} (the greenhouse's: {getattr(config, key)})"
@@ -177,13 +176,13 @@ class FrontierPlanner(Planner):
 
         if memory.load >= self.capacity:
             action = _first_step(memory.position, passable, _is(known, HOME))
-        else:  # a fruit seen across an obstacle may be unreachable: then explore on
+        else:  # a fruit behind an obstacle: explore on
             action = _first_step(memory.position, passable, _is(known, FRUIT_CELL))
             if action is None:
                 action = _first_step(memory.position, passable, self._frontier(known))
-            if action is None:  # all explored: wait by the unripe fruit (stepping on and off it to see it)
+            if action is None:  # all seen: pace by unripe fruit to watch it
                 action = _first_step(memory.position, passable, _is(known, UNRIPE_CELL))
-        if action is None:  # nothing left to find: pace between two free cells rather than hit anything
+        if action is None:  # nothing left: pace rather than collide
             action = next((a for a, step in enumerate(_STEPS) if passable(_add(memory.position, step))), 0)
         self._move(memory, action)
         return action
@@ -194,11 +193,11 @@ class FrontierPlanner(Planner):
         for dr in range(side):
             for dc in range(side):
                 if dr == dc == self.radius:
-                    continue  # the robot's own pixel hides its cell
+                    continue  # its own pixel hides the cell
                 colour = tuple(int(v) for v in observation[dr, dc])
                 memory.known[(row + dr - self.radius, col + dc - self.radius)] = _belief(colour)
         centre = tuple(int(v) for v in observation[self.radius, self.radius])
-        if self.pick_action:  # the robot pixel shows the ripe fruit under it (red) and the load (blue fades)
+        if self.pick_action:  # red: ripe fruit under it; blue: the load
             if memory.position != (0, 0):
                 memory.known[memory.position] = FRUIT_CELL if centre[0] > 0 else FREE
             memory.load = round((255 - centre[2]) * self.capacity / 255)
@@ -208,11 +207,11 @@ class FrontierPlanner(Planner):
     def _move(self, memory: FrontierMemory, action: int) -> None:
         target = _add(memory.position, _STEPS[action])
         if memory.known.get(target) not in PASSABLE:
-            return  # only the pacing fallback can choose a blocked cell, and then the robot stays
+            return  # only pacing picks a blocked cell: it stays
         memory.position = target
         if memory.known[target] == FRUIT_CELL and memory.load < self.capacity and not self.pick_action:
             memory.load += 1
-            memory.known[target] = FREE  # seen again (a plant may hold more) once the robot steps off it
+            memory.known[target] = FREE  # looked at again once the robot steps off
 
     def _frontier(self, known: dict[tuple[int, int], str]) -> Callable[[tuple[int, int]], bool]:
         span = range(-self.radius, self.radius + 1)
@@ -311,14 +310,14 @@ def oracle_route(world: Any, i: int) -> list[int]:
         if pick_action and j is not None and picks[j] < counts[j]:
             yield PICK, cell, picks[:j] + (picks[j] + 1,) + picks[j + 1 :]
 
-    # Paths home at full load: a BFS from the base (moves are reversible) gives each cell's next step.
+    # Moves are reversible: a BFS from the base gives the way home.
     home_step: dict[tuple[int, int], int | None] = {base: None}
     queue = deque([base])
     while queue:
         cell = queue.popleft()
         for action, neighbour in neighbours(cell):
             if neighbour not in home_step:
-                home_step[neighbour] = action ^ 1  # 0<->1 and 2<->3 are opposite moves
+                home_step[neighbour] = action ^ 1  # the opposite move
                 queue.append(neighbour)
     distance_home = _distances(home_step, base)
 
@@ -365,7 +364,7 @@ def _idle_action(world: Any, i: int) -> int:
 
 def _distances(home_step: dict[tuple[int, int], int | None], base: tuple[int, int]) -> dict[tuple[int, int], int]:
     distance = {base: 0}
-    for cell in home_step:  # BFS order: every cell's next step home was discovered before it
+    for cell in home_step:  # BFS order: a cell's next step comes before it
         if cell != base:
             step = _STEPS[home_step[cell]]
             distance[cell] = distance[_add(cell, step)] + 1

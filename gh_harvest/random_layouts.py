@@ -7,7 +7,7 @@ import numpy as np
 from gh_harvest.config import HarvestConfig
 from gh_harvest.layout import Layout, LayoutError, plant_rows, reachable_from
 
-# Draws before random_layout gives up on a config whose greenhouses almost never have enough ripe fruit.
+# Draws before giving up: ripe fruit may be too rare.
 MAX_RIPENESS_DRAWS = 10_000
 
 
@@ -30,7 +30,7 @@ def random_layout(config: HarvestConfig, rng: np.random.Generator) -> Layout:
         if config.ripeness_levels > 1:
             unripe = np.where(fruit > 0, rng.integers(0, config.ripeness_levels, fruit.shape), 0)
         layout = Layout(obstacles=layout.obstacles, fruit=fruit, base=layout.base, unripe=unripe)
-        # Only unripe fruit that never ripens (ripen_prob 0) can leave a drawn greenhouse short of fruit.
+        # Short only if fruit never ripens (ripen_prob 0).
         if config.fruit_to_harvest(layout) >= config.fruit_needed():
             return layout
     raise LayoutError(

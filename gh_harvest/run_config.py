@@ -40,7 +40,7 @@ RUN_KEYS = {
     "validate_from": int,
     "validation_episodes": int,
 }
-# Settings a run directory written before they existed lacks, with the value that means "off" (``with_defaults``).
+# Missing from older run directories; the values mean off.
 OPTIONAL_RUN_KEYS: dict[str, Any] = {"validation_max_collisions": None, "home_targets": False}
 _DEFAULT_POLICIES = {"drqn": "LstmQPolicy", "recurrent-ppo": "MlpLstmPolicy", "dqn": "MlpPolicy"}
 
@@ -53,7 +53,7 @@ def presets() -> list[str]:
 def load_preset(name: str) -> dict[str, Any]:
     """A shipped preset by name (``paper``, ``odometry``, ``visits``); ``extends: NAME`` in one puts it on top of
     another."""
-    # A name from the presets folder only: ``../x`` or an absolute path would read some other YAML file.
+    # A shipped name only: not ../x or another path.
     if name not in presets():
         raise UserError(f"unknown preset {name!r}; available presets: {', '.join(presets())}")
     data = read_yaml(PRESETS_DIR / f"{name}.yaml")
@@ -82,8 +82,7 @@ def resolve(
         config = merge(config, settings)
     config = with_defaults(merge(config, {key: value for key, value in (overrides or {}).items() if value is not None}))
     validate(config)
-    # Fully resolved: every HarvestConfig field, with the registered and given settings as written
-    # (a named layout stays its name rather than the map it expands to).
+    # Every field, the given ones as written (a layout's name stays).
     given = env_kwargs(config)
     config["env"] = {**HarvestConfig.from_kwargs(**given).to_dict(), **given}
     return config
@@ -91,9 +90,9 @@ def resolve(
 
 def validate(config: dict[str, Any]) -> None:
     """Raise ``UserError`` naming the valid choices for any unknown key or bad value."""
-    config = with_defaults(config)  # an absent optional setting is its default, as for an older run directory
+    config = with_defaults(config)  # as for an older run directory
     check_names(config, "the config")
-    # Before any section is read (``.get`` on a list would fail): each is a mapping or absent.
+    # Before any section is read with .get.
     sections = {"env": "HarvestConfig settings", **{algo: "constructor arguments" for algo in ALGORITHMS}}
     for section, holds in sections.items():
         value = config.get(section, {})
@@ -125,7 +124,7 @@ def validate(config: dict[str, Any]) -> None:
     limit = config["validation_max_collisions"]
     if limit is not None and (
         isinstance(limit, bool) or not isinstance(limit, (int, float)) or not math.isfinite(limit) or limit < 0
-    ):  # finite: validation.json records it, and JSON has no NaN or infinity
+    ):  # JSON (validation.json) has no NaN or inf
         raise UserError(f"validation_max_collisions must be a finite number >= 0 or null (no limit), got {limit!r}")
     if config["algo"] not in ALGORITHMS:
         raise UserError(f"unknown algorithm {config['algo']!r}; choose one of {', '.join(ALGORITHMS)}")

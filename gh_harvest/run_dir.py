@@ -29,8 +29,8 @@ EPISODE_COLUMNS = ("episode", "return", "steps", "success", "collisions", "fruit
 CHECKPOINTS = "checkpoints"
 PROGRESS_FILE = "progress.json"
 REPLAY_BUFFER = "replay_buffer.pkl"
-VALIDATION_STATE = "validation_{episodes}.pt"  # KeepBestOnValidation's choice so far, beside model_<episodes>.zip
-LOCK_FILE = ".gh-harvest-train.lock"  # held by the training in the directory, so that a second one is refused
+VALIDATION_STATE = "validation_{episodes}.pt"  # the validation's choice, beside model_N.zip
+LOCK_FILE = ".gh-harvest-train.lock"  # refuses a second training
 
 
 def check_run_dir(run_dir: Path, force: bool) -> None:
@@ -67,7 +67,7 @@ def _run_files(run_dir: Path) -> list[Path]:
 def prepare_run_dir(run_dir: Path) -> None:
     """Empty the (locked) run directory of the run it held: call ``check_run_dir`` first (it refuses anything else)."""
     try:
-        for path in _run_files(run_dir):  # a run, replaced with --force: check_run_dir refuses any other contents
+        for path in _run_files(run_dir):  # only a run's: check_run_dir refuses others
             shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
     except OSError as error:
         raise UserError(
@@ -97,7 +97,7 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
     try:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            # The holder before us may have removed the file between our open and our lock: then ours is stale.
+            # The last holder may have removed it after our open.
             held = os.stat(lock).st_ino == os.fstat(handle.fileno()).st_ino
         except (BlockingIOError, FileNotFoundError):
             held = False
@@ -115,7 +115,7 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
             lock.unlink(missing_ok=True)
     finally:
         handle.close()
-        for folder in created:  # the run directory first, then its parents; rmdir removes only an empty one
+        for folder in created:  # innermost first; rmdir only empties
             with contextlib.suppress(OSError):
                 folder.rmdir()
 
@@ -160,7 +160,7 @@ def read_progress(run_dir: Path) -> dict[str, Any] | None:
         return None
     try:
         progress = json.loads(path.read_text())
-        validation = progress.get("validation")  # checkpoints before it was kept have none
+        validation = progress.get("validation")  # older checkpoints have none
         progress = {"episodes": int(progress["episodes"]), "timesteps": int(progress["timesteps"]),
                     "model": str(progress["model"]), "validation": validation and str(validation)}  # fmt: skip
     except (ValueError, TypeError, KeyError, AttributeError, OSError) as error:

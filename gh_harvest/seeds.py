@@ -6,4 +6,4 @@ plays ``reset(seed=VALIDATION_SEED_START + k)`` and the held-out evaluation ``re
 
 MAX_SEED = 2**32 - 1  # numpy's and SB3's seeding takes 32 bits
 EVAL_SEED_START = 1_000_000
-VALIDATION_SEED_START = 2_000_000  # choosing among a run's snapshots (KeepBestOnValidation), tuning's objective
+VALIDATION_SEED_START = 2_000_000  # snapshot choice and tuning's objective

@@ -55,7 +55,11 @@ from gh_harvest.yaml_files import to_yaml
 
 @dataclass
 class RunResult:
-    """What a finished (or stopped) run left behind."""
+    """What a finished (or stopped) run left behind.
+
+    ``evaluated_only``: a resume that trained nothing and wrote the evaluation of a run stopped during it;
+    ``ended_from_checkpoint``: before that, it wrote the end files of a run killed before writing them.
+    """
 
     run_dir: Path
     episodes: int
@@ -63,8 +67,8 @@ class RunResult:
     seconds: float
     interrupted: bool
     evaluation: dict[str, EvaluationResult] | None
-    evaluated_only: bool = False  # a resume that wrote the evaluation of a run stopped during it, training nothing
-    ended_from_checkpoint: bool = False  # ... and, first, the end files of a run killed before it wrote them
+    evaluated_only: bool = False
+    ended_from_checkpoint: bool = False
 
 
 class EpisodeMonitor(BaseCallback):
@@ -86,7 +90,7 @@ class EpisodeMonitor(BaseCallback):
         validation: KeepBestOnValidation | None = None,
     ):
         super().__init__()
-        self.validation = validation  # its choice so far is checkpointed with the model
+        self.validation = validation  # checkpointed with the model
         self.total_episodes = total_episodes
         self.episodes = episodes_done
         self.run_dir = run_dir
@@ -117,7 +121,7 @@ class EpisodeMonitor(BaseCallback):
         epsilon = float(getattr(self.model, "exploration_rate", float("nan")))
         for i in np.flatnonzero(dones).tolist():
             if self.episodes >= self.total_episodes:
-                break  # others ending on the budget's last step: not part of the run, which stops here
+                break  # others ending on this step: past the budget
             info = infos[i]
             self.episodes += 1
             success = bool(info.get("is_success", False))
@@ -169,7 +173,7 @@ class EpisodeMonitor(BaseCallback):
         """Save the model, the replay buffer and the counters; the newest checkpoint is the one ``--resume`` takes."""
         if self._csv is not None:
             self._csv.flush()
-        # Written whole: a Ctrl-C meanwhile stops the run once the checkpoint is (it was lost inside the saving).
+        # A Ctrl-C waits for a whole checkpoint.
         with interrupts_deferred() as pressed:
             path = save_checkpoint(self.model, self.run_dir, self.episodes, self.validation)
         if pressed:
@@ -220,7 +224,7 @@ def end_pending(run_dir: Path, config: dict[str, Any]) -> bool:
     progress = read_progress(run_dir)
     if progress is None or progress["episodes"] < config["episodes"]:
         return False
-    # model.zip is the end of this stretch of training, not of an earlier one that a longer --episodes extended.
+    # Not the model.zip of a shorter run that --episodes extended.
     ended = saved_episodes(run_dir / "model.zip") == progress["episodes"]
     return not ended or not (run_dir / "evaluation.json").is_file()
 
@@ -314,7 +318,7 @@ def _train(
         _record_resume(config, run_dir, command, episodes_done)
     else:
         check_run_dir(run_dir, force)
-        # Built before an old run is replaced: a config that cannot be built leaves that run as it was.
+        # Built before the old run goes: a bad config leaves it whole.
         venv = _make_venv(config, config["seed"], wrapping)
         model = build_algorithm(config, venv, config["seed"], tensorboard_log=str(run_dir / "tb"))
         prepare_run_dir(run_dir)
@@ -327,12 +331,11 @@ def _train(
         model.total_episodes = total
 
     monitor = EpisodeMonitor(total, episodes_done, run_dir, config["checkpoint_every"], on_progress, keep_best)
-    # Validation first: a checkpoint due on the same step as a check then holds that check.
+    # Validation first: a checkpoint on its step holds the check.
     callbacks: list[BaseCallback] = [monitor] if keep_best is None else [keep_best, monitor]
-    # A step cap that never binds first: every episode ends within max_steps, and when the budget's last one
-    # ends each other env may be up to max_steps into an episode of its own. The monitor stops at the budget.
+    # Never binds: episodes end within max_steps; the monitor stops.
     step_cap = (total - episodes_done + config["n_envs"]) * config["env"].get("max_steps", 200)
-    # DRQN's schedule runs over the run's episodes: a resumed learn trains those left, counting the ones done.
+    # A resumed DRQN schedule counts the episodes done.
     learn_kwargs: dict[str, Any] = {"total_episodes": total - episodes_done} if algo == "drqn" else {}
     started, interrupted = time.perf_counter(), False
     try:
@@ -344,9 +347,9 @@ def _train(
     if not interrupted:
         monitor.report()
     seconds = time.perf_counter() - started
-    finished = monitor.episodes >= total  # every episode trained (a Ctrl-C at the very end too)
+    finished = monitor.episodes >= total  # a Ctrl-C at the very end too
     with interrupts_deferred() as pressed:
-        # The checkpoint continues the run: its last weights, not the kept snapshot that model.zip holds.
+        # The last weights, not model.zip's kept snapshot.
         with keep_best.last_weights() if keep_best is not None else contextlib.nullcontext():
             save_checkpoint(model, run_dir, monitor.episodes, keep_best)
         model._episode_num = monitor.episodes
@@ -357,7 +360,7 @@ def _train(
     if finished and not interrupted:
         try:
             evaluation = evaluate_run(model, config, run_dir, on_evaluation)
-        except KeyboardInterrupt:  # the model is saved: --resume writes the evaluation (finish_run)
+        except KeyboardInterrupt:  # saved: --resume evaluates it
             interrupted = True
     return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
 
@@ -366,7 +369,7 @@ def write_run_end(
     model: BaseAlgorithm, config: dict[str, Any], run_dir: Path, keep_best: KeepBestOnValidation | None
 ) -> None:
     """The finished run's validation record, curves and ``model.zip`` (written last and whole: it marks the end)."""
-    for stale in ("evaluation.json", "evaluation.md"):  # of the shorter run a longer --episodes extended
+    for stale in ("evaluation.json", "evaluation.md"):  # of a shorter run, now extended
         (run_dir / stale).unlink(missing_ok=True)
     if keep_best is not None:
         kept = {"kept_episodes": keep_best.best_episodes or 0, "metric": keep_best.metric,
@@ -394,7 +397,7 @@ def _load_validation(config: dict[str, Any], run_dir: Path, progress: dict[str, 
     if not config["validate_every"]:
         return None
     keep_best = KeepBestOnValidation.from_run_config(config, progress["episodes"])
-    if progress["validation"] is None:  # an older checkpoint: the choice starts again among the snapshots to come
+    if progress["validation"] is None:  # older checkpoint: choose anew
         return keep_best
     path = run_dir / CHECKPOINTS / progress["validation"]
     try:
@@ -423,7 +426,7 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
         missing = run_dir / CHECKPOINTS / PROGRESS_FILE
         raise UserError(f"{run_dir} has no checkpoint to resume ({missing} is missing); start a new run instead")
     episodes_done = progress["episodes"]
-    if episodes_done >= config["episodes"]:  # and its end was written (``end_pending``)
+    if episodes_done >= config["episodes"]:  # and its end written (end_pending)
         raise UserError(
             f"{run_dir} has trained all {episodes_done} of its episodes; pass --episodes N with N > "
             f"{episodes_done} to extend it"
@@ -431,16 +434,15 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
     seed = continuation_seed(config, episodes_done)
     venv = _make_venv(config, seed, wrapping)
     model = load_model(checkpoint_model(run_dir, progress), device=config["device"], env=venv)
-    # SB3's load reseeds the env (and torch's and numpy's generators) with the run's seed, which would replay the
-    # run's first layouts and exploration draws: the continuation takes its own seed instead.
+    # SB3's load reseeds with the run's seed; continue on our own.
     model.set_random_seed(seed)
     model.tensorboard_log = str(run_dir / "tb")
     model._episode_num = episodes_done
     buffer = run_dir / CHECKPOINTS / REPLAY_BUFFER
     if isinstance(model, OffPolicyAlgorithm) and buffer.is_file():
         try:
-            model.load_replay_buffer(buffer)  # SB3's, or DRQN's for its sequence buffer
-        except TypeError as error:  # DRQN's: a buffer of another kind
+            model.load_replay_buffer(buffer)
+        except TypeError as error:  # DRQN's, for a buffer of another kind
             raise UserError(f"{error}; delete it to resume with an empty one") from None
         except (pickle.PickleError, EOFError, ValueError, AttributeError, AssertionError) as error:
             raise UserError(

@@ -52,7 +52,7 @@ class HarvestVecEnv(VecEnv):
     ):
         if isinstance(n_envs, bool) or not isinstance(n_envs, numbers.Integral) or n_envs < 1:
             raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
-        n_envs = int(n_envs)  # a numpy integer too, as a plain int for SB3 and the records
+        n_envs = int(n_envs)  # plain int for SB3 and the records
         if render_mode not in (None, "rgb_array"):
             raise ValueError(
                 f"HarvestVecEnv renders rgb_array frames only (render_mode None or 'rgb_array'), got {render_mode!r}"
@@ -65,7 +65,7 @@ class HarvestVecEnv(VecEnv):
         seed = _plain_seed(seed)
         rngs = [seeding.np_random(None if seed is None else seed + i) for i in range(n_envs)]
         self._rngs = [rng for rng, _ in rngs]
-        # The seed of each env's generator (drawn when unseeded): gymnasium's ``np_random_seed``.
+        # gymnasium's np_random_seed, per env
         self.rng_seeds = [rng_seed for _, rng_seed in rngs]
         self._actions = np.zeros(n_envs, dtype=np.int64)
         self._action_names = action_names(self.config)
@@ -111,10 +111,10 @@ class HarvestVecEnv(VecEnv):
         it, and a later reset without new ones, use neither.
         """
         try:
-            layouts = [self._option_layout(i) for i in range(self.num_envs)]  # every option checked first
+            layouts = [self._option_layout(i) for i in range(self.num_envs)]  # all checked before any reset
             for i in range(self.num_envs):
                 self._new_episode(i, self._seeds[i], layouts[i])
-        finally:  # a reset that raised leaves no seed or option pending either
+        finally:  # a failed reset leaves none pending
             self._reset_seeds()
             self._reset_options()
         self.reset_infos = [self.world.info(i, success=False) for i in range(self.num_envs)]
@@ -122,8 +122,7 @@ class HarvestVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions)
-        # One dtype and size check, cheap on every step: a float, bool or str action is refused
-        # rather than truncated into an action nobody chose.
+        # Refused, not truncated into an action nobody chose.
         if actions.dtype.kind not in "iu" or actions.size != self.num_envs:
             raise ValueError(self._bad_actions(actions))
         actions = actions.astype(np.int64, copy=False).reshape(self.num_envs)
@@ -148,7 +147,7 @@ class HarvestVecEnv(VecEnv):
             infos[i] = self.world.info(i, success=bool(terminated[i]))
             infos[i]["terminal_observation"] = obs[i].copy()
             infos[i]["TimeLimit.truncated"] = bool(truncated[i])
-            self._new_episode(i)  # an autoreset: no seed, no option (as DummyVecEnv's env.reset())
+            self._new_episode(i)  # autoreset: no seed, no option, as DummyVecEnv
             obs[i] = self.world.observe_one(i)
             self.reset_infos[i] = self.world.info(i, success=False)
         return obs, reward, done, infos

@@ -33,7 +33,7 @@ class HarvestVectorEnv(VectorEnv):
     def __init__(self, num_envs: int, render_mode: str | None = None, **env_kwargs: Any):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        # The batch renders rgb_array frames; ansi text is drawn here from its world.
+        # ansi text is drawn here, from the batch's world.
         self.batch = HarvestVecEnv(
             num_envs, render_mode="rgb_array" if render_mode == "rgb_array" else None, **env_kwargs
         )
@@ -58,7 +58,7 @@ class HarvestVectorEnv(VectorEnv):
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Every env anew (one seed for all, or one per env); the observations and infos."""
-        # This reset's seed and options only, as in gymnasium (HarvestVecEnv.reset leaves none pending).
+        # For this reset only, as in gymnasium.
         if seed is not None:
             self.batch.seed(seed)
         self.batch.set_options(options)

@@ -19,8 +19,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn
 from gh_harvest.actions import MOVES
 from gh_harvest.world import RED
 
-VISIT_TARGETS = 5  # entries of each step's targets: the four neighbours (in action order), then the robot's own cell
-HOME_TARGETS = 4  # with home_direction, after those: the base lies in a row above, below, a column left, right
+VISIT_TARGETS = 5  # the four neighbours (action order), then its own cell
+HOME_TARGETS = 4  # home_direction: the base is up, down, left, right
 
 
 class VecVisitTargets(VecEnvWrapper):
@@ -44,13 +44,13 @@ class VecVisitTargets(VecEnvWrapper):
         assert isinstance(venv.action_space, spaces.Discrete)
         super().__init__(venv)
         height, width = field_shape
-        # A memory grid centred on the base, (2 * height + 1) x (2 * width + 1): each reachable cell and its neighbours.
+        # Centred on the base: room for any offset and its neighbours.
         self._row_length = 2 * width + 1
         self._base_row, self._base_column = height, width
         self._centre = self._base_row * self._row_length + self._base_column
         self.home_direction = home_direction
         self.n_targets = VISIT_TARGETS + (HOME_TARGETS if home_direction else 0)
-        moves = np.zeros((int(venv.action_space.n), 2), dtype=np.int64)  # the pick (if any) stays on its cell
+        moves = np.zeros((int(venv.action_space.n), 2), dtype=np.int64)  # a pick stays put
         moves[: len(MOVES)] = MOVES
         self._moves = moves
         self._step_offsets = moves[:, 0] * self._row_length + moves[:, 1]
@@ -70,14 +70,14 @@ class VecVisitTargets(VecEnvWrapper):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self.venv.step_async(actions)  # first: the env refuses bad actions before they move the dead reckoning
+        self.venv.step_async(actions)  # first: bad actions must not move the reckoning
         actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
         here = self._position
         stood = self._visited[self._rows[:, None], here[:, None] + self._target_offsets]
         if self.home_direction:
-            rows = here // self._row_length - self._base_row  # the robot's offset from the base
+            rows = here // self._row_length - self._base_row  # offset from the base
             columns = here % self._row_length - self._base_column
-            home = np.stack([rows > 0, rows < 0, columns > 0, columns < 0], axis=1)  # the base is up, down, left, right
+            home = np.stack([rows > 0, rows < 0, columns > 0, columns < 0], axis=1)
             stood = np.concatenate([stood, home], axis=1)
         self._targets = stood.astype(np.float32)
         self._visited[self._rows, here] = True
@@ -92,7 +92,7 @@ class VecVisitTargets(VecEnvWrapper):
         for i, info in enumerate(infos):
             info["auxiliary_target"] = self._targets[i]
         finished = np.flatnonzero(dones)
-        self._visited[finished] = False  # the next episode starts on the base, with nowhere stood on yet
+        self._visited[finished] = False  # the next episode starts on the base
         self._position[finished] = self._centre
         self._last_obs = np.asarray(obs)
         return obs, rewards, dones, infos

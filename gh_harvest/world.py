@@ -25,10 +25,10 @@ from gh_harvest.config import HarvestConfig
 from gh_harvest.layout import Layout
 from gh_harvest.random_layouts import random_layout
 
-# Cell codes; the order matters: every code >= OBSTACLE blocks the robot.
+# Cell codes, ordered: every code >= OBSTACLE blocks.
 PLANT, FRUIT, BASE, OBSTACLE, OUTSIDE = 0, 1, 2, 3, 4
 
-# Colour pixels of the observation (Section III-B, Fig. 2).
+# The observation's colours (Section III-B, Fig. 2).
 WHITE, GREEN, GRAY, RED = (255, 255, 255), (0, 255, 0), (128, 128, 128), (255, 0, 0)
 ROBOT_COLOR, ROBOT_FULL_COLOR = (0, 0, 255), (0, 0, 0)
 PALETTE = np.array([WHITE, GREEN, GRAY, RED, RED], dtype=np.uint8)
@@ -67,7 +67,14 @@ def counter_uniforms(key: np.ndarray, step: np.ndarray, cell: np.ndarray) -> np.
 
 
 class World:
-    """The state of ``n`` greenhouses of one shape, and ``step``, the rules that advance them all."""
+    """The state of ``n`` greenhouses of one shape, and ``step``, the rules that advance them all.
+
+    Cells are flat, padded by the view radius (``OUTSIDE``): ``cells`` (codes), ``fruit`` (counts), ``unripe`` (the
+    ripeness stages a plant's fruit still lacks; it is ``FRUIT`` only at 0) and ``regrow_timer`` (steps until an
+    emptied plant bears again; 0: not regrowing). Per greenhouse: ``position``, ``base``, ``load``, ``steps``,
+    ``collisions``, ``fruits_collected``, ``fruits_total``, ``keys`` (the episode's ripening key) and ``started``.
+    Plants are drawn in shades of fruit count and ripeness (``colour_table``) only where the config has either.
+    """
 
     def __init__(self, config: HarvestConfig, n: int, height: int | None = None, width: int | None = None):
         self.config = config
@@ -77,7 +84,7 @@ class World:
         self.pad = config.view_radius
         self.padded_width = self.width + 2 * self.pad
         self.cells_per_env = (self.height + 2 * self.pad) * self.padded_width
-        # Flat index offsets from a cell to its neighbours: the moves, and the observation window.
+        # Flat offsets: one add per move or window cell.
         self.move_offsets = MOVES[:, 0] * self.padded_width + MOVES[:, 1]
         if config.pick_action:
             self.move_offsets = np.append(self.move_offsets, 0)  # picking stays on the cell
@@ -86,29 +93,26 @@ class World:
         self.env_starts = np.arange(n) * self.cells_per_env
         rows, cols = np.mgrid[0 : self.height, 0 : self.width]
         self.field_offsets = ((rows + self.pad) * self.padded_width + cols + self.pad).ravel()
-        # Plants draw in shades of fruit count and ripeness only where the config has either: then a cell's
-        # colour is looked up by (code, stages missing, fruit count), the palette's where it bears none.
+        # Shades only where counts or ripeness exist.
         self.graded = config.fruits_per_plant > 1 or config.ripeness_levels > 1
         levels, per_plant = config.ripeness_levels, config.fruits_per_plant
         table = np.broadcast_to(PALETTE[:, None, None], (len(PALETTE), levels, per_plant + 1, 3)).copy()
         table[[PLANT, FRUIT], :, 1:] = fruit_colours(levels, per_plant)[:, 1:]
-        self.colour_table = table.reshape(-1, 3)  # flat, indexed by (code * levels + unripe) * (k + 1) + fruit
+        self.colour_table = table.reshape(-1, 3)  # [(code * levels + unripe) * (k + 1) + fruit]
 
         self.cells = np.full(n * self.cells_per_env, OUTSIDE, dtype=np.uint8)
         self.fruit = np.zeros(n * self.cells_per_env, dtype=np.int16)
-        self.position = np.zeros(n, dtype=np.int64)  # flat padded index within the greenhouse
+        self.position = np.zeros(n, dtype=np.int64)  # flat, padded
         self.base = np.zeros(n, dtype=np.int64)
         self.load = np.zeros(n, dtype=np.int64)
         self.steps = np.zeros(n, dtype=np.int64)
         self.collisions = np.zeros(n, dtype=np.int64)
         self.fruits_collected = np.zeros(n, dtype=np.int64)
         self.fruits_total = np.zeros(n, dtype=np.int64)
-        # Ripeness stages each plant's fruit still lacks (its cell is FRUIT only once this is 0).
         self.unripe = np.zeros(n * self.cells_per_env, dtype=np.uint8)
-        # Steps until an emptied plant bears again (0: not regrowing).
         self.regrow_timer = np.zeros(n * self.cells_per_env, dtype=np.int32)
-        self.keys = np.zeros(n, dtype=np.uint64)  # per-episode ripening key
-        self.started = np.zeros(n, dtype=bool)  # greenhouse i has had an episode (a persistent one goes on)
+        self.keys = np.zeros(n, dtype=np.uint64)
+        self.started = np.zeros(n, dtype=bool)  # a persistent one goes on
 
     def grid(self, i: int) -> np.ndarray:
         """Cell codes of greenhouse ``i`` as a (height, width) view, without the padding."""

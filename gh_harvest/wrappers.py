@@ -81,7 +81,7 @@ class VecPreviousActionReward(VecEnvWrapper):
         return augment(np.asarray(obs), none, np.zeros(self.num_envs), self.n_actions, self.reward_scale)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self.venv.step_async(actions)  # first: the env refuses bad actions (floats, the wrong count) in its words
+        self.venv.step_async(actions)  # first: the env refuses bad actions in its words
         self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
 
     def step_wait(self) -> VecEnvStepReturn:

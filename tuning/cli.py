@@ -91,11 +91,11 @@ def tune(
         raise UserError("--study-name must not be empty")
     check_out(out, storage)
 
-    # Optuna, torch and SB3 load here, once the options passed: --help and a bad option stay fast.
+    # Heavy imports only now: --help and bad options stay fast.
     from tuning.run import run_study
     from tuning.study import make_pruner, make_sampler
 
-    # Bad names fail here, before any file is written.
+    # Bad names fail before any file is written.
     make_sampler(sampler, 0)
     make_pruner(pruner)
 

@@ -39,7 +39,7 @@ from tuning.space import SearchSpace
 from tuning.storage import FAIL_REASON_ATTR, WORKER_ATTR, enqueue_retry, worker_id
 
 PER_SEED_ATTR = "per_seed"
-# The rewards of ``HarvestConfig``: a trial's agent plays with its own, its score counts the base config's.
+# A trial plays with its rewards, scored with the base's.
 REWARD_FIELDS = ("reward_move", "reward_collision", "reward_fruit", "reward_goal")
 SCORED_METRICS = ("mean_return", "success_rate", "collisions_per_episode", "fruits_per_100_steps", "steps_per_success")
 
@@ -83,7 +83,7 @@ class Objective:
         self.eval_episodes = eval_episodes
         self.seed = seed
         self.eval_seed = eval_seed
-        # The base config's greenhouse; its rewards score every trial, whatever rewards the trial trains with.
+        # Its rewards score every trial.
         self.eval_env = dict(self.base_config["env"])
         self.score_rewards = {key: self.eval_env[key] for key in REWARD_FIELDS}
 
@@ -101,7 +101,7 @@ class Objective:
         try:
             return self._run(trial)
         except KeyboardInterrupt:
-            # Finished trials are safe in the storage; this one is queued again so a rerun resumes it.
+            # Queued again: a rerun resumes it.
             trial.set_user_attr(FAIL_REASON_ATTR, "interrupted (Ctrl-C)")
             enqueue_retry(trial.study, trial)
             raise
@@ -115,7 +115,7 @@ class Objective:
         values = self.space.suggest(trial)
         config = self.space.apply(self.base_config, values)
         config["episodes"] = self.episodes
-        config["seed"] = self.seed  # the first seed trained: what best.yaml trains again
+        config["seed"] = self.seed  # best.yaml trains it again
         seeds = [self.seed + k for k in range(self.seeds)]
         trial.set_user_attr(CONFIG_ATTR, config)
         trial.set_user_attr(SEEDS_ATTR, seeds)
@@ -125,14 +125,14 @@ class Objective:
         for k, seed in enumerate(seeds):
             model = self.build_model(config | {"seed": seed}, seed)
             callback = TrialEvalCallback(trial, self, step_offset=k * self.episodes, seed=seed, env_kwargs=play_env)
-            # Every episode ends within max_steps, so this step budget always lets all envs finish the episodes.
+            # Episodes end within max_steps: the cap never binds.
             step_cap = (self.episodes + config["n_envs"]) * config["env"]["max_steps"]
             try:
                 model.learn(total_timesteps=step_cap, callback=callback, total_episodes=self.episodes)
             except Diverged as error:
                 callback.prune_reason = f"diverged: {error}"
             except (RuntimeError, FloatingPointError, OverflowError) as error:
-                # torch's optimiser can overflow before the weights turn NaN; anything else is a real failure.
+                # Adam may overflow before the weights turn NaN.
                 if not _is_numeric_blowup(error, model):
                     raise
                 callback.prune_reason = f"diverged at seed {seed}: {_one_line(error)}"
@@ -183,7 +183,7 @@ class TrialEvalCallback(BaseCallback):
         return self._evaluate_due()
 
     def _on_rollout_end(self) -> None:
-        # The last episode ends a rollout without another on_step: evaluate it here.
+        # No on_step follows the last episode.
         self._evaluate_due()
 
     def _evaluate_due(self) -> bool:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from gh_harvest.errors import UserError
 
-TUNE_RECORD = "tune.yaml"  # the study's settings, written under --out by its first worker there
+TUNE_RECORD = "tune.yaml"  # written by the first worker under --out
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ def check_out(out: Path, storage: str | None) -> None:
         raise UserError(f"--out {out} is a file; give a directory")
     if out.is_dir() and any(out.iterdir()) and not (out / TUNE_RECORD).exists():
         if (out / "study.journal").exists() and storage is None:
-            return  # a study whose first worker was stopped before it wrote its record
+            return  # its first worker stopped before writing it
         raise UserError(
             f"--out {out} holds files but no {TUNE_RECORD}: it is not a tuning directory; choose a new --out"
         )

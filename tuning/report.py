@@ -108,7 +108,7 @@ def report_markdown(study: optuna.Study, plots: dict[str, str | None]) -> str:
     for trial in trials:
         metrics = trial.user_attrs.get(METRICS_ATTR, {})
         minutes = metrics["seconds"] / 60 if "seconds" in metrics else None
-        value = trial.value if trial.state == TrialState.COMPLETE else None  # a pruned trial's is an intermediate one
+        value = trial.value if trial.state == TrialState.COMPLETE else None  # a pruned one's is intermediate
         lines.append(
             f"| {trial.number} | {trial.state.name.lower()} | {_number(value)} | "
             f"{format_metric('success_rate', metrics.get('success_rate'))} | "
@@ -187,7 +187,7 @@ def _write_plots(study: optuna.Study, out: Path) -> dict[str, str | None]:
             continue
         try:
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # the matplotlib backend is marked experimental
+                warnings.simplefilter("ignore")  # an experimental backend
                 axes = draw(study)
             figure = axes.figure
             figure.set_size_inches(8, 5)
@@ -197,7 +197,7 @@ def _write_plots(study: optuna.Study, out: Path) -> dict[str, str | None]:
             plt.close(figure)
             os.replace(temporary, out / name)
             result[key] = name
-        except (RuntimeError, ValueError) as error:  # e.g. importances when every trial has the same parameters
+        except (RuntimeError, ValueError) as error:  # e.g. importances of equal trials
             result[key + "_why"] = str(error).splitlines()[0] if str(error) else type(error).__name__
     return result
 

@@ -38,8 +38,7 @@ from tuning.storage import (
 from tuning.study import create_or_join, make_pruner, make_sampler
 
 FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
-# A trial raising one of these fails (its reason in its fail_reason attribute) and the study goes on; UserError
-# is a sampled config the algorithm refuses (build_algorithm's TypeError/ValueError), e.g. a bad categorical choice.
+# These fail a trial, not the study; UserError: a sampled config refused.
 TRIAL_ERRORS = (RuntimeError, ValueError, FloatingPointError, UserError)
 
 
@@ -47,18 +46,18 @@ def run_study(options: TuneOptions) -> None:
     """Run ``options.n_trials`` trials of its study (created if new) and write the results under ``options.out``."""
     out, storage, study_name, seeds = options.out, options.storage, options.study_name, options.seeds
     th.set_num_threads(1)
-    optuna.logging.set_verbosity(optuna.logging.ERROR)  # trials are reported by _print_trial
+    optuna.logging.set_verbosity(optuna.logging.ERROR)  # _print_trial reports them
     base_config = load_base_config(options.config_file, options.set_items)
     space = SearchSpace.from_file(options.space_file)
     space.check_config(base_config)
     _check_record(out, study_name, storage)
     seed = base_config["seed"] if options.seed is None else options.seed
-    if seed + seeds - 1 > MAX_SEED:  # a trial trains seed .. seed + seeds - 1; numpy's seeds are 32-bit
+    if seed + seeds - 1 > MAX_SEED:  # numpy's seeds are 32-bit
         source = "--seed" if options.seed is not None else "the base config's seed"
         raise UserError(f"{source} {seed} + --seeds {seeds} - 1 exceeds the largest seed, {MAX_SEED}; lower it")
     try:
         policy_class = resolve_policy(base_config["drqn"].get("policy", "LstmQPolicy"), DRQN.policy_aliases)
-    except ValueError as error:  # a name no policy has (validate refused anything but a name)
+    except ValueError as error:  # validate let only names through
         raise UserError(f"drqn.policy: {error}") from None
     base_params = space.base_values(base_config, lambda target: constructor_default(target, DRQN, policy_class))
     settings = {
@@ -68,10 +67,10 @@ def run_study(options: TuneOptions) -> None:
         "seeds": seeds,
         "n_evals": options.n_evals,
         "eval_episodes": options.eval_episodes,
-        # Validation layouts, never the held-out ones: a study scored on those (1_000_000) is refused on join.
+        # Never the held-out layouts; older studies are refused.
         "eval_seed": VALIDATION_SEED_START,
         "seed": seed,
-        # Workers with another sampler or pruner would draw or stop their trials by other rules.
+        # Otherwise workers draw and stop trials by other rules.
         "sampler": options.sampler,
         "pruner": options.pruner,
     }
@@ -96,7 +95,7 @@ def run_study(options: TuneOptions) -> None:
             retried = retry_dead_local_workers(study) if journal else []
     except UserError:
         if new_out:
-            _remove_if_only_locks(out)  # a failed start leaves no empty --out behind
+            _remove_if_only_locks(out)  # no empty --out left behind
         raise
     _record(out, study_name, storage, settings, options.command, options.started, created)
     done_before = len(study.get_trials(deepcopy=False, states=FINISHED))
@@ -140,7 +139,7 @@ def run_study(options: TuneOptions) -> None:
                 gc_after_trial=True,
             )
         finally:
-            # Whatever stops this worker, the trials finished so far are reported.
+            # Report the finished trials, however it stops.
             write_results(study, out)
     except KeyboardInterrupt:
         say(
@@ -165,8 +164,7 @@ def _check_record(out: Path, study_name: str, storage: str | None) -> None:
     record = out / TUNE_RECORD
     if not record.exists():
         return
-    # Deleting a damaged record is safe only where the next worker may write it again: an --out that _check_out
-    # takes without a record holds the default journal.
+    # Deleting it is safe only where the journal is --out's own.
     remedy = (
         "restore it, or delete it and rerun (the study is in the journal here; the record is written again)"
         if storage is None
@@ -179,7 +177,7 @@ def _check_record(out: Path, study_name: str, storage: str | None) -> None:
         raise UserError(
             f"--out {out} belongs to study {recorded['study_name']!r}; use another --out for {study_name!r}"
         )
-    # The same name in another storage is another study: its report and best.yaml would replace these.
+    # Same name, other storage: another study's results.
     where = recorded.get("storage")
     if isinstance(where, str) and not is_recorded_storage(where, storage, out):
         if is_recorded_storage(where, None, out):
@@ -219,7 +217,7 @@ def _record(
         header = {"study_name": study_name, "storage": recorded_storage(storage, out), "command": command}
         record.write_text(yaml.safe_dump(header | settings, sort_keys=False), encoding="utf-8")
     with open(out / "commands.txt", "a", encoding="utf-8") as handle:
-        # The machine of each worker: its trials' trainings are of its CPU and library versions.
+        # A trial's arithmetic is its worker's machine's.
         handle.write(f"# on {machine_line()}\n{started} {'created' if created else 'joined'}: {command}\n")
 
 

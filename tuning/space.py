@@ -86,12 +86,12 @@ class SearchSpace:
         source = f"tuning/{DEFAULT_SPACE}" if path is None else str(path)
         file = Path(__file__).parent / DEFAULT_SPACE if path is None else Path(path)
         data = load_yaml_file(file, "the search space")
-        text = file.read_text(encoding="utf-8")  # recorded with the study: its workers must share it
+        text = file.read_text(encoding="utf-8")  # the study records it for its workers
         if not isinstance(data, dict) or not isinstance(data.get("params"), dict) or not data["params"]:
             raise UserError(f"{source} must hold a mapping 'params' of name: {{target, type, ...}}")
         for name in data["params"]:
             if not isinstance(name, str) or not name:
-                # YAML reads an unquoted 1, true or null as a number, a boolean or null; Optuna names are strings.
+                # YAML reads unquoted 1, true, null as no string.
                 raise UserError(f"{source}: parameter name {name!r} must be a non-empty string; quote it")
         params = [_parse_parameter(source, name, spec) for name, spec in data["params"].items()]
         _check_targets(source, params)
@@ -160,7 +160,7 @@ class SearchSpace:
                     f"{self.source}: {p.name} targets {p.target}, which is no greenhouse setting; valid: "
                     f"{', '.join(sorted(env_settings))}"
                 )
-            try:  # as apply() will set it: a mapping is needed all the way to the target
+            try:  # as apply() will set it
                 set_path(copy.deepcopy(dict(config)), p.target, None)
             except NotAMapping as error:
                 value = get_path(config, error.parent)
@@ -176,8 +176,7 @@ class SearchSpace:
                     except UserError as error:
                         raise UserError(f"{self.source}: {p.name}: choice {choice!r}: {error}") from None
             elif "." not in key:
-                # What the trials will draw: Optuna's suggest_int gives ints, suggest_float floats (40.0 included);
-                # a value relative to another setting is always written as a float (apply).
+                # What trials draw: ints or floats; relative values are floats.
                 drawn = int(p.low) if p.kind == "int" and p.relative_to is None else float(p.low)  # type: ignore[arg-type]
                 try:
                     check_argument_types(section, {key: drawn})
@@ -241,12 +240,12 @@ def _parse_parameter(source: str, name: str, spec: Any) -> Parameter:
         with localcontext(_EXACT):
             d_low, d_step = _decimal(low), _decimal(step)
             steps, rest = divmod(_decimal(high) - d_low, d_step)
-            top = f"{(steps * d_step + d_low).normalize():f}"  # formatted here: the default context rounds it
-        if steps >= _OPTUNA_MAX_STEPS:  # Optuna's own decimal arithmetic (28 digits) cannot divide the range
+            top = f"{(steps * d_step + d_low).normalize():f}"  # the default context would round it
+        if steps >= _OPTUNA_MAX_STEPS:  # beyond Optuna's 28-digit division
             raise UserError(
                 f"{where}: high - low spans {steps:.3e} steps of {step}, more than Optuna counts; use a larger step"
             )
-        # Optuna would cut high down to the grid with a warning, and trial 0 could then lie outside the space.
+        # Optuna would cut high, leaving trial 0 outside.
         if rest != 0:
             raise UserError(
                 f"{where}: high - low ({high} - {low}) must be a whole number of steps of {step}, as Optuna "
@@ -255,14 +254,13 @@ def _parse_parameter(source: str, name: str, spec: Any) -> Parameter:
     return Parameter(name, target, kind, float(low), float(high), log, step, relative_to=spec.get("relative_to"))
 
 
-# Enough digits for any float's shortest decimal spelling at any exponent (the default 28 fails on a step of
-# 1.0e-30); Optuna divides in the default context, so a range of 10**28 steps or more is refused.
+# Any float's shortest spelling (28 digits fail a 1.0e-30 step).
 _EXACT = Context(prec=1000, Emax=MAX_EMAX, Emin=MIN_EMIN)
-_OPTUNA_MAX_STEPS = Decimal(10) ** 28
+_OPTUNA_MAX_STEPS = Decimal(10) ** 28  # Optuna divides with 28 digits
 
 
 def _decimal(x: float) -> Decimal:
-    return Decimal(str(x))  # the number as written, as Optuna reads it (0.2, not 0.2000000000000000111)
+    return Decimal(str(x))  # as written: 0.2, as Optuna reads it
 
 
 def _on_grid(low: float, value: float, step: float) -> bool:

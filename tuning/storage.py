@@ -35,9 +35,9 @@ WORKER_ATTR = "worker"
 RETRY_ATTR = "retry_of"
 BASE_TRIAL_ATTR = "base_config"
 FAIL_REASON_ATTR = "fail_reason"
-# How every line of an Optuna journal begins (JournalStorage._write_log puts op_code first).
+# Every journal line's start (_write_log puts op_code first).
 JOURNAL_RECORD_START = b'{"op_code":'
-LOCK_FILE_SUFFIX = ".lock"  # JournalFileSymlinkLock's lock is <journal>.lock, a symlink to the journal
+LOCK_FILE_SUFFIX = ".lock"  # JournalFileSymlinkLock's symlink
 
 
 def is_database_url(storage: str | None) -> bool:
@@ -64,7 +64,7 @@ def _absolute_sqlite(url: str) -> str:
     """``sqlite:///relative.db`` with the path made absolute (``sqlite:////abs/relative.db``); other URLs as given."""
     scheme, _, rest = url.partition("://")
     if not scheme.startswith("sqlite") or not rest.startswith("/") or rest.startswith("//") or rest == "/":
-        return url  # another database, in-memory SQLite, or a path already absolute
+        return url  # another database, or already absolute
     path, query_mark, query = rest[1:].partition("?")
     return f"{scheme}:///{os.path.abspath(path)}{query_mark}{query}"
 
@@ -92,7 +92,7 @@ def is_recorded_storage(recorded: str, storage: str | None, out: Path) -> bool:
         return is_database_url(storage) and _without_password(storage) == _without_password(recorded)  # type: ignore[arg-type]
     own = out / JOURNAL_NAME
     if storage is None and Path(recorded).name == JOURNAL_NAME and own.is_file():
-        # Records from before the own journal was recorded by name held its path then: a moved folder's is elsewhere.
+        # Older records held its path, which a move changes.
         return True
     path = own if recorded == JOURNAL_NAME else Path(recorded)
     return not is_database_url(storage) and os.path.realpath(path) == os.path.realpath(storage_label(storage, out))
@@ -104,10 +104,9 @@ def open_storage(storage: str | None, out: Path, heartbeat_interval: int = 60) -
     if path is not None:
         if path.exists() and not path.is_file():
             raise UserError(f"--storage {path} is not a journal file; give a file path or a database URL")
-        # Absolute: Optuna's lock is a symlink to the journal, and one to a relative name points nowhere from the
-        # lock's own folder, so a worker killed while holding it would leave the next one spinning on it for good.
+        # Absolute: a relative symlink lock would point nowhere.
         journal = os.path.abspath(path)
-        # Before check_journal, which may wait on that lock: one pointing nowhere would be waited on for good.
+        # Before check_journal waits on it, maybe for good.
         _check_lock(Path(journal + LOCK_FILE_SUFFIX))
         if path.is_file():
             if storage:
@@ -140,15 +139,14 @@ def check_journal(path: Path, label: str, other_file_remedy: str) -> None:
     """
     data = _read_journal(path, label)
     if not data:
-        return  # what JournalFileBackend creates before the first record: nothing to lose by appending
+        return  # a new JournalFileBackend's file
     if not data.startswith(JOURNAL_RECORD_START) or (b"\n" in data and not _is_record(data.split(b"\n", 1)[0])):
         raise UserError(
             f"{label} is not an Optuna journal (a study file of gh-harvest tune) and is left as it is; "
             f"{other_file_remedy}"
         )
     if not data.endswith(b"\n"):
-        # Optuna's readers skip a last line without its newline as a record another worker is writing now; that
-        # worker holds the journal's lock until the line is whole (a dead one's lock goes after Optuna's grace period).
+        # Optuna skips a partial last line: a live writer holds the lock.
         lock = JournalFileSymlinkLock(os.path.abspath(path))  # as open_storage names it
         try:
             lock.acquire()
@@ -186,7 +184,7 @@ def _is_record(line: bytes) -> bool:
     """Whether ``line`` is a journal record: a JSON object with an integer op_code and a worker_id."""
     try:
         record = json.loads(line)
-    except ValueError:  # not JSON, or not UTF-8 text (UnicodeDecodeError is a ValueError)
+    except ValueError:  # UnicodeDecodeError too
         return False
     return (
         isinstance(record, dict) and isinstance(record.get("op_code"), int) and isinstance(record.get("worker_id"), str)
@@ -200,7 +198,7 @@ def _open_database(storage: str, heartbeat_interval: int, attempts: int = 5) -> 
     for attempt in range(attempts):
         try:
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)  # heartbeats: stable in use
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)  # heartbeats work
                 return optuna.storages.RDBStorage(
                     url,
                     heartbeat_interval=heartbeat_interval,
@@ -214,11 +212,11 @@ def _open_database(storage: str, heartbeat_interval: int, attempts: int = 5) -> 
                 "for PostgreSQL: pip install 'gh-harvest[postgres]'"
             ) from None
         except (IntegrityError, ProgrammingError):
-            # Workers starting together on a fresh database race to create Optuna's tables; the loser retries.
+            # Workers race to create the tables; the loser retries.
             if attempt == attempts - 1:
                 raise
             time.sleep(0.5 * (attempt + 1))
-        except Exception as error:  # SQLAlchemy raises many kinds (bad URL, refused connection, auth)
+        except Exception as error:  # SQLAlchemy's errors vary
             first_line = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
             raise UserError(
                 f"cannot open --storage {redacted_url(storage)}: {first_line}; check the URL and that the server is up"
@@ -258,7 +256,7 @@ def _process_start(pid: int) -> str:
         stat = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
         return "?"
-    return stat.rsplit(")", 1)[1].split()[19]  # field 22, starttime, counted after the command name
+    return stat.rsplit(")", 1)[1].split()[19]  # field 22, starttime
 
 
 def is_dead_local_worker(worker: str) -> bool:

@@ -17,8 +17,7 @@ from tuning.storage import BASE_TRIAL_ATTR
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "halving", "none")
 SETTINGS_ATTR = "settings"
-# Settings that gh-harvest tune began to record after studies were made without them: such a study's
-# workers are not checked on them.
+# Recorded only by newer studies: older ones are not checked on them.
 SETTINGS_ADDED_LATER = ("sampler", "pruner")
 
 
@@ -45,14 +44,16 @@ def make_pruner(name: str) -> Any:
     raise UserError(f"--pruner must be one of {', '.join(PRUNERS)}, got {name!r}")
 
 
-# Knuth's multiplicative hash (2**32 over the golden ratio, odd): study seeds 0, 1, 2, ... start their trials'
-# sampler seeds about 2.65e9 apart modulo 2**32, where seed + n made study s's trial n study s + 1's trial n - 1.
-_STUDY_SEED_SPREAD = 0x9E3779B9
+_STUDY_SEED_SPREAD = 0x9E3779B9  # Knuth's: 2**32 over the golden ratio, odd
 
 
 def trial_sampler_seed(seed: int, number: int) -> int:
-    """The sampler seed of trial ``number`` in a study seeded ``seed``: ``number`` itself for seed 0."""
-    return (seed * _STUDY_SEED_SPREAD + number) % 2**32  # numpy takes no larger seed; trial numbers have no bound
+    """The sampler seed of trial ``number`` in a study seeded ``seed``: ``number`` itself for seed 0.
+
+    Studies of seeds 0, 1, 2, ... start their trials' seeds about 2.65e9 apart modulo 2**32, so they draw apart
+    (``seed + number`` would give study s + 1 the points of study s one trial later).
+    """
+    return (seed * _STUDY_SEED_SPREAD + number) % 2**32  # numpy's seeds are 32-bit
 
 
 class TrialSeededSampler(optuna.samplers.BaseSampler):
