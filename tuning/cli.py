@@ -51,7 +51,8 @@ def tune(
     seed: Annotated[
         int | None,
         typer.Option(
-            help="First training seed (default: the base config's); trial n's sampler: seed + n, with any --n-jobs."
+            help="First training seed (default: the base config's); trial n's sampler is seeded "
+            "n + seed * 0x9E3779B9 mod 2^32, with any --n-jobs."
         ),
     ] = None,
     heartbeat: Annotated[
@@ -90,11 +91,11 @@ def tune(
         raise UserError("--study-name must not be empty")
     check_out(out, storage)
 
-    # Optuna, torch and SB3 load here, once the options passed: --help and a bad option stay fast.
+    # Heavy imports only now: --help and bad options stay fast.
     from tuning.run import run_study
     from tuning.study import make_pruner, make_sampler
 
-    # Bad names fail here, before any file is written.
+    # Bad names fail before any file is written.
     make_sampler(sampler, 0)
     make_pruner(pruner)
 
