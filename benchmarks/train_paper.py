@@ -44,7 +44,7 @@ from gh_harvest.evaluation import evaluate
 from gh_harvest.machine import describe_machine
 from gh_harvest.make import make_vec_env
 from gh_harvest.overrides import NotAMapping, set_path
-from gh_harvest.run_config import load_preset, validate
+from gh_harvest.run_config import load_preset, validate, with_defaults
 from gh_harvest.seeds import EVAL_SEED_START, VALIDATION_SEED_START
 
 GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}
@@ -247,7 +247,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         key: value for key, value in flags.items() if value is not None
     }
     # The run's own counts too, so validate judges what trains (a seed above numpy's range, say).
-    config |= {"seed": seed, "episodes": episodes, "n_envs": n_envs}
+    config = with_defaults(config | {"seed": seed, "episodes": episodes, "n_envs": n_envs})
     validate(config)  # the rules gh-harvest train applies (a collision limit >= 0, home targets on visit targets)
     if args.save_snapshots and not config["validate_every"]:
         raise UserError(

@@ -33,6 +33,13 @@ app = typer.Typer(
 )
 BASELINES = ("random", "frontier", "oracle")
 COMMAND_ENTRY_POINT_GROUP = "gh_harvest.commands"
+# Measured on the 1,000 held-out layouts (docs/drqn.md): what each preset reaches, and in how long.
+PRESET_HELP = (
+    "Base settings. fast (the default for drqn; the baselines start from paper): DRQN with the visits losses, "
+    "the base's direction, 32 envs and a tuned learner; held-out success 96.1-98.5 % on seeds 0-4, stopping at "
+    "its validation goal or 15,000 episodes (MINUTES). visits: 20,000 episodes, 95.0-99.1 % (8 seeds), "
+    "11.8-15.1 min. odometry: 88.6-95.0 %. paper: the paper's network and Table I, 37.3 % in 20.1 min."
+)
 _invocation: list[str] = []  # main's arguments, for command.txt
 _interrupt_reported: list[bool] = []  # a command said how Ctrl-C stopped it
 
@@ -40,9 +47,7 @@ _interrupt_reported: list[bool] = []  # a command said how Ctrl-C stopped it
 @app.command()
 def train(
     algo: Annotated[str | None, typer.Option(help="drqn, recurrent-ppo or dqn (default: the config's, drqn).")] = None,
-    preset: Annotated[
-        str | None, typer.Option(help="Base settings: paper (Table I, the default), odometry or visits.")
-    ] = None,
+    preset: Annotated[str | None, typer.Option(help=PRESET_HELP)] = None,
     config: Annotated[Path | None, typer.Option(help="YAML file overriding any env or algorithm setting.")] = None,
     set_: Annotated[
         list[str] | None,
@@ -54,7 +59,7 @@ def train(
         ),
     ] = None,
     episodes: Annotated[
-        int | None, typer.Option(help="Training episodes (default: the preset's; paper: 20,000, about 20 min).")
+        int | None, typer.Option(help="Training episodes (default: the preset's; fast: at most 15,000, paper: 20,000).")
     ] = None,
     seed: Annotated[
         int | None, typer.Option(help="Seed of the envs and the learner, 0 to 2^32 - 1 (default 0).")
@@ -109,7 +114,7 @@ def train(
         run_config.validate(resolved)
         target = resume
     else:
-        resolved = run_config.resolve(preset or "paper", config, flags, parse_settings(set_ or []))
+        resolved = run_config.resolve(preset, config, flags, parse_settings(set_ or []))
         target = run_dir or Path("runs") / f"{resolved['algo']}-seed{resolved['seed']}"  # checked by training
     command = shlex.join(["gh-harvest", *(_invocation or sys.argv[1:])])
 

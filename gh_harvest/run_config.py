@@ -52,6 +52,11 @@ OPTIONAL_RUN_KEYS: dict[str, Any] = {
 _DEFAULT_POLICIES = {"drqn": "LstmQPolicy", "recurrent-ppo": "MlpLstmPolicy", "dqn": "MlpPolicy"}
 
 
+def default_preset(algo: str | None) -> str:
+    """The preset a run of ``algo`` starts from without ``--preset``: the baselines' settings are the paper's."""
+    return DEFAULT_PRESET if algo in (None, "drqn") else "paper"
+
+
 def presets() -> list[str]:
     """Names of the shipped presets."""
     return sorted(path.stem for path in PRESETS_DIR.glob("*.yaml"))
@@ -74,18 +79,21 @@ def with_defaults(config: dict[str, Any]) -> dict[str, Any]:
 
 
 def resolve(
-    preset: str = "paper",
+    preset: str | None = None,
     config_file: str | Path | None = None,
     overrides: dict[str, Any] | None = None,
     settings: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """The preset, then the config file, then ``settings`` (``--set``), then the non-None ``overrides`` (flags),
-    validated."""
-    config = load_preset(preset)
-    if config_file is not None:
-        config = merge(config, read_yaml(config_file))
+    validated. Without a preset, the algorithm they name (drqn if none) picks it (``default_preset``)."""
+    given = read_yaml(config_file) if config_file is not None else {}
     if settings:
         check_names(settings, "--set")
+    if preset is None:
+        layers = (overrides or {}, settings or {}, given)
+        preset = default_preset(next((layer["algo"] for layer in layers if layer.get("algo") is not None), None))
+    config = merge(load_preset(preset), given)
+    if settings:
         config = merge(config, settings)
     config = with_defaults(merge(config, {key: value for key, value in (overrides or {}).items() if value is not None}))
     validate(config)

@@ -28,7 +28,7 @@ from stable_baselines3.common.utils import get_device
 
 from gh_harvest.algorithms import build_algorithm, load_model, run_wrapping, saved_episodes
 from gh_harvest.callbacks import KeepBestOnValidation
-from gh_harvest.config import HarvestConfig
+from gh_harvest.config import REWARD_FIELDS, HarvestConfig
 from gh_harvest.curves import plot_curves
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import evaluate
@@ -76,7 +76,9 @@ class EpisodeMonitor(BaseCallback):
     """Counts finished episodes, stops at the budget, logs each episode, checkpoints, and reports progress.
 
     SB3 counts off-policy episodes only after the callback and never counts on-policy ones, so this
-    callback keeps the run's own count and writes it to ``model._episode_num`` when saving.
+    callback keeps the run's own count and writes it to ``model._episode_num`` when saving. With
+    ``task_rewards`` (a run paid ``training_rewards``), an episode's logged return is recounted at those rewards
+    from its steps, collisions, fruits and success: the log shows the task's return, not the learner's pay.
     """
 
     window: ClassVar[int] = 100
@@ -89,9 +91,11 @@ class EpisodeMonitor(BaseCallback):
         checkpoint_every: int,
         on_progress: Callable[[dict[str, Any]], None] | None = None,
         validation: KeepBestOnValidation | None = None,
+        task_rewards: dict[str, float] | None = None,
     ):
         super().__init__()
         self.validation = validation  # checkpointed with the model
+        self.task_rewards = task_rewards
         self.total_episodes = total_episodes
         self.episodes = episodes_done
         self.run_dir = run_dir
@@ -126,6 +130,8 @@ class EpisodeMonitor(BaseCallback):
             info = infos[i]
             self.episodes += 1
             success = bool(info.get("is_success", False))
+            if self.task_rewards is not None:
+                self.returns[i] = task_return(info, self.task_rewards)
             self.recent.append((float(self.returns[i]), success))
             self._writer.writerow(
                 [self.episodes, f"{self.returns[i]:.1f}", info.get("steps", ""), int(success),
@@ -180,6 +186,17 @@ class EpisodeMonitor(BaseCallback):
         if pressed:
             raise KeyboardInterrupt
         return path
+
+
+def task_return(info: dict[str, Any], rewards: dict[str, float]) -> float:
+    """An episode's return at ``rewards`` (``REWARD_FIELDS``), from its end info: the world pays every step its move,
+    each collision, fruit and the delivery, and nothing else."""
+    return (
+        rewards["reward_move"] * info["steps"]
+        + rewards["reward_collision"] * info["collisions"]
+        + rewards["reward_fruit"] * info["fruits_collected"]
+        + rewards["reward_goal"] * bool(info["is_success"])
+    )
 
 
 def train(
@@ -331,7 +348,10 @@ def _train(
     if algo == "dqn":
         model.total_episodes = total
 
-    monitor = EpisodeMonitor(total, episodes_done, run_dir, config["checkpoint_every"], on_progress, keep_best)
+    task_rewards = {name: config["env"][name] for name in REWARD_FIELDS} if config["training_rewards"] else None
+    monitor = EpisodeMonitor(
+        total, episodes_done, run_dir, config["checkpoint_every"], on_progress, keep_best, task_rewards
+    )
     # Validation first: a checkpoint on its step holds the check.
     callbacks: list[BaseCallback] = [monitor] if keep_best is None else [keep_best, monitor]
     # Never binds: episodes end within max_steps; the monitor stops.

@@ -320,6 +320,7 @@ def files(tmp_path_factory):
     return root
 
 
+PAPER = ["train", "--preset", "paper"]  # the settings these files are wrong against
 BAD_INPUTS = {
     "zero episodes": (["evaluate", "--baseline", "frontier", "--episodes", "0"], "positive"),
     "negative episodes": (["evaluate", "--baseline", "frontier", "--episodes", "-2"], "positive"),
@@ -336,10 +337,10 @@ BAD_INPUTS = {
     "unknown algorithm key": (["train", "--config", "{root}/bad_key.yaml"], "valid dqn settings: batch_size"),
     "unknown top-level key": (["train", "--config", "{root}/bad_top.yaml"], "valid top-level settings"),
     "bad learning-rate schedule": (["train", "--config", "{root}/bad_schedule.yaml"], "lin_<start>"),
-    "auxiliary loss without targets": (["train", "--config", "{root}/aux_without_targets.yaml"], "visit_targets: true"),
+    "auxiliary loss without targets": ([*PAPER, "--config", "{root}/aux_without_targets.yaml"], "visit_targets: true"),
     "visit targets for dqn": (["train", "--config", "{root}/targets_for_dqn.yaml"], "algo drqn only"),
     "negative collision limit": (["train", "--config", "{root}/negative_collision_limit.yaml"], ">= 0 or null"),
-    "home targets without visit targets": (["train", "--config", "{root}/home_without_visits.yaml"], "visit_targets"),
+    "home targets without visit targets": ([*PAPER, "--config", "{root}/home_without_visits.yaml"], "visit_targets"),
     "bad yaml": (["train", "--config", "{root}/bad_syntax.yaml"], "not valid YAML"),
     "missing config": (["train", "--config", "{root}/none.yaml"], "cannot read"),
     "unknown algorithm": (["train", "--algo", "ppo"], "drqn, recurrent-ppo, dqn"),
@@ -373,9 +374,9 @@ BAD_INPUTS = {
         ["train", "--config", "{root}/ppo_lone_step.yaml", "--n-envs", "1"],
         "leaves a last minibatch of one step",
     ),
-    "train_freq list too short": (["train", "--config", "{root}/train_freq_short.yaml"], "[N, step] / [N, episode]"),
-    "train_freq list too long": (["train", "--config", "{root}/train_freq_long.yaml"], "[N, step] / [N, episode]"),
-    "train_freq in hours": (["train", "--config", "{root}/train_freq_hourly.yaml"], "counts step or episode"),
+    "train_freq list too short": ([*PAPER, "--config", "{root}/train_freq_short.yaml"], "[N, step] / [N, episode]"),
+    "train_freq list too long": ([*PAPER, "--config", "{root}/train_freq_long.yaml"], "[N, step] / [N, episode]"),
+    "train_freq in hours": ([*PAPER, "--config", "{root}/train_freq_hourly.yaml"], "counts step or episode"),
     "unknown option": (["evaluate", "--bogus"], "--bogus"),
     "bad option value": (["train", "--n-envs", "many"], "--n-envs"),
 }

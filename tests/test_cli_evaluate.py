@@ -247,8 +247,8 @@ def test_every_algorithm_trains_and_evaluates_a_wider_window_in_the_envs_layout(
     env_kwargs = {"view_radius": radius}
     (tmp_path / "wide.yaml").write_text(yaml.safe_dump({"algo": algo, "env": env_kwargs, **settings}))
     run = tmp_path / "run"
-    code, _, err = run_cli(capsys, "train", "--config", tmp_path / "wide.yaml", "--run-dir", run, "--episodes", "2",
-                           "--n-envs", "2", "--eval-episodes", "2", "--no-progress")  # fmt: skip
+    code, _, err = run_cli(capsys, "train", "--preset", "paper", "--config", tmp_path / "wide.yaml", "--run-dir", run,
+                           "--episodes", "2", "--n-envs", "2", "--eval-episodes", "2", "--no-progress")  # fmt: skip
     assert code == 0, err
     assert set(json.loads((run / "evaluation.json").read_text())["agents"]) == {algo, "frontier", "oracle"}
     # The model saw the window as the env gives it, (H, W, C) with the stacked frames last, as with a 3x3 window.

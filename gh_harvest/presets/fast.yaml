@@ -10,8 +10,8 @@ home_targets: true             # four more visit targets: is the base above, bel
 # The learner is paid -1,000 for a collision (Table I: -300); the agent's view, validation and evaluation keep
 # Table I: without it, greedy policies bumped into obstacles in loops (0.08-0.10 collisions per episode).
 training_rewards: {reward_collision: -1000}
-validate_every: 500
-validate_from: 4000
+validate_every: 1000           # 1,000 validation layouts take 2-4 s: few checks, late, where the best lies
+validate_from: 8000
 validation_episodes: 1000
 validation_max_collisions: 0.05
 # Stop at the first check that clears the held-out goal (95 % success, 700 return, 0.05 collisions) with room.
