@@ -19,11 +19,12 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from gh_harvest.drqn.arguments import ARGUMENT_RANGES, check_arguments
 from gh_harvest.drqn.drqn import wrap_env_in_its_layout
 from gh_harvest.errors import UserError
+from gh_harvest.model_inputs import RecordsInputs
 from gh_harvest.run_config import learning_rate
 from gh_harvest.wrappers import extra_inputs
 
 
-class EpisodicDQN(DQN):
+class EpisodicDQN(RecordsInputs, DQN):
     """SB3's DQN whose epsilon decays over training episodes instead of env steps (the paper counts episodes).
 
     ``total_episodes`` (set by the run) is the training length; with it unset this is plain DQN.
@@ -39,7 +40,7 @@ class EpisodicDQN(DQN):
             self.exploration_rate = self.exploration_schedule(1.0 - min(1.0, self._episode_num / self.total_episodes))
 
 
-class WindowRecurrentPPO(RecurrentPPO):
+class WindowRecurrentPPO(RecordsInputs, RecurrentPPO):
     """sb3-contrib's ``RecurrentPPO`` on the env's own (H, W, C) window at every view radius, as DRQN and dqn."""
 
     _wrap_env = staticmethod(wrap_env_in_its_layout)

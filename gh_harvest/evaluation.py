@@ -18,16 +18,16 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.preprocessing import is_image_space
 
 from gh_harvest.actions import action_names
 from gh_harvest.config import HarvestConfig
-from gh_harvest.env import VARIANTS, HarvestEnv, observation_space
+from gh_harvest.controller import Controller
+from gh_harvest.env import VARIANTS, HarvestEnv
 from gh_harvest.errors import UserError
 from gh_harvest.layout import Layout
 from gh_harvest.make import DEFAULT_ENV_ID, make_vec_env
+from gh_harvest.model_inputs import read_inputs, wrapping
 from gh_harvest.planners import Planner
-from gh_harvest.wrappers import is_augmented
 
 EVAL_SEED_START = 1_000_000
 # Layouts for choosing among a run's snapshots (``KeepBestOnValidation``): disjoint from training and evaluation.
@@ -145,45 +145,18 @@ def evaluation_layouts(n_episodes: int, seed: int = EVAL_SEED_START, **env_kwarg
 
 
 def observation_wrapping(agent: Any, config: HarvestConfig) -> dict[str, Any]:
-    """The ``make_vec_env`` wrapping ``agent`` was trained with, from its observation space; error if none fits.
+    """The ``make_vec_env`` wrapping ``agent`` was trained with, from its inputs record (``gh_harvest.model_inputs``)
+    or, for a model saved without one, its observation space; error if none fits.
 
     ``{"frame_stack": k, "previous_action_reward": bool}``: k stacked observations (1 for none), and whether the
     observation carries the previous action and reward (``gh_harvest.wrappers``). An agent whose action space is
-    not this greenhouse's (a model of another variant) is an error too (``check_action_space``).
+    not this greenhouse's (a model of another variant) is an error too (``check_action_space``). A planner or a
+    ``Controller`` (which builds its inputs itself) plays the plain env.
     """
     check_action_space(agent, config)
-    space = getattr(agent, "observation_space", None)
-    env_space = observation_space(config)
-    env_shape = env_space.shape
-    if space is None or space.shape == env_shape:
-        return {"frame_stack": 1, "previous_action_reward": False}
-    shape = tuple(space.shape)
-    if sb3_transposed(space):
-        # A plain SB3 model (DQN, RecurrentPPO): SB3 trained it on the window turned to (C, H, W) and its predict
-        # turns the env's (H, W, C) one the same way, so it plays the env's observations as it was trained.
-        shape = (*shape[1:], shape[0])
-    if len(shape) == 3 and shape[:2] == env_shape[:2] and shape[2] % env_shape[2] == 0:
-        return {"frame_stack": shape[2] // env_shape[2], "previous_action_reward": False}
-    if is_augmented(space, env_space, spaces.Discrete(len(action_names(config)))):
-        return {"frame_stack": 1, "previous_action_reward": True}
-    raise UserError(
-        f"the model was trained on observations of shape {shape}, but this greenhouse gives {env_shape} "
-        f"(view_radius {config.view_radius}); evaluate it with the env settings it was trained with"
-    )
-
-
-def sb3_transposed(space: spaces.Space) -> bool:
-    """Whether ``space`` is a window that SB3's ``VecTransposeImage`` turned from (H, W, C) to (C, H, W).
-
-    SB3 takes a uint8 image's smallest axis for its channels and transposes one whose smallest axis is not the
-    first. The models trained here keep the env's layout (``gh_harvest.drqn.drqn.wrap_env_in_its_layout``), plain
-    SB3 ones do not; their predict transposes (H, W, C) observations for them (``maybe_transpose``). The windows
-    are square, so no (H, W, C) shape reads as a transposed one.
-    """
-    if not isinstance(space, spaces.Box) or not is_image_space(space):
-        return False
-    channels, height, width = space.shape
-    return int(np.argmin(space.shape)) == 0 and int(np.argmin((height, width, channels))) != 0
+    if getattr(agent, "observation_space", None) is None or isinstance(agent, Controller):
+        return wrapping({"frame_stack": 1, "previous_action_reward": None})
+    return wrapping(read_inputs(agent, config))
 
 
 def check_action_space(agent: Any, config: HarvestConfig) -> None:
@@ -238,7 +211,8 @@ def evaluate(
     """Play ``n_episodes`` held-out episodes with ``agent`` and summarise them.
 
     ``agent`` is anything with ``predict(observation, state, episode_start, deterministic)``: an SB3
-    model (recurrent ones carry their state), a ``Planner`` (bound to each batch's env: a ``FrontierPlanner``
+    model (recurrent ones carry their state), a ``Controller`` (``gh_harvest.Agent``, ``deploy.OnnxAgent``:
+    ``act(observation, reward)`` on the plain env), a ``Planner`` (bound to each batch's env: a ``FrontierPlanner``
     built without a config plays by its rules, one built for others is refused). ``env_kwargs`` are ``HarvestConfig``
     fields (a ``layout`` in them plays that one map every episode). ``on_episodes(n)`` is called as
     ``n`` more episodes finish (for progress bars). ``batch_size``: how many episodes play at once, at most.
@@ -288,13 +262,20 @@ def _play_batch(
     state = None
     episode_start = np.ones(n, dtype=bool)
     running = np.ones(n, dtype=bool)
+    reward = np.zeros(n, dtype=np.float32)
+    if isinstance(agent, Controller):
+        agent.reset()
     while running.any():
         if isinstance(agent, Planner):
             actions, state = agent.predict(observation, state, episode_start, deterministic, active=running)
+        elif isinstance(agent, Controller):  # greedy always: a controller is what goes on the robot
+            actions = agent.act(observation, reward)
         else:
             actions, state = agent.predict(observation, state=state, episode_start=episode_start,
                                            deterministic=deterministic)  # fmt: skip
         observation, reward, done, infos = venv.step(actions)
+        if isinstance(agent, Controller) and done.any():
+            agent.reset(np.flatnonzero(done))
         returns[running] += reward[running]
         finished = np.flatnonzero(done & running)
         for i in finished.tolist():

@@ -32,6 +32,7 @@ from torch.nn import functional as F
 from gh_harvest.drqn.arguments import check_arguments
 from gh_harvest.drqn.buffers import SequenceReplayBuffer, SequenceSamples
 from gh_harvest.drqn.policy_registry import check_recurrent_q_policy, resolve_policy
+from gh_harvest.model_inputs import record_inputs, refuse_plain_observation
 from policies.lstm_q import LstmQNetwork, LstmQPolicy
 
 SelfDRQN = TypeVar("SelfDRQN", bound="DRQN")
@@ -144,6 +145,7 @@ class DRQN(OffPolicyAlgorithm):
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"LstmQPolicy": LstmQPolicy}
+    inputs: dict[str, Any] | None = None  # what the model takes (``gh_harvest.model_inputs``), saved in its zip
     policy: LstmQPolicy
     q_net: LstmQNetwork
     q_net_target: LstmQNetwork
@@ -271,6 +273,7 @@ class DRQN(OffPolicyAlgorithm):
         )
         self.policy = self.policy.to(self.device)
         check_recurrent_q_policy(self.policy, self.n_envs)
+        record_inputs(self)
         self._convert_train_freq()
         if self.n_envs > 1 and self.train_freq.unit.value != "step":  # as SB3, which finds out only in learn
             raise ValueError("train_freq in episodes needs a single env; count it in steps with several envs")
@@ -341,8 +344,10 @@ class DRQN(OffPolicyAlgorithm):
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
         """Actions and the next ``(h, c)`` state; non-deterministic calls explore epsilon-greedily per env.
 
-        The state advances on every call, whether the action taken is greedy or random.
+        The state advances on every call, whether the action taken is greedy or random. The plain env's window,
+        for a model that takes the previous action and reward too, is refused in one line saying what plays it.
         """
+        refuse_plain_observation(self, observation)
         actions, state = self.policy.predict(observation, state, episode_start, deterministic)
         if not deterministic and self.exploration_rate > 0.0:
             flat = np.atleast_1d(actions)
