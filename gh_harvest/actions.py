@@ -14,6 +14,14 @@ from gh_harvest.config import HarvestConfig
 ACTION_NAMES = ("up", "down", "left", "right")
 PICK = 4
 MOVES = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)])
+# What each action does, for descriptions (an exported policy's metadata).
+ACTION_MEANINGS = {
+    "up": "move to row - 1",
+    "down": "move to row + 1",
+    "left": "move to column - 1",
+    "right": "move to column + 1",
+    "pick": "collect one fruit from the plant the robot stands on",
+}
 
 
 def action_names(config: HarvestConfig) -> tuple[str, ...]:

@@ -5,6 +5,7 @@ Every bad input ends in ``main`` as one line on stderr and exit status 2 (no tra
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shlex
 import sys
@@ -28,6 +29,10 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 BASELINES = ("random", "frontier", "oracle")
+EXPORT_PACKAGES = ("onnx", "onnxscript", "onnxruntime")  # the export extra
+# The largest |Q difference| between the exported graph and the model, relative to the Q-values' size, that float
+# rounding explains (measured: a few 1e-6 on the shipped models).
+Q_TOLERANCE = 1e-4
 _invocation: list[str] = []  # the arguments ``main`` was called with, recorded in a run's command.txt
 _interrupt_reported: list[bool] = []  # set by a command that said itself how it was stopped (Ctrl-C)
 
@@ -235,6 +240,74 @@ def evaluate(
             raise UserError(f"cannot write --gif {gif}: {error.strerror or error}") from None
         outcome = "success" if info["is_success"] else "no success"
         say(f"episode GIF ({len(frames) - 1} steps, {outcome}) written to {gif}")
+
+
+@app.command()
+def export(
+    model: Annotated[Path, typer.Option(help="A DRQN model.zip (LstmQPolicy or GruQPolicy, any layers).")],
+    out: Annotated[Path, typer.Option(help="The ONNX file to write (NAME.onnx).")],
+    env_id: Annotated[
+        str | None,
+        typer.Option(help="Env of a zip saved without its inputs record (default: its run config, else the default)."),
+    ] = None,
+    check_episodes: Annotated[
+        int, typer.Option(help="Held-out episodes the file and the model both play, to check they act alike (0: none).")
+    ] = 100,
+    force: Annotated[bool, typer.Option(help="Overwrite an existing --out file.")] = False,
+) -> None:
+    """Write a DRQN model as one ONNX step, its recurrent state an input and an output, for a robot's controller."""
+    import torch
+
+    from gh_harvest import run_config
+
+    torch.set_num_threads(1)
+    missing = [package for package in EXPORT_PACKAGES if importlib.util.find_spec(package) is None]
+    if missing:
+        raise UserError(
+            f"gh-harvest export needs {', '.join(missing)}, not installed: pip install 'gh-harvest[export]'"
+        )
+    if check_episodes < 0:
+        raise UserError(f"--check-episodes must be 0 (no check) or a number of episodes, got {check_episodes}")
+    _check_output_file("--out", out, "policy.onnx", force, {"--model": model})
+    if out.suffix.lower() != ".onnx":
+        raise UserError(f"--out {out} does not end in .onnx; name the ONNX file, e.g. {out.with_suffix('.onnx')}")
+    from gh_harvest.agent import Agent
+    from gh_harvest.algorithms import detect_algorithm
+    from gh_harvest.deploy import OnnxAgent
+    from gh_harvest.equivalence import compare
+    from gh_harvest.export import export_onnx
+
+    algo = detect_algorithm(model)
+    if algo != "drqn":
+        raise UserError(f"{model} is a {algo} model; export writes DRQN models (LstmQPolicy, GruQPolicy)")
+    agent = Agent.load(model, env_kwargs=None if env_id is None else run_config.model_env(model, env_id)[1])
+    partial = out.with_name(f".{out.name}.partial")
+    try:
+        metadata = export_onnx(agent.model, agent.inputs, partial, source=model)
+        recurrent = metadata["recurrent"]
+        described = (
+            f"{recurrent['cell'].upper()} {recurrent['layers']}x{recurrent['hidden_size']}, opset {metadata['opset']}, "
+            f"inputs {', '.join(metadata['inputs'])}"
+        )
+        checked = ""
+        if check_episodes:
+            env_kwargs = metadata["env"]
+            comparison = compare(agent, OnnxAgent(partial), check_episodes, env_kwargs=env_kwargs)
+            if comparison.max_q_difference > Q_TOLERANCE * max(1.0, comparison.max_abs_q):
+                raise UserError(
+                    f"the exported graph's Q-values differ from the model's by up to {comparison.max_q_difference:.3g} "
+                    f"on {check_episodes} held-out episodes (more than float rounding); {out} was not written"
+                )
+            parted = [row["q_gap"] for row in comparison.parted if "q_gap" in row]
+            ties = f"; {len(parted)} parted at near-ties (top-two Q gap <= {max(parted):.2g})" if parted else ""
+            checked = (
+                f"; checked on {check_episodes} held-out episodes: the same actions in {comparison.same_episodes}"
+                f"{ties}, max |Q difference| {comparison.max_q_difference:.2g}"
+            )
+        os.replace(partial, out)
+    finally:
+        partial.unlink(missing_ok=True)
+    say(f"wrote {out} ({described}){checked}")
 
 
 def _check_output_file(option: str, path: Path, example: str, force: bool, inputs: dict[str, Path | None]) -> None:

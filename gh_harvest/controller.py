@@ -69,15 +69,17 @@ class Controller:
             self._n, self._starts = n, np.ones(n, dtype=bool)
             self._prev_action = np.full(n, -1, dtype=np.int64)
         rewards = np.asarray(reward, dtype=np.float32)
-        rewards = np.broadcast_to(rewards, (n,)) if rewards.ndim == 0 else rewards.reshape(-1)
+        rewards = np.full(n, rewards) if rewards.ndim == 0 else rewards.reshape(-1)  # contiguous, as runtimes take
         if rewards.shape != (n,):
             raise ValueError(f"reward must be a number or one per robot ({n}), got shape {np.shape(reward)}")
-        starts = self._starts.copy()
-        prev_action = np.where(starts, -1, self._prev_action)
-        prev_reward = np.where(starts, np.float32(0.0), rewards)
+        starts = self._starts
+        prev_action, prev_reward = self._prev_action, rewards
+        if starts.any():  # per step on a robot: only an episode's first step pays for these
+            prev_action = np.where(starts, -1, prev_action)
+            prev_reward = np.where(starts, np.float32(0.0), prev_reward)
+            self._starts = np.zeros(n, dtype=bool)
         actions, q_values = self._step(batch, prev_action, prev_reward, starts)
         self._prev_action = np.asarray(actions, dtype=np.int64).reshape(n)
-        self._starts[:] = False
         self.q_values = None if q_values is None else (q_values[0] if single else q_values)
         return int(self._prev_action[0]) if single else self._prev_action.copy()
 
