@@ -14,7 +14,7 @@ setup: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --disable-pip-version-check $(TORCH) $(TORCH_PIP_ARGS)
-	$(BIN)/pip install --quiet --disable-pip-version-check -e '.[dev,postgres,dashboard]'
+	$(BIN)/pip install --quiet --disable-pip-version-check -e '.[train,export,deploy,dev,postgres,dashboard]'
 	touch $@
 
 test: setup

@@ -86,3 +86,28 @@ def test_the_controller_refuses_what_is_not_an_exported_policy_in_one_line(tmp_p
     onnx.save(onnx.helper.make_model(graph, opset_imports=[onnx.helper.make_opsetid("", 18)]), tmp_path / "plain.onnx")
     with pytest.raises(UserError, match=r"no 'gh_harvest' metadata.*gh-harvest export"):
         OnnxAgent(tmp_path / "plain.onnx")
+
+
+def test_the_console_script_names_the_train_extra_when_it_is_missing(capsys, monkeypatch):
+    import gh_harvest.script
+
+    monkeypatch.setattr(gh_harvest.script, "find_spec", lambda name: None if name in ("torch", "typer") else 1)
+    with pytest.raises(SystemExit) as exit_info:
+        gh_harvest.script.main()
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and len(err.strip().splitlines()) == 1
+    assert "torch, typer not installed" in err and "pip install 'gh-harvest[train]'" in err
+
+
+def test_the_package_and_its_deploy_extra_declare_neither_torch_nor_stable_baselines3():
+    # What pip resolves for `pip install 'gh-harvest[deploy]'` (checked in a fresh venv: see docs/deploy.md).
+    from importlib.metadata import requires
+
+    from packaging.requirements import Requirement
+
+    declared = [Requirement(text) for text in requires("gh-harvest")]
+    base = {r.name for r in declared if r.marker is None}
+    deploy = {r.name for r in declared if r.marker is not None and r.marker.evaluate({"extra": "deploy"})}
+    assert base == {"gymnasium", "numpy"} and deploy == {"onnxruntime"}
+    train = {r.name for r in declared if r.marker is not None and r.marker.evaluate({"extra": "train"})}
+    assert {"torch", "stable-baselines3", "sb3-contrib"} <= train
