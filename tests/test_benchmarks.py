@@ -95,6 +95,31 @@ def test_bench_env_help_lists_the_valid_env_ids(bench, monkeypatch, capsys):
     assert code == 0 and "GreenhouseHarvest-Rows-v0" in out and "GreenhouseHarvest-Static-v0" in out
 
 
+# bench_deploy.py
+
+
+def test_bench_deploy_refuses_bad_input_before_exporting_or_timing(bench, monkeypatch, capsys, tmp_path):
+    bench_deploy = bench("bench_deploy")
+    monkeypatch.setattr(bench_deploy, "measure", never("the measurement"))
+    code, _, err = run(monkeypatch, capsys, bench_deploy, "--episodes", "0")
+    assert_usage_error(code, err, "--episodes")
+    code, _, err = run(monkeypatch, capsys, bench_deploy, "--models", tmp_path / "none.zip")
+    assert_one_line_error(code, err, "no model file", "none.zip")
+
+
+def test_bench_deploy_times_the_three_ways_and_names_its_command_commit_and_machine(bench, monkeypatch, capsys):
+    code, out, err = run(monkeypatch, capsys, bench("bench_deploy"), "--episodes", "2", "--models",
+                         MODELS / "drqn-paper-network.zip")  # fmt: skip
+    assert code == 0, err
+    lines = out.splitlines()
+    assert lines[0].startswith("# command: ") and "bench_deploy.py --episodes 2" in lines[0] and "commit: " in lines[0]
+    assert lines[1] == f"# machine: {machine_line()}" and "onnxruntime " in lines[2]
+    rows = [line.split() for line in lines if line.startswith("drqn-paper-network ")]
+    assert [row[1] for row in rows] == ["onnx", "torch", "agent"] and rows[0][-2:] == ["1.00", "1.00"]
+    assert len({row[2] for row in rows}) == 1 and int(rows[0][2]) > 2  # the same episodes' steps, each way
+    assert "onnx played the torch model's actions in 2 of 2 episodes" in out
+
+
 # bench_algorithms.py
 
 
