@@ -18,6 +18,7 @@ resets the state, and which model zip it came from.
 from __future__ import annotations
 
 import contextlib
+import copy
 import dataclasses
 import hashlib
 import json
@@ -114,11 +115,12 @@ def export_onnx(model: Any, inputs: dict[str, Any], path: str | Path, source: st
     q_net = model.policy.q_net
     n_actions = int(model.action_space.n)
     previous = inputs["previous_action_reward"]
-    step = OnnxStep(q_net, n_actions, None if previous is None else previous["reward_scale"], cell == "lstm")
-    step = step.to("cpu").eval()
+    scale = None if previous is None else previous["reward_scale"]
+    step = OnnxStep(copy.deepcopy(q_net).cpu(), n_actions, scale, cell == "lstm").eval()  # the model stays as it is
     names = metadata_names(cell, previous is not None)
     batch = 2  # any size: the batch axis is dynamic
-    state = th.zeros(q_net_layers(q_net), batch, q_net_hidden(q_net))
+    core = recurrent_layers(q_net)
+    state = th.zeros(core.num_layers, batch, core.hidden_size)
     args: list[th.Tensor] = [th.zeros(batch, *inputs["observation"]["shape"], dtype=th.uint8), state]
     args += [state.clone()] if cell == "lstm" else []
     args += [th.full((batch,), -1, dtype=th.int64), th.zeros(batch)] if previous is not None else []
@@ -141,14 +143,9 @@ def export_onnx(model: Any, inputs: dict[str, Any], path: str | Path, source: st
     return metadata
 
 
-def q_net_layers(q_net: LstmQNetwork) -> int:
-    """Stacked recurrent layers of the network."""
-    return (q_net.gru if isinstance(q_net, GruQNetwork) else q_net.lstm).num_layers
-
-
-def q_net_hidden(q_net: LstmQNetwork) -> int:
-    """Units of each recurrent layer."""
-    return (q_net.gru if isinstance(q_net, GruQNetwork) else q_net.lstm).hidden_size
+def recurrent_layers(q_net: LstmQNetwork) -> nn.RNNBase:
+    """The network's ``nn.LSTM`` or ``nn.GRU``: its layers and hidden size are the state's shape."""
+    return q_net.gru if isinstance(q_net, GruQNetwork) else q_net.lstm
 
 
 def metadata_names(cell: str, previous: bool) -> dict[str, list[str]]:
@@ -161,8 +158,8 @@ def metadata_names(cell: str, previous: bool) -> dict[str, list[str]]:
 def describe_policy(model: Any, inputs: dict[str, Any], cell: str, source: str | Path | None) -> dict[str, Any]:
     """The file's metadata: everything a robot's controller needs to feed the graph and read it."""
     config = HarvestConfig.from_kwargs(**(inputs["env"] or {}))
-    q_net = model.policy.q_net
-    layers, hidden = q_net_layers(q_net), q_net_hidden(q_net)
+    core = recurrent_layers(model.policy.q_net)
+    layers, hidden = core.num_layers, core.hidden_size
     names = metadata_names(cell, inputs["previous_action_reward"] is not None)
     shape = inputs["observation"]["shape"]
     previous = inputs["previous_action_reward"]
@@ -239,12 +236,12 @@ def palette(config: HarvestConfig) -> dict[str, Any]:
 
 def summary(metadata: dict[str, Any]) -> str:
     """The file's doc string: a few lines for a person opening it (Netron shows it)."""
+    core = metadata["recurrent"]
     lines = [
-        f"gh-harvest DRQN policy ({metadata['recurrent']['cell'].upper()}, {metadata['recurrent']['layers']} layer(s) "
-        f"of {metadata['recurrent']['hidden_size']}), one step per call.",
+        f"gh-harvest DRQN policy ({core['cell'].upper()} {core['layers']}x{core['hidden_size']}), one step per call.",
         f"Inputs: {', '.join(metadata['inputs'])}; outputs: {', '.join(metadata['outputs'])}.",
         f"Actions: {'; '.join(metadata['actions'])}.",
-        f"State reset: {metadata['recurrent']['reset']}.",
+        f"State reset: {core['reset']}.",
         f"Full description: the '{METADATA_KEY}' metadata entry (JSON).",
     ]
     return "\n".join(lines)

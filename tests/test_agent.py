@@ -10,6 +10,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from cli_helpers import run_cli
 from sb3_contrib import RecurrentPPO
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
@@ -180,3 +181,12 @@ def test_the_agent_refuses_what_is_not_one_window_or_a_batch_of_them_in_one_line
         agent.act(np.zeros((4, 3, 3, 3), dtype=np.uint8), np.zeros(3))
     agent.reset()
     assert agent.act(np.zeros((2, 3, 3, 3), dtype=np.uint8)).shape == (2,)  # a new batch after reset()
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_gh_harvest_evaluate_plays_the_zips_saved_before_the_record(capsys, name):
+    code, out, err = run_cli(capsys, "evaluate", "--model", MODELS / f"{name}.zip", "--episodes", "20",
+                             "--no-progress", "--no-compare")  # fmt: skip
+    assert code == 0, err
+    played = evaluate(DRQN.load(MODELS / f"{name}.zip", device="cpu"), 20)
+    assert f"{100 * played.success_rate:.1f} %" in out
