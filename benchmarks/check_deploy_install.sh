@@ -11,7 +11,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 venv=$(mktemp -d)/venv
 trap 'rm -rf "$(dirname "$venv")"' EXIT
 
-echo "# command: bash benchmarks/check_deploy_install.sh $* ; commit: $(git -C "$root" rev-parse HEAD)"
+echo "# command: bash benchmarks/check_deploy_install.sh $(printf "%q " "$@"); commit: $(git -C "$root" rev-parse HEAD)"
 python3 -m venv "$venv"
 # shellcheck disable=SC2086  # the extra requirements are several words on purpose
 "$venv/bin/pip" install --quiet --disable-pip-version-check "$root[deploy]" ${2:-} > "$venv.log" 2>&1 ||
