@@ -8,8 +8,9 @@ ways in turn (so that the machine's load falls on all three alike), timing each 
             training wrappers (PreviousActionReward): SB3's way, torch 1 thread
     agent   gh_harvest.Agent.act(window, reward): the same torch model as a controller
 
-and prints the median and 99th percentile in microseconds, their ratios to onnx, and how many episodes the ONNX
-controller played with the torch model's very actions (where not, the step, and the torch Q-values' top-two gap
+then ``ort-run``, onnxruntime's ``session.run`` alone on a fixed window with the state fed back (what ``act`` adds
+is the rest). Prints the median and 99th percentile in microseconds, their ratios to onnx, and how many episodes the
+ONNX controller played with the torch model's very actions (where not, the step, and the torch Q-values' top-two gap
 there: a near-tie that float rounding flipped).
 
     python benchmarks/bench_deploy.py [--episodes 1000] [--models models/drqn-visits.zip ...]
@@ -40,6 +41,7 @@ from gh_harvest.wrappers import PreviousActionReward
 
 SHIPPED = [ROOT / "models" / f"{name}.zip" for name in ("drqn-visits", "drqn-odometry", "drqn-paper-network")]
 WAYS = ("onnx", "torch", "agent")
+BARE_RUNS = 20_000
 
 
 def play(
@@ -106,7 +108,27 @@ def measure(model_path: Path, episodes: int, onnx_path: Path) -> dict[str, objec
             t = next((i for i, (a, b) in enumerate(zip(onnx_actions, torch_actions, strict=False)) if a != b), None)
             gap = None if t is None else float(values[t][torch_actions[t]] - values[t][onnx_actions[t]])
             parted.append({"episode": k, "step": t, "torch_q_gap": gap})
+    times["ort-run"] = time_session_run(onnx_agent, BARE_RUNS)
     return {"export_seconds": export_seconds, "times": times, "parted": parted, "predict_differs": predict_differs}
+
+
+def time_session_run(agent: OnnxAgent, calls: int) -> list[int]:
+    """Call times (ns) of ``agent.session.run`` alone, one robot, the state of each call fed to the next."""
+    metadata = agent.metadata
+    recurrent = metadata["recurrent"]
+    feed = {"observation": np.zeros((1, *metadata["observation"]["shape"]), np.uint8)}
+    feed |= {name: np.zeros((recurrent["layers"], 1, recurrent["hidden_size"]), np.float32)
+             for name in recurrent["inputs"]}  # fmt: skip
+    if metadata["previous_action_reward"] is not None:
+        feed |= {"prev_action": np.zeros(1, np.int64), "prev_reward": np.full(1, -10.0, np.float32)}
+    outputs = ["action", "q_values", *recurrent["outputs"]]
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter_ns()
+        _, _, *state = agent.session.run(outputs, feed)
+        times.append(time.perf_counter_ns() - start)
+        feed |= dict(zip(recurrent["inputs"], state, strict=True))
+    return times
 
 
 def microseconds(ns: list[int]) -> tuple[float, float]:
@@ -128,16 +150,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(header_line(__file__, argv, episodes=args.episodes, seed_start=EVAL_SEED_START), flush=True)
     versions = ", ".join(f"{package} {metadata.version(package)}" for package in ("onnxruntime", "onnx", "onnxscript"))
     print(f"# {versions}; torch threads {th.get_num_threads()}, onnxruntime intra-op threads 1; batch 1")
-    print(f"{'model':22s} {'way':6s} {'steps':>7s} {'median us':>10s} {'p99 us':>8s} {'median / onnx':>14s} "
+    print(f"{'model':22s} {'way':7s} {'steps':>7s} {'median us':>10s} {'p99 us':>8s} {'median / onnx':>14s} "
           f"{'p99 / onnx':>11s}")  # fmt: skip
     with tempfile.TemporaryDirectory() as scratch:
         for path in args.models:
             result = measure(path, args.episodes, Path(scratch) / f"{path.stem}.onnx")
             onnx_median, onnx_p99 = microseconds(result["times"]["onnx"])  # type: ignore[index]
-            for way in WAYS:
+            for way in (*WAYS, "ort-run"):
                 median, p99 = microseconds(result["times"][way])  # type: ignore[index]
                 steps = len(result["times"][way])  # type: ignore[index]
-                print(f"{path.stem:22s} {way:6s} {steps:7d} {median:10.1f} {p99:8.1f} {median / onnx_median:14.2f} "
+                print(f"{path.stem:22s} {way:7s} {steps:7d} {median:10.1f} {p99:8.1f} {median / onnx_median:14.2f} "
                       f"{p99 / onnx_p99:11.2f}")  # fmt: skip
             parted = result["parted"]
             print(f"  {path.stem}: export {result['export_seconds']:.1f} s; onnx played the torch model's actions in "

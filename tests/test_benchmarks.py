@@ -115,8 +115,9 @@ def test_bench_deploy_times_the_three_ways_and_names_its_command_commit_and_mach
     assert lines[0].startswith("# command: ") and "bench_deploy.py --episodes 2" in lines[0] and "commit: " in lines[0]
     assert lines[1] == f"# machine: {machine_line()}" and "onnxruntime " in lines[2]
     rows = [line.split() for line in lines if line.startswith("drqn-paper-network ")]
-    assert [row[1] for row in rows] == ["onnx", "torch", "agent"] and rows[0][-2:] == ["1.00", "1.00"]
-    assert len({row[2] for row in rows}) == 1 and int(rows[0][2]) > 2  # the same episodes' steps, each way
+    assert [row[1] for row in rows] == ["onnx", "torch", "agent", "ort-run"] and rows[0][-2:] == ["1.00", "1.00"]
+    assert len({row[2] for row in rows[:3]}) == 1 and int(rows[0][2]) > 2  # the same episodes' steps, each way
+    assert rows[3][2] == "20000"  # the bare session runs
     assert "onnx played the torch model's actions in 2 of 2 episodes" in out
 
 
