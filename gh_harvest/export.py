@@ -50,7 +50,7 @@ from policies.gru_q import GruQNetwork
 from policies.lstm_q import LstmQNetwork
 
 # ONNX Runtime has run opset 18 since 1.14 (2023); torch's exporter writes 18 and newer only. The file is saved at IR
-# version 9 (what onnxruntime 1.15 and later read) rather than the exporter's newer one, which older runtimes refuse.
+# version 9 rather than the exporter's newer one, which older runtimes refuse (onnxruntime 1.17 reads only up to 9).
 OPSET = 18
 IR_VERSION = 9
 METADATA_FORMAT = 1
