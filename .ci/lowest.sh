@@ -13,7 +13,7 @@ STEP="${1:-all}"
 if [[ "$STEP" == install || "$STEP" == all ]]; then
     rm -rf "$VENV"
     "$PYTHON" -m venv "$VENV"
-    "$VENV/bin/python" .ci/lowest_versions.py dev > "$VENV/lowest.txt"
+    "$VENV/bin/python" .ci/lowest_versions.py dev train > "$VENV/lowest.txt"
     echo "lowest.sh: $(paste -sd ' ' "$VENV/lowest.txt") $TORCH" >&2
     "$VENV/bin/pip" install --quiet --disable-pip-version-check --only-binary :all: "$TORCH" -r "$VENV/lowest.txt"
 fi

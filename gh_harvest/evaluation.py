@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from gh_harvest.config import HarvestConfig
+from gh_harvest.controller import Controller
 from gh_harvest.env import HarvestEnv
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation_report import EvaluationResult
@@ -65,7 +66,8 @@ def evaluate(
     """Play ``n_episodes`` held-out episodes with ``agent`` and summarise them.
 
     ``agent`` is anything with ``predict(observation, state, episode_start, deterministic)``: an SB3
-    model (recurrent ones carry their state), a ``Planner`` (bound to each batch's env: a ``FrontierPlanner``
+    model (recurrent ones carry their state), a ``Controller`` (``agent.Agent``, ``deploy.OnnxAgent``:
+    ``act(observation, reward)`` on the plain env), a ``Planner`` (bound to each batch's env: a ``FrontierPlanner``
     built without a config plays by its rules, one built for others is refused). ``env_kwargs`` are ``HarvestConfig``
     fields (a ``layout`` in them plays that one map every episode). ``on_episodes(n)`` is called as
     ``n`` more episodes finish (for progress bars). ``batch_size``: how many episodes play at once, at most.
@@ -115,13 +117,20 @@ def _play_batch(
     state = None
     episode_start = np.ones(n, dtype=bool)
     running = np.ones(n, dtype=bool)
+    reward = np.zeros(n, dtype=np.float32)
+    if isinstance(agent, Controller):
+        agent.reset()
     while running.any():
         if isinstance(agent, Planner):
             actions, state = agent.predict(observation, state, episode_start, deterministic, active=running)
+        elif isinstance(agent, Controller):  # greedy always: a controller is what goes on the robot
+            actions = agent.act(observation, reward)
         else:
             actions, state = agent.predict(observation, state=state, episode_start=episode_start,
                                            deterministic=deterministic)  # fmt: skip
         observation, reward, done, infos = venv.step(actions)
+        if isinstance(agent, Controller) and done.any():
+            agent.reset(np.flatnonzero(done))
         returns[running] += reward[running]
         finished = np.flatnonzero(done & running)
         for i in finished.tolist():

@@ -118,7 +118,7 @@ class LstmQNetwork(nn.Module):
         out, state = self.step_core(self.encode(x), state)
         return self.q_head(out), state
 
-    # --- the recurrent core: another one (``policies.gru_q``) overrides these three ------------------------------
+    # --- the recurrent core: another one (``policies.gru_q``) overrides these four -------------------------------
 
     def build_core(self, input_size: int, hidden_size: int, n_layers: int) -> None:
         """Create the recurrent layers (here ``self.lstm``), between the encoder and the Q head."""
@@ -146,6 +146,10 @@ class LstmQNetwork(nn.Module):
             hs.append(x)
             cs.append(c)
         return x, (th.stack(hs), th.stack(cs))
+
+    def recurrent_core(self) -> tuple[str, nn.RNNBase]:
+        """The core's kind and layers, for ``gh-harvest export``: ``"lstm"``, whose state is ``(h, c)``."""
+        return "lstm", self.lstm
 
 
 class LstmQPolicy(BasePolicy):
