@@ -44,7 +44,7 @@ from gh_harvest.evaluation import evaluate
 from gh_harvest.machine import describe_machine
 from gh_harvest.make import make_vec_env
 from gh_harvest.overrides import NotAMapping, set_path
-from gh_harvest.run_config import load_preset, validate
+from gh_harvest.run_config import load_preset, validate, with_defaults
 from gh_harvest.seeds import EVAL_SEED_START, VALIDATION_SEED_START
 
 GOALS = {"success_rate": 0.95, "collisions_per_episode": 0.05, "mean_return": 700.0, "train_minutes": 20.0}
@@ -220,7 +220,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise UserError(f"{path} exists; choose another --out or move it away")
     output_directory(out)
     commit = git_commit()  # the code that trains, before anyone edits the tree during a 20-minute run
-    preset = load_preset(args.preset)
+    preset = with_defaults(load_preset(args.preset))  # a preset leaves the optional run settings out
     kwargs = copy.deepcopy(preset["drqn"])
     for item in args.set:
         key, sep, value = item.partition("=")
