@@ -4,7 +4,7 @@
 # held-out episodes there through gh_harvest.deploy, and the command line's one-line refusal.
 #
 #   gh-harvest export --model models/drqn-visits.zip --out /tmp/policy.onnx
-#   bash benchmarks/check_deploy_install.sh /tmp/policy.onnx [ONNXRUNTIME_REQUIREMENT, e.g. "onnxruntime==1.17.3 numpy<2"]
+#   bash benchmarks/check_deploy_install.sh /tmp/policy.onnx [EXTRA_REQUIREMENTS, e.g. "onnxruntime==1.19.0 numpy==2.0.0"]
 set -euo pipefail
 policy=$(realpath "${1:?usage: check_deploy_install.sh POLICY.onnx [EXTRA_REQUIREMENTS]}")
 root=$(cd "$(dirname "$0")/.." && pwd)
