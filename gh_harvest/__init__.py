@@ -2,7 +2,8 @@
 
 Importing the package registers the greenhouse environments with gymnasium (as Minigrid does: gymnasium 1.x has
 no plugin entry points for environments), and loads neither torch nor Stable-Baselines3. The learners live in
-submodules: ``from gh_harvest.drqn import DRQN``, ``from gh_harvest.vec_env import HarvestVecEnv``.
+submodules: ``from gh_harvest.drqn import DRQN``, ``from gh_harvest.vec_env import HarvestVecEnv``, and a saved
+model's player ``from gh_harvest.agent import Agent`` (the torch-free controller is ``gh_harvest.deploy``).
 """
 
 from gymnasium.envs.registration import register

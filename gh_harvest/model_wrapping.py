@@ -1,61 +1,35 @@
-"""How a trained model saw the greenhouse, read back from its spaces: the ``make_vec_env`` wrapping to play it with
-(frame stacking, the previous action and reward), and a one-line error for a model of another variant."""
+"""How a trained model saw the greenhouse, from its inputs (``gh_harvest.model_inputs``): the ``make_vec_env``
+wrapping to play it with (frame stacking, the previous action and reward), and a one-line error for a model of
+another variant."""
 
 from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.preprocessing import is_image_space
 
 from gh_harvest.actions import action_names
 from gh_harvest.config import HarvestConfig
-from gh_harvest.env import VARIANTS, observation_space
+from gh_harvest.controller import Controller
+from gh_harvest.env import VARIANTS
 from gh_harvest.env_ids import DEFAULT_ENV_ID
 from gh_harvest.errors import UserError
-from gh_harvest.wrappers import is_augmented
+from gh_harvest.model_inputs import read_inputs, wrapping
 
 
 def observation_wrapping(agent: Any, config: HarvestConfig) -> dict[str, Any]:
-    """The ``make_vec_env`` wrapping ``agent`` was trained with, from its observation space; error if none fits.
+    """The ``make_vec_env`` wrapping ``agent`` was trained with, from its inputs record (``gh_harvest.model_inputs``)
+    or, for a model saved without one, its observation space; error if none fits.
 
     ``{"frame_stack": k, "previous_action_reward": bool}``: k stacked observations (1 for none), and whether the
     observation carries the previous action and reward (``gh_harvest.wrappers``). An agent whose action space is
-    not this greenhouse's (a model of another variant) is an error too (``check_action_space``).
+    not this greenhouse's (a model of another variant) is an error too (``check_action_space``). A planner or a
+    ``Controller`` (which builds its inputs itself) plays the plain env.
     """
     check_action_space(agent, config)
-    space = getattr(agent, "observation_space", None)
-    env_space = observation_space(config)
-    env_shape = env_space.shape
-    if space is None or space.shape == env_shape:
-        return {"frame_stack": 1, "previous_action_reward": False}
-    shape = tuple(space.shape)
-    if sb3_transposed(space):
-        # A plain SB3 model's predict transposes (H, W, C) itself.
-        shape = (*shape[1:], shape[0])
-    if len(shape) == 3 and shape[:2] == env_shape[:2] and shape[2] % env_shape[2] == 0:
-        return {"frame_stack": shape[2] // env_shape[2], "previous_action_reward": False}
-    if is_augmented(space, env_space, spaces.Discrete(len(action_names(config)))):
-        return {"frame_stack": 1, "previous_action_reward": True}
-    raise UserError(
-        f"the model was trained on observations of shape {shape}, but this greenhouse gives {env_shape} "
-        f"(view_radius {config.view_radius}); evaluate it with the env settings it was trained with"
-    )
-
-
-def sb3_transposed(space: spaces.Space) -> bool:
-    """Whether ``space`` is a window that SB3's ``VecTransposeImage`` turned from (H, W, C) to (C, H, W).
-
-    SB3 takes a uint8 image's smallest axis for its channels and transposes one whose smallest axis is not the
-    first. The models trained here keep the env's layout (``gh_harvest.drqn.drqn.wrap_env_in_its_layout``), plain
-    SB3 ones do not; their predict transposes (H, W, C) observations for them (``maybe_transpose``). The windows
-    are square, so no (H, W, C) shape reads as a transposed one.
-    """
-    if not isinstance(space, spaces.Box) or not is_image_space(space):
-        return False
-    channels, height, width = space.shape
-    return int(np.argmin(space.shape)) == 0 and int(np.argmin((height, width, channels))) != 0
+    if getattr(agent, "observation_space", None) is None or isinstance(agent, Controller):
+        return wrapping({"frame_stack": 1, "previous_action_reward": None})
+    return wrapping(read_inputs(agent, config))
 
 
 def check_action_space(agent: Any, config: HarvestConfig) -> None:

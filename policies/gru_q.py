@@ -1,7 +1,7 @@
 """``GruQPolicy``: ``LstmQPolicy`` with a GRU for its recurrent core, found through the ``gh_harvest.policies`` group.
 
 It is what a plugin that swaps the recurrent core looks like (see the README's "Writing a policy"): a network
-that overrides ``LstmQNetwork``'s three core methods and a policy that names it. DRQN, its replay buffer and
+that overrides ``LstmQNetwork``'s four core methods and a policy that names it. DRQN, its replay buffer and
 ``predict`` carry a state pair ``(h, c)``; a GRU has no cell state, so ``c`` stays the zeros it starts as. The
 sizes keep ``LstmQPolicy``'s names (``lstm_hidden_size``, ``n_lstm_layers``: the GRU's units and layers), so
 configs and tuning spaces work unchanged.
@@ -38,6 +38,10 @@ class GruQNetwork(LstmQNetwork):
             x = th.gru_cell(x, state[0][layer], *layer_weights(self.gru, layer))
             hs.append(x)
         return x, (th.stack(hs), state[1])
+
+    def recurrent_core(self) -> tuple[str, nn.RNNBase]:
+        """``"gru"``: the state is ``h`` alone (``c`` passes through)."""
+        return "gru", self.gru
 
 
 class GruQPolicy(LstmQPolicy):

@@ -118,8 +118,8 @@ def test_drqn_finds_its_default_policy_as_any_plugin():
     assert f"{type(model.policy).__module__}.{type(model.policy).__name__}" == "policies.lstm_q.LstmQPolicy"
 
 
-@pytest.mark.parametrize("module", ["gh_harvest", "gh_harvest.world", "gh_harvest.cli"])
-def test_importing_the_env_or_the_command_line_loads_neither_torch_nor_sb3(module):
+@pytest.mark.parametrize("module", ["gh_harvest", "gh_harvest.world", "gh_harvest.cli", "gh_harvest.deploy"])
+def test_importing_the_env_the_command_line_or_the_controller_loads_neither_torch_nor_sb3(module):
     heavy = ("torch", "stable_baselines3", "sb3_contrib", "optuna")
     code = f"import sys, {module}; print(sorted(m for m in {heavy!r} if m in sys.modules))"
     loaded = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
