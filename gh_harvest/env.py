@@ -53,6 +53,22 @@ def observation_space(config: HarvestConfig) -> spaces.Box:
     return spaces.Box(0, 255, (side, side, 3), np.uint8)
 
 
+RESET_OPTIONS = ("layout",)
+
+
+def reset_options(options: Any) -> dict[str, Any]:
+    """``reset``'s ``options``, checked: None or a dict of ``RESET_OPTIONS`` (a typo of one would be ignored, and
+    a random greenhouse played instead of the one asked for)."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise TypeError(f"options must be a dict such as {{'layout': map_text}}, or None, got {type(options).__name__}")
+    unknown = sorted(map(str, set(options) - set(RESET_OPTIONS)))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {', '.join(unknown)}; the options are: {', '.join(RESET_OPTIONS)}")
+    return options
+
+
 class HarvestEnv(gym.Env):
     """A robot collects fruit on a greenhouse grid it sees only around itself, and brings it home.
 
@@ -81,6 +97,7 @@ class HarvestEnv(gym.Env):
         # As gymnasium's OrderEnforcing, for the env used without gym.make: before the first reset
         # the world holds no episode (it would step an unseeded field, and render nothing).
         self._has_reset = False
+        self._ended = False  # the episode terminated or was truncated: step() needs a reset() first
 
     @property
     def layout(self) -> Layout:
@@ -91,7 +108,7 @@ class HarvestEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """A new episode (``options={"layout": ...}`` plays a given greenhouse); the observation and info."""
-        option = (options or {}).get("layout")
+        option = reset_options(options).get("layout")
         # An option layout passes the config's checks of the ``layout`` field (before anything changes).
         layout = self._fixed_layout if option is None else self.config.option_layout(option)
         super().reset(seed=seed)
@@ -100,15 +117,18 @@ class HarvestEnv(gym.Env):
         if not self.world.continues(0, fresh) and shape != (self.world.height, self.world.width):
             self.world = World(self.config, 1, *shape)
         self.world.new_episode(0, self.np_random, layout, fresh)
-        self._has_reset = True
+        self._has_reset, self._ended = True, False
         return self.world.observe()[0], self.world.info(0, success=False)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One move (or pick) of the robot, by the rules of ``World.step``."""
         if not self._has_reset:
             raise ResetNeeded("call reset() before step(): the greenhouse has no episode yet")
+        if self._ended:  # the robot would go on harvesting (and earning) in an episode that is over
+            raise ResetNeeded("the episode has ended (terminated or truncated): call reset() before step()")
         actions = as_action(action, self._action_names)
         reward, terminated, truncated, _, _ = self.world.step(actions)
+        self._ended = bool(terminated[0] or truncated[0])
         info = self.world.info(0, success=bool(terminated[0]))
         return self.world.observe()[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 

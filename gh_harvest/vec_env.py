@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import numbers
 from collections.abc import Sequence
 from typing import Any
@@ -9,12 +10,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
 from gh_harvest.actions import action_names, check_actions, non_integer_action
 from gh_harvest.config import HarvestConfig
-from gh_harvest.env import observation_space
+from gh_harvest.env import observation_space, reset_options
 from gh_harvest.layout import Layout
 from gh_harvest.render import render_rgb
 from gh_harvest.world import World
@@ -68,6 +70,7 @@ class HarvestVecEnv(VecEnv):
         # The seed of each env's generator (drawn when unseeded): gymnasium's ``np_random_seed``.
         self.rng_seeds = [rng_seed for _, rng_seed in rngs]
         self._actions = np.zeros(n_envs, dtype=np.int64)
+        self._has_reset = False  # as HarvestEnv: before the first reset the world holds no episode to step
         self._action_names = action_names(self.config)
         super().__init__(n_envs, observation_space(self.config), spaces.Discrete(len(self._action_names)))
 
@@ -104,6 +107,13 @@ class HarvestVecEnv(VecEnv):
         self._seeds = seeds
         return seeds
 
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        """Options for each env's next reset (``{"layout": ...}``; one dict for all, or one per env), checked now."""
+        per_env = list(options) if isinstance(options, (list, tuple)) else [options] * self.num_envs
+        if len(per_env) != self.num_envs:
+            raise ValueError(f"expected one options dict per env, {self.num_envs}, got {len(per_env)}")
+        self._options = copy.deepcopy([reset_options(env_options) for env_options in per_env])
+
     def reset(self) -> np.ndarray:
         """Start a new episode in every env, with the seeds and options set since the last reset.
 
@@ -118,9 +128,12 @@ class HarvestVecEnv(VecEnv):
             self._reset_seeds()
             self._reset_options()
         self.reset_infos = [self.world.info(i, success=False) for i in range(self.num_envs)]
+        self._has_reset = True
         return self.world.observe()
 
     def step_async(self, actions: np.ndarray) -> None:
+        if not self._has_reset:
+            raise ResetNeeded("call reset() before step(): the greenhouses have no episodes yet")
         actions = np.asarray(actions)
         # One dtype and size check, cheap on every step: a float, bool or str action is refused
         # rather than truncated into an action nobody chose.
@@ -135,9 +148,12 @@ class HarvestVecEnv(VecEnv):
         n = self.num_envs
         if actions.size != n:
             return f"expected {n} action(s), one per env (shape ({n},)), got an array of shape {actions.shape}"
-        first = actions.ravel()[0]
-        first = first.item() if isinstance(first, np.generic) else first  # 0.7, not np.float64(0.7)
-        return non_integer_action(first, actions.dtype, self._action_names, " (env 0)" if n > 1 else "")
+        flat = actions.ravel()
+        # The first action that is no whole number (1.5 of [0., 1., 1.5]); else the first, as they are all floats.
+        fractional = np.flatnonzero(flat != np.round(flat)) if actions.dtype.kind == "f" else []
+        where = int(fractional[0]) if len(fractional) else 0
+        bad = flat[where].item() if isinstance(flat[where], np.generic) else flat[where]  # 0.7, not np.float64(0.7)
+        return non_integer_action(bad, actions.dtype, self._action_names, f" (env {where})" if n > 1 else "")
 
     def step_wait(self) -> VecEnvStepReturn:
         reward, terminated, truncated, _, _ = self.world.step(self._actions)
@@ -157,6 +173,8 @@ class HarvestVecEnv(VecEnv):
         pass
 
     def get_images(self) -> Sequence[np.ndarray | None]:
+        if not self._has_reset:
+            raise ResetNeeded("call reset() before render(): the greenhouses have no episodes yet")
         if self.render_mode != "rgb_array":
             return [None] * self.num_envs
         return [render_rgb(self.world, i) for i in range(self.num_envs)]

@@ -93,7 +93,7 @@ def test_capacity_is_a_parameter(play):
 
 
 def test_truncation_after_max_steps(play):
-    env, results = play(OPEN, [RIGHT, LEFT] * 3, max_steps=5)
+    env, results = play(OPEN, [RIGHT, LEFT, RIGHT, LEFT, RIGHT], max_steps=5)
     assert [r[3] for r in results[:5]] == [False] * 4 + [True]
     assert not any(r[2] for r in results[:5])
     assert results[4][4]["is_success"] is False
@@ -237,6 +237,30 @@ def test_several_actions_or_a_huge_one_are_a_clear_error():
     with pytest.raises(ValueError, match=rf"action {2**70} is out of range"):
         env.step(2**70)
     assert robot_cell(env) == (1, 1)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "actions", "ended"), [({}, [RIGHT, RIGHT, LEFT, LEFT], 2), ({"max_steps": 2}, [RIGHT, RIGHT], 3)]
+)
+def test_stepping_an_episode_that_ended_needs_a_reset(kwargs, actions, ended):
+    # A robot home with a full load earned 990 again and again; one truncated went on past max_steps.
+    env = gh_harvest.HarvestEnv(**kwargs)
+    env.reset(seed=0, options={"layout": "BFF"})
+    last = [env.step(action) for action in actions][-1]
+    assert last[ended]  # terminated (index 2) or truncated (index 3)
+    with pytest.raises(ResetNeeded, match=r"the episode has ended \(terminated or truncated\): call reset\(\)"):
+        env.step(LEFT)
+    env.reset(seed=0, options={"layout": "BFF"})
+    assert env.step(RIGHT)[1] == 240.0
+
+
+def test_reset_options_are_a_dict_of_known_options():
+    env = gh_harvest.HarvestEnv()
+    with pytest.raises(ValueError, match=r"unknown reset option\(s\) bogus; the options are: layout"):
+        env.reset(options={"bogus": 1})  # a typo of layout: it played a random greenhouse
+    with pytest.raises(TypeError, match=r"options must be a dict such as \{'layout': map_text\}, or None, got str"):
+        env.reset(options="layout")
+    assert env.reset(seed=0, options={})[0].shape == (3, 3, 3)
 
 
 @pytest.mark.parametrize("render_mode", [None, "rgb_array", "ansi"])

@@ -5,11 +5,12 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.error import ResetNeeded
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
 import gh_harvest
 from gh_harvest import ConfigError, HarvestConfig
-from gh_harvest.layout import NAMED_LAYOUTS
+from gh_harvest.layout import NAMED_LAYOUTS, Layout
 from gh_harvest.vec_env import HarvestVecEnv
 
 
@@ -200,6 +201,10 @@ def test_an_action_outside_the_action_space_is_a_clear_error():
     ("actions", "message"),
     [
         (np.array([0.7, 1.9, 2.2]), r"action 0.7 \(env 0\) is not an integer \(a float64 array\)"),
+        # The action that is no whole number is named, not env 0's 0.0 (issue 26).
+        (np.array([0.0, 1.0, 1.5]), r"action 1.5 \(env 2\) is not an integer \(a float64 array\)"),
+        (np.array([0.0, np.nan, 1.0]), r"action nan \(env 1\) is not an integer \(a float64 array\)"),
+        (np.array([0.0, 1.0, 2.0]), r"action 0.0 \(env 0\) is not an integer \(a float64 array\)"),
         (np.array([True, False, True]), r"action True \(env 0\) is not an integer \(a bool array\)"),
         (["0", "1", "2"], r"action '0' \(env 0\) is not an integer \(a str32 array\)"),
     ],
@@ -287,3 +292,28 @@ def test_numpy_integer_seeds_seed_as_python_ones():
     venv = HarvestVecEnv(2)
     venv.seed(np.int64(3))
     assert np.array_equal(venv.reset(), expected)
+
+
+def test_step_or_render_before_reset_is_a_clear_error():
+    # The world of a batch never reset holds no episode: its robots stood walled in by red cells (-310 a step).
+    vec = HarvestVecEnv(2, seed=0, render_mode="rgb_array")
+    with pytest.raises(ResetNeeded, match=r"call reset\(\) before step\(\)"):
+        vec.step(np.array([0, 1]))
+    with pytest.raises(ResetNeeded, match=r"call reset\(\) before render\(\)"):
+        vec.get_images()
+    vec.reset()
+    assert vec.step(np.array([0, 1]))[1].shape == (2,)
+    assert len(vec.get_images()) == 2
+
+
+def test_reset_options_are_a_dict_of_known_options_per_env():
+    vec = HarvestVecEnv(2, seed=0)
+    with pytest.raises(ValueError, match=r"unknown reset option\(s\) bogus; the options are: layout"):
+        vec.set_options({"bogus": 1})  # a typo of layout: it played a random greenhouse
+    with pytest.raises(TypeError, match=r"options must be a dict .* got str"):
+        vec.set_options(["layout", {}])
+    with pytest.raises(ValueError, match=r"expected one options dict per env, 2, got 1"):
+        vec.set_options([{"layout": NAMED_LAYOUTS["greenhouse-10x10"]}])
+    vec.set_options([None, {"layout": NAMED_LAYOUTS["greenhouse-10x10"]}])  # None: that env's default
+    vec.reset()
+    assert vec.world.layout(1) == Layout.from_string(NAMED_LAYOUTS["greenhouse-10x10"])

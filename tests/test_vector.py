@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.error import ResetNeeded
 from gymnasium.vector import AutoresetMode
 
 import gh_harvest  # noqa: F401  (registers the environments)
@@ -106,6 +107,18 @@ def test_the_wrong_number_of_actions_is_a_clear_error():
         batched.step(np.array([1]))
     with pytest.raises(ValueError, match=r"action 0.7 \(env 0\) is not an integer"):
         batched.step(np.array([0.7, 1.2]))
+    with pytest.raises(ValueError, match=r"action 1.5 \(env 1\) is not an integer"):  # not env 0's 0.0
+        batched.step(np.array([0.0, 1.5]))
+
+
+def test_step_before_reset_and_unknown_reset_options_are_clear_errors():
+    batched = gym.make_vec("GreenhouseHarvest-v0", num_envs=2, vectorization_mode="vector_entry_point")
+    with pytest.raises(ResetNeeded, match=r"call reset\(\) before step\(\)"):
+        batched.step(np.array([0, 1]))
+    with pytest.raises(ValueError, match=r"unknown reset option\(s\) bogus"):
+        batched.reset(seed=0, options={"bogus": 1})
+    batched.reset(seed=0)
+    assert batched.step(np.array([0, 1]))[1].shape == (2,)
 
 
 def test_one_seed_per_env_and_np_random_seed_as_in_sync_vector_env():

@@ -102,7 +102,9 @@ def test_make_vec_env_tracks_the_raw_windows_under_the_previous_action_and_rewar
     assert obs.shape == (2, 27 + 5)  # the augmented vectors reach the agent
     _, _, _, infos = venv.step(np.array([UP, DOWN]))
     assert all(info["auxiliary_target"].shape == (VISIT_TARGETS,) for info in infos)
-    assert "auxiliary_target" not in make_vec_env(2, seed=0).step(np.array([UP, DOWN]))[3][0]
+    plain = make_vec_env(2, seed=0)
+    plain.reset()
+    assert "auxiliary_target" not in plain.step(np.array([UP, DOWN]))[3][0]
 
 
 @pytest.mark.parametrize("actions", [np.array([0.7, 3.9]), np.array([-1, 2])], ids=["floats", "out of range"])
