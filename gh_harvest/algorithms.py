@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import inspect
 import json
+import numbers
 import pickle
 import re
+import typing
 import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -15,12 +18,15 @@ from typing import Any
 from sb3_contrib import RecurrentPPO
 from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.utils import get_device
 
 from gh_harvest.drqn import DRQN
 from gh_harvest.drqn.arguments import ARGUMENT_RANGES, check_arguments
 from gh_harvest.drqn.drqn import wrap_env_in_its_layout
 from gh_harvest.drqn.policy_registry import resolve_policy
 from gh_harvest.errors import UserError
+from gh_harvest.memory import RunMemory, available_memory, run_memory
+from gh_harvest.plain_types import kind_mismatch
 from gh_harvest.schedules import learning_rate
 from gh_harvest.wrappers import extra_inputs
 
@@ -99,7 +105,8 @@ def detect_algorithm(model_path: str | Path) -> str:
     data = saved_model_data(path)
     if data is None:
         raise UserError(f"{path} is not a Stable-Baselines3 model zip (corrupt or foreign); pass a run's model.zip")
-    policy_module = str((data.get("policy_class") or {}).get("__module__", ""))
+    policy = data.get("policy_class")
+    policy_module = str(policy.get("__module__", "")) if isinstance(policy, dict) else ""
     if "seq_len" in data and "burn_in" in data:
         return "drqn"
     if "gae_lambda" in data and policy_module.startswith("sb3_contrib.common.recurrent"):
@@ -114,14 +121,17 @@ def saved_model_data(model_path: str | Path) -> dict[str, Any] | None:
     try:
         with zipfile.ZipFile(model_path) as archive:
             data = json.loads(archive.read("data"))
-    except (zipfile.BadZipFile, KeyError, ValueError, OSError):
+    # A damaged member fails its CRC (BadZipFile), its decompression (zlib.error, EOFError) or names a compression
+    # method that does not exist (NotImplementedError).
+    except (zipfile.BadZipFile, KeyError, ValueError, OSError, zlib.error, EOFError, NotImplementedError):
         return None
     return data if isinstance(data, dict) else None
 
 
 def load_model(model_path: str | Path, device: str = "cpu", env: Any = None) -> BaseAlgorithm:
-    """Load a model of any of the three algorithms, with one-line errors for unreadable ones."""
+    """Load a model of any of the three algorithms, with one-line errors for unreadable or damaged ones."""
     algo = detect_algorithm(model_path)
+    check_saved_settings(model_path, algo)
     try:
         return algorithm_class(algo).load(model_path, env=env, device=device)
     except ModuleNotFoundError as error:  # the zip names its policy class by module: a plugin's, uninstalled
@@ -129,16 +139,42 @@ def load_model(model_path: str | Path, device: str = "cpu", env: Any = None) -> 
             f"cannot load {algo} model {model_path}: it needs the module {error.name!r}, which is not installed "
             "(the package of its policy plugin?); install it and retry"
         ) from None
-    except (ValueError, KeyError, RuntimeError, EOFError, zipfile.BadZipFile, pickle.PickleError) as error:
-        message = str(error).splitlines()[0] if str(error) else type(error).__name__
+    except MemoryError:  # its replay buffer, allocated on load: a size the zip's settings say
+        raise UserError(
+            f"cannot load {algo} model {model_path}: not enough memory for what its settings ask "
+            "(buffer_size, the network's sizes); is it the model of this machine's run?"
+        ) from None
+    except _DAMAGED_MODEL as error:
+        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         raise UserError(f"cannot load {algo} model {model_path}: {message}") from None
+
+
+# What SB3's load raises for a zip with damaged members or settings of the wrong kinds or sizes.
+_DAMAGED_MODEL = (ValueError, KeyError, RuntimeError, EOFError, zipfile.BadZipFile, pickle.PickleError, TypeError,
+                  AttributeError, IndexError, OSError, zlib.error, NotImplementedError)  # fmt: skip
+
+
+def check_saved_settings(model_path: str | Path, algo: str) -> None:
+    """Refuse, in one line, a model zip whose ``data`` record holds a setting of a kind its algorithm's constructor
+    does not take (``"seq_len": "forty"``): SB3's load would fail deep inside with a ``TypeError``."""
+    try:
+        hints = typing.get_type_hints(algorithm_class(algo).__init__)
+    except (NameError, TypeError):
+        return
+    for key, value in (saved_model_data(model_path) or {}).items():
+        expected = kind_mismatch(hints.get(key), value)
+        if expected is not None:
+            raise UserError(
+                f"cannot load {algo} model {model_path}: its setting {key} must be {expected}, got {value!r} "
+                "(a damaged or edited zip); restore it, or train the model again"
+            )
 
 
 def saved_episodes(model_path: Path) -> int | None:
     """The episode count a saved model was trained for (its ``_episode_num``), None if there is no readable one."""
     try:
         return int((saved_model_data(model_path) or {})["_episode_num"])
-    except (KeyError, ValueError, TypeError):
+    except (KeyError, ValueError, TypeError, OverflowError):
         return None
 
 
@@ -176,21 +212,72 @@ def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_lo
                 f"recurrent-ppo: n_steps x n_envs = {rollout} leaves a last minibatch of one step for batch_size "
                 f"{batch} (its advantage normalises to NaN); choose a batch_size that divides it"
             )
-    if algo == "drqn" and config["previous_action_reward"]:
+    kwargs = with_run_arguments(config, venv, kwargs)
+    try:
+        check_arguments(kwargs, SB3_ARGUMENT_RANGES.get(algo, {}))
+        if algo != "drqn":  # DRQN's policies check their own sizes
+            check_layer_sizes(kwargs.get("policy_kwargs"))
+        check_run_memory(config, venv, kwargs)
+        return algorithm_class(algo)(
+            policy, venv, seed=seed, device=config["device"], tensorboard_log=tensorboard_log, **kwargs
+        )
+    # SB3 asserts some of its settings; torch raises RuntimeError (a negative size) and numpy MemoryError.
+    except (TypeError, ValueError, KeyError, AssertionError, RuntimeError, MemoryError) as error:
+        hint = _policy_hint(error, config) if algo == "drqn" else ""
+        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise UserError(f"cannot build {algo} from the config's {algo} section: {message}{hint}") from None
+
+
+def with_run_arguments(config: dict[str, Any], venv: Any, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` with the arguments a run setting adds to DRQN's: the LSTM-only inputs of the previous action and
+    reward, the size of the visit targets."""
+    if config["algo"] != "drqn":
+        return kwargs
+    kwargs = dict(kwargs)
+    if config["previous_action_reward"]:
         # The wrapper's one-hot action and reward go to the LSTM directly, as in R2D2.
         policy_kwargs = dict(kwargs.get("policy_kwargs") or {})
         policy_kwargs.setdefault("lstm_only_inputs", extra_inputs(venv.action_space))
         kwargs["policy_kwargs"] = policy_kwargs
-    if algo == "drqn" and config["visit_targets"]:
+    if config["visit_targets"]:
         kwargs.setdefault("auxiliary_targets", venv.n_targets)  # VecVisitTargets', under any wrapper above it
-    try:
-        check_arguments(kwargs, SB3_ARGUMENT_RANGES.get(algo, {}))
-        return algorithm_class(algo)(
-            policy, venv, seed=seed, device=config["device"], tensorboard_log=tensorboard_log, **kwargs
-        )
-    except (TypeError, ValueError, KeyError, AssertionError) as error:  # SB3 asserts some of its settings
-        hint = _policy_hint(error, config) if algo == "drqn" else ""
-        raise UserError(f"cannot build {algo} from the config's {algo} section: {error}{hint}") from None
+    return kwargs
+
+
+def check_layer_sizes(policy_kwargs: Any) -> None:
+    """Raise ``ValueError`` for a layer size of SB3's policies (``net_arch``, its ``pi``/``vf`` branches, the LSTM's
+    units and layers) that is not a positive integer: SB3 builds a zero-width layer, whose output is its bias alone."""
+    if not isinstance(policy_kwargs, dict):
+        return
+    arch = policy_kwargs.get("net_arch")
+    branches = arch if isinstance(arch, dict) else {"": arch}
+    for branch, sizes in branches.items():
+        name = f"net_arch.{branch}" if branch else "net_arch"
+        if isinstance(sizes, list) and not all(_positive_int(size) for size in sizes):
+            raise ValueError(f"policy_kwargs.{name} must list positive layer sizes, got {sizes}")
+    for name in ("lstm_hidden_size", "n_lstm_layers"):
+        if name in policy_kwargs and not _positive_int(policy_kwargs[name]):
+            raise ValueError(f"policy_kwargs.{name} must be a positive integer, got {policy_kwargs[name]!r}")
+
+
+def _positive_int(value: Any) -> bool:
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool) and value > 0
+
+
+def check_run_memory(config: dict[str, Any], venv: Any, kwargs: dict[str, Any] | None = None) -> None:
+    """Refuse (``UserError``) a run of ``config`` on ``venv`` that would not fit in the memory free now; ``kwargs``:
+    its algorithm's arguments, if not the config's section as written."""
+    config_memory(config, venv, kwargs).check(available_memory())
+
+
+def config_memory(config: dict[str, Any], venv: Any, kwargs: dict[str, Any] | None = None) -> RunMemory:
+    """What a run of ``config`` on ``venv`` allocates (``memory.run_memory``); ``kwargs``: its algorithm's arguments,
+    if not the config's section as written."""
+    algo = config["algo"]
+    kwargs = with_run_arguments(config, venv, config.get(algo) or {}) if kwargs is None else kwargs
+    on_cpu = get_device(config["device"]).type == "cpu"
+    return run_memory(algo, algorithm_class(algo), kwargs, venv.observation_space, int(venv.action_space.n),
+                      venv.num_envs, networks_on_cpu=on_cpu)  # fmt: skip
 
 
 # The policy arguments gh-harvest adds for a run setting, whatever the config's policy_kwargs.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,11 @@ LstmState = tuple[np.ndarray, np.ndarray]
 def layer_weights(rnn: nn.RNNBase, layer: int) -> list[th.Tensor]:
     """Layer ``layer``'s weights of ``nn.LSTM`` / ``nn.GRU``, in the order ``torch.lstm_cell`` and ``gru_cell`` take."""
     return [getattr(rnn, f"{name}_l{layer}") for name in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")]
+
+
+def _positive(size: Any) -> bool:
+    """Whether ``size`` is a positive integer (a layer's width or count; a bool is none)."""
+    return isinstance(size, numbers.Integral) and not isinstance(size, bool) and size > 0
 
 
 class LstmQNetwork(nn.Module):
@@ -51,6 +57,15 @@ class LstmQNetwork(nn.Module):
         auxiliary_targets: int = 0,
     ):
         super().__init__()
+        # A zero-width layer would leave the Q-values its bias alone, the same for every observation.
+        for name, sizes in (("net_arch", net_arch), ("q_net_arch", q_net_arch)):
+            if not all(
+                isinstance(size, numbers.Integral) and not isinstance(size, bool) and size > 0 for size in sizes
+            ):
+                raise ValueError(f"{name} must list positive layer sizes, got {list(sizes)}")
+        for name, count in (("lstm_hidden_size", lstm_hidden_size), ("n_lstm_layers", n_lstm_layers)):
+            if isinstance(count, bool) or not isinstance(count, numbers.Integral) or count < 1:
+                raise ValueError(f"{name} must be a positive integer, got {count!r}")
         self.obs_shape = observation_space.shape
         # Pixels, as SB3 normalises images: uint8 bounded 0-255 (a uint8 count in 0-10 is not scaled).
         self.scale_uint8 = bool(

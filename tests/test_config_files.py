@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from cli_helpers import run_cli
+from cli_helpers import assert_one_line_error, run_cli
 
 from gh_harvest import HarvestEnv
 from gh_harvest.config import ConfigError, HarvestConfig
@@ -25,15 +25,6 @@ from gh_harvest.vec_env import HarvestVecEnv
 MODELS = Path(__file__).parent.parent / "models"
 # Short enough that a check which let the run start would end quickly instead of training the paper's length.
 SHORT = ["--episodes", "2", "--n-envs", "2", "--eval-episodes", "1", "--no-progress"]
-
-
-def assert_one_line_error(result: tuple[int, str, str], *expected: str) -> None:
-    code, out, err = result
-    assert code == 2, err
-    assert len(err.strip().splitlines()) == 1, err
-    assert "Traceback" not in out + err
-    for text in expected:
-        assert text in err, err
 
 
 @pytest.fixture
