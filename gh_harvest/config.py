@@ -12,9 +12,12 @@ from typing import Any
 
 import numpy as np
 
-from gh_harvest.layout import NAMED_LAYOUTS, Layout, LayoutError, as_layout, read_map_file, rows_free_cells
+from gh_harvest.layout import MAX_SIDE, NAMED_LAYOUTS, Layout, LayoutError, as_layout, read_map_file, rows_free_cells
 
 LAYOUT_KINDS = ("random", "rows")
+# The longest episode: a bound a run's step budget and an evaluation's time can be counted against (a robot that
+# never finishes would otherwise be stepped for hours without a word).
+MAX_STEPS = 1_000_000
 
 # Keyword arguments of other APIs that users reach for, and the setting that does their job here.
 SETTING_HINTS = {
@@ -79,10 +82,10 @@ class HarvestConfig:
         self._plain_numbers()
         for name in ("height", "width", "min_fruits", "max_fruits", "min_obstacles", "max_obstacles"):
             _check_int(name, getattr(self, name), low=0)
-        _check_int("height", self.height, low=2, high=256)
-        _check_int("width", self.width, low=2, high=256)
+        _check_int("height", self.height, low=2, high=MAX_SIDE)
+        _check_int("width", self.width, low=2, high=MAX_SIDE)
         _check_int("capacity", self.capacity, low=1, high=100)
-        _check_int("max_steps", self.max_steps, low=1)
+        _check_int("max_steps", self.max_steps, low=1, high=MAX_STEPS)
         _check_int("view_radius", self.view_radius, low=1, high=10)
         _check_int("fruits_per_plant", self.fruits_per_plant, low=1, high=9)
         cells = self.height * self.width

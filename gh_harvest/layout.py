@@ -26,6 +26,9 @@ BASE_CHAR, FRUIT_CHAR, PLANT_CHAR, OBSTACLE_CHAR, UNRIPE_CHAR = "B", "F", ".", "
 COUNTS = "23456789"
 MAX_FRUITS_PER_PLANT = 9  # the most a map character (2-9) can write
 MAP_CHARS = (BASE_CHAR, FRUIT_CHAR, PLANT_CHAR, OBSTACLE_CHAR, UNRIPE_CHAR, *COUNTS)
+# The longest side of a greenhouse, drawn or random: the planners keep a dict entry per cell, so a 3000x3000 map
+# took minutes and gigabytes before its first step.
+MAX_SIDE = 256
 
 # Greenhouses that ``HarvestConfig(layout=NAME)`` plays by name.
 NAMED_LAYOUTS = {
@@ -67,6 +70,7 @@ class Layout:
         fruit = np.asarray(self.fruit, dtype=np.int16)
         if obstacles.ndim != 2 or obstacles.shape != fruit.shape:
             raise LayoutError(f"obstacles {obstacles.shape} and fruit {fruit.shape} must be 2-D arrays of one shape")
+        _check_size(*obstacles.shape)
         if self.unripe is None:
             unripe = np.zeros(fruit.shape, np.uint8)
         else:
@@ -117,8 +121,9 @@ class Layout:
         if not rows or not rows[0]:
             raise LayoutError("the map is empty: draw one row per line with B, F, '.' and '#'")
         if len({len(row) for row in rows}) != 1:
-            lengths = ", ".join(str(len(row)) for row in rows)
+            lengths = ", ".join(str(len(row)) for row in rows[:20]) + (", ..." if len(rows) > 20 else "")
             raise LayoutError(f"the map's rows have different lengths ({lengths}); every row must be as long")
+        _check_size(len(rows), len(rows[0]))  # before the grid is built
         grid = np.array([list(row) for row in rows])
         unknown = sorted({str(char) for char in np.unique(grid)} - set(MAP_CHARS))
         if unknown:
@@ -157,6 +162,11 @@ class Layout:
             and np.array_equal(self.fruit, other.fruit)
             and np.array_equal(self.unripe, other.unripe)
         )
+
+
+def _check_size(height: int, width: int) -> None:
+    if height > MAX_SIDE or width > MAX_SIDE:
+        raise LayoutError(f"the map is {height}x{width} cells; a greenhouse has at most {MAX_SIDE} cells a side")
 
 
 def read_map_file(path: str | Path) -> str:

@@ -17,6 +17,7 @@ from gh_harvest.config import ConfigError, HarvestConfig
 from gh_harvest.devices import check_device
 from gh_harvest.env_ids import env_kwargs
 from gh_harvest.errors import UserError
+from gh_harvest.layout import NAMED_LAYOUTS, Layout
 from gh_harvest.overrides import merge
 from gh_harvest.schedules import learning_rate
 from gh_harvest.seeds import MAX_SEED
@@ -42,6 +43,9 @@ RUN_KEYS = {
 }
 # Settings a run directory written before they existed lacks, with the value that means "off" (``with_defaults``).
 OPTIONAL_RUN_KEYS: dict[str, Any] = {"validation_max_collisions": None, "home_targets": False}
+# What ``--resume`` may change of a stopped run (its flags of these names); anything else would train on with another
+# greenhouse or network than its checkpoints were trained with.
+RESUMABLE_KEYS = ("episodes", "device", "eval_episodes", "checkpoint_every")
 _DEFAULT_POLICIES = {"drqn": "LstmQPolicy", "recurrent-ppo": "MlpLstmPolicy", "dqn": "MlpPolicy"}
 
 
@@ -66,6 +70,29 @@ def with_defaults(config: dict[str, Any]) -> dict[str, Any]:
     return {**OPTIONAL_RUN_KEYS, **config}
 
 
+def changed_settings(trained: dict[str, Any], config: dict[str, Any]) -> list[str]:
+    """The settings (dotted keys, with both values) in which ``config`` differs from the ``trained`` one, but those a
+    resume may change (``RESUMABLE_KEYS``)."""
+    before, after = _flat(with_defaults(trained)), _flat(with_defaults(config))
+    missing = "(none)"
+    return [
+        f"{key} (trained {before.get(key, missing)!r}, now {after.get(key, missing)!r})"
+        for key in sorted(set(before) | set(after))
+        if key not in RESUMABLE_KEYS and before.get(key, missing) != after.get(key, missing)
+    ]
+
+
+def _flat(config: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``{"env": {"capacity": 2}}`` as ``{"env.capacity": 2}``; an empty section stays one value."""
+    flat: dict[str, Any] = {}
+    for key, value in config.items():
+        if isinstance(value, dict) and value:
+            flat |= _flat(value, f"{prefix}{key}.")
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
 def resolve(
     preset: str = "paper",
     config_file: str | Path | None = None,
@@ -83,9 +110,15 @@ def resolve(
     config = with_defaults(merge(config, {key: value for key, value in (overrides or {}).items() if value is not None}))
     validate(config)
     # Fully resolved: every HarvestConfig field, with the registered and given settings as written
-    # (a named layout stays its name rather than the map it expands to).
+    # (a named layout stays its name rather than the map it expands to; a map file becomes its map).
     given = env_kwargs(config)
-    config["env"] = {**HarvestConfig.from_kwargs(**given).to_dict(), **given}
+    harvest = HarvestConfig.from_kwargs(**given)
+    layout = given.get("layout")
+    if layout is not None and layout not in NAMED_LAYOUTS and layout != harvest.layout:
+        # A map file's path, relative to where the run started, or a file that may change: the map itself is
+        # recorded, so that the run repeats, and its model is evaluated, from anywhere on the same greenhouse.
+        given["layout"] = Layout.from_string(harvest.layout).to_string()
+    config["env"] = {**harvest.to_dict(), **given}
     return config
 
 

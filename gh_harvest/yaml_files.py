@@ -106,6 +106,18 @@ def yaml_number(number: float, integer: bool = False) -> str:
     return spelt
 
 
+class _BlockTextDumper(yaml.SafeDumper):
+    """``yaml.SafeDumper`` writing text of several lines (a greenhouse map) as a ``|`` block, one row per line."""
+
+
+def _represent_text(dumper: yaml.SafeDumper, text: str) -> yaml.Node:
+    style = "|" if "\n" in text else None
+    return dumper.represent_scalar("tag:yaml.org,2002:str", text, style=style)
+
+
+_BlockTextDumper.add_representer(str, _represent_text)
+
+
 def to_yaml(config: dict[str, Any]) -> str:
     """The config as YAML, in the preset's key order."""
-    return yaml.safe_dump(config, sort_keys=False)
+    return yaml.dump(config, Dumper=_BlockTextDumper, sort_keys=False)

@@ -108,7 +108,7 @@ def test_reachability_is_four_connected():
         ({"min_fruits": 1}, r"min_fruits must be between 2 and 99 \(at least capacity\), got 1"),
         ({"min_obstacles": 30}, "max_obstacles must be >= 30"),
         ({"max_obstacles": 95}, "does not fit on a 10x10 field"),
-        ({"max_steps": 0}, "max_steps must be >= 1"),
+        ({"max_steps": 0}, "max_steps must be between 1 and 1000000"),
         ({"view_radius": 1.5}, "view_radius must be an integer"),
         ({"reward_goal": "a lot"}, "reward_goal must be a number"),
         ({"reward_move": float("nan")}, "reward_move must be a number"),

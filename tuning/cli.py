@@ -6,6 +6,7 @@ the ``tune`` command of the ``gh_harvest.commands`` entry-point group.
 
 from __future__ import annotations
 
+import math
 import shlex
 import sys
 import time
@@ -80,8 +81,8 @@ def tune(
             raise UserError(f"{name} must be at least {low}, got {value}")
     if max_trials is not None and max_trials < 1:
         raise UserError(f"--max-trials must be at least 1, got {max_trials}")
-    if timeout is not None and timeout <= 0:
-        raise UserError(f"--timeout must be a positive number of seconds, got {timeout}")
+    if timeout is not None and not 0 < timeout < math.inf:  # NaN fails both comparisons
+        raise UserError(f"--timeout must be a positive number of seconds (leave it out for no limit), got {timeout}")
     if seed is not None and not 0 <= seed <= MAX_SEED:
         raise UserError(f"--seed must be between 0 and {MAX_SEED}, got {seed}")
     if n_evals > episodes:
@@ -91,7 +92,7 @@ def tune(
     check_out(out, storage)
 
     # Optuna, torch and SB3 load here, once the options passed: --help and a bad option stay fast.
-    from tuning.run import run_study
+    from tuning.run import run_study, write_failure
     from tuning.study import make_pruner, make_sampler
 
     # Bad names fail here, before any file is written.
@@ -120,4 +121,7 @@ def tune(
         command=shlex.join(["gh-harvest", *sys.argv[1:]]),  # as train records its command
         started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     )
-    run_study(options)
+    try:
+        run_study(options)
+    except OSError as error:  # the machine refused a write: --out made read-only, a full disk
+        raise UserError(write_failure(error, out)) from None
