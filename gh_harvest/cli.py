@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shlex
+import signal
 import sys
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -25,6 +26,7 @@ from gh_harvest.errors import UserError
 from gh_harvest.evaluation_report import METRICS, EvaluationResult, format_metric
 from gh_harvest.layout import Layout, LayoutError
 from gh_harvest.seeds import EVAL_SEED_START
+from gh_harvest.stopping import exit_status, signal_of, stop_signals_interrupt
 
 app = typer.Typer(
     help="Deep recurrent Q-learning for fruit-harvesting robots in partially observable greenhouses.",
@@ -132,12 +134,13 @@ def train(
             on_progress=on_progress, on_evaluation=on_evaluation,
         )  # fmt: skip
     _interrupt_reported[:] = [result.interrupted]
+    by = "" if result.stop_signal == signal.SIGINT else f" by {signal.Signals(result.stop_signal).name}"
     if result.interrupted and result.episodes >= resolved["episodes"]:
-        say(f"stopped before the evaluation was written; finish it with: gh-harvest train --resume {target}")
-        raise typer.Exit(130)
+        say(f"stopped{by} before the evaluation was written; finish it with: gh-harvest train --resume {target}")
+        raise typer.Exit(exit_status(result.stop_signal))
     if result.interrupted:
-        say(f"stopped after {result.episodes} episodes; continue with: gh-harvest train --resume {target}")
-        raise typer.Exit(130)
+        say(f"stopped{by} after {result.episodes} episodes; continue with: gh-harvest train --resume {target}")
+        raise typer.Exit(exit_status(result.stop_signal))
     if result.ended_from_checkpoint:
         say(
             f"wrote the model of {target} from its last checkpoint ({result.episodes} episodes, trained before; "
@@ -344,7 +347,8 @@ def main(argv: list[str] | None = None) -> None:
     _invocation[:] = sys.argv[1:] if argv is None else list(argv)
     _interrupt_reported.clear()
     try:
-        code = app(args=argv, prog_name="gh-harvest", standalone_mode=False)
+        with stop_signals_interrupt():  # SIGTERM and SIGHUP stop a command as Ctrl-C does, its work saved
+            code = app(args=argv, prog_name="gh-harvest", standalone_mode=False)
     except (UserError, ConfigError, LayoutError) as error:
         print(f"gh-harvest: error: {error}", file=sys.stderr)
         sys.exit(2)
@@ -354,9 +358,11 @@ def main(argv: list[str] | None = None) -> None:
             sys.exit(0)
         print(f"gh-harvest: error: {error.format_message()}", file=sys.stderr)
         sys.exit(getattr(error, "exit_code", 2) or 2)
-    except typer.Abort:
-        print("gh-harvest: interrupted", file=sys.stderr)
-        sys.exit(130)
+    except typer.Abort as error:  # click's answer to a KeyboardInterrupt (or Stopped) that nothing caught
+        signum = signal_of(error.__cause__)
+        stopped = "interrupted" if signum == signal.SIGINT else f"stopped by {signal.Signals(signum).name}"
+        print(f"gh-harvest: {stopped}", file=sys.stderr)
+        sys.exit(exit_status(signum))
     except typer.Exit as error:
         sys.exit(error.exit_code)
     if code == 130 and not any(_interrupt_reported):  # typer's answer to a Ctrl-C that nothing caught

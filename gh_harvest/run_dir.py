@@ -10,11 +10,12 @@ paper's Figs. 4-7) and ``evaluation.json`` / ``evaluation.md`` (held-out layouts
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import os
 import shutil
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -24,12 +25,15 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.errors import UserError
+from gh_harvest.memory import format_bytes
+from gh_harvest.yaml_files import read_yaml, to_yaml
 
 EPISODE_COLUMNS = ("episode", "return", "steps", "success", "collisions", "fruits", "epsilon", "accuracy", "timesteps")
 CHECKPOINTS = "checkpoints"
 PROGRESS_FILE = "progress.json"
 REPLAY_BUFFER = "replay_buffer.pkl"
 VALIDATION_STATE = "validation_{episodes}.pt"  # KeepBestOnValidation's choice so far, beside model_<episodes>.zip
+TRAINED_CONFIG = "trained_config.yaml"  # the config the checkpoints were trained with: what --resume must match
 LOCK_FILE = ".gh-harvest-train.lock"  # held by the training in the directory, so that a second one is refused
 
 
@@ -112,7 +116,8 @@ def run_dir_lock(run_dir: Path) -> Iterator[None]:
         try:
             yield
         finally:
-            lock.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):  # a directory made read-only meanwhile: its error is the one to tell
+                lock.unlink(missing_ok=True)
     finally:
         handle.close()
         for folder in created:  # the run directory first, then its parents; rmdir removes only an empty one
@@ -124,33 +129,107 @@ def save_checkpoint(
     model: BaseAlgorithm, run_dir: Path, episodes: int, validation: KeepBestOnValidation | None = None
 ) -> Path:
     """Write ``checkpoints/model_<episodes>.zip``, the replay buffer, the ``validation``'s choice so far (its kept
-    weights and checks: ``validation_<episodes>.pt``) and, last and atomically, ``progress.json``."""
+    weights and checks: ``validation_<episodes>.pt``) and, last, ``progress.json``, which points ``--resume`` at it.
+
+    Every file is written whole under a ``.partial`` name first and renamed only when all are: a write that fails
+    (a full disk, a directory made read-only) removes the partial files and leaves the previous checkpoint as it
+    was, then raises its ``OSError``.
+    """
+    folder = run_dir / CHECKPOINTS
+    path = folder / f"model_{episodes}.zip"
+    written: list[tuple[Path, Path]] = []  # (partial, final), renamed in this order, progress.json last
+
+    def write(final: Path, save: Callable[[Path], Any]) -> None:
+        partial = final.with_name(_partial_name(final.name))
+        written.append((partial, final))
+        save(partial)
+
+    def save_model(partial: Path) -> None:
+        counted, model._episode_num = model._episode_num, episodes  # the count the checkpoint resumes from
+        try:
+            model.save(partial)
+        finally:
+            model._episode_num = counted
+
+    try:
+        folder.mkdir(exist_ok=True)
+        write(path, save_model)
+        progress = {"episodes": episodes, "timesteps": int(model.num_timesteps), "model": path.name}
+        if isinstance(model, OffPolicyAlgorithm):
+            write(folder / REPLAY_BUFFER, model.save_replay_buffer)
+        if validation is not None:
+            state = folder / VALIDATION_STATE.format(episodes=episodes)
+            write(state, lambda partial: torch.save(validation.state_dict(), partial))
+            progress["validation"] = state.name
+        write(folder / PROGRESS_FILE, lambda partial: partial.write_text(json.dumps(progress, indent=2) + "\n"))
+    except OSError:
+        for partial, _ in written:
+            with contextlib.suppress(OSError):
+                partial.unlink(missing_ok=True)
+        raise
+    for partial, final in written:
+        partial.replace(final)
+    return path
+
+
+def _partial_name(name: str) -> str:
+    """The name a file is written under until it is whole: ``model_4.partial.zip`` (SB3 adds ``.zip`` to a name
+    without that suffix), ``progress.json.partial``."""
+    stem, dot, suffix = name.rpartition(".")
+    return f"{stem}.partial.zip" if suffix == "zip" and dot else f"{name}.partial"
+
+
+def check_free_space(run_dir: Path, needed: int, what: str) -> None:
+    """Refuse, before training, a run directory whose disk has less room than ``needed`` bytes (``what`` says for
+    what): its first checkpoint would fail there, after the training up to it."""
+    try:
+        free = shutil.disk_usage(run_dir).free
+    except OSError:
+        return
+    if free < needed:
+        raise UserError(
+            f"the disk of {run_dir} has {format_bytes(free)} free, and {what} takes about {format_bytes(needed)}; "
+            "free space there or choose a --run-dir on another disk"
+        )
+
+
+def write_failure(error: OSError, run_dir: Path) -> str:
+    """The one line for a write into ``run_dir`` that the machine refused: the file, the cause, and how to go on
+    (from the checkpoint the failed write left whole, or afresh)."""
+    where = error.filename or run_dir
+    cause = error.strerror or str(error)
+    if error.errno in (errno.ENOSPC, errno.EDQUOT):
+        fix = f"free space on the disk of {run_dir}"
+    elif error.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        fix = f"make {run_dir} and what it holds writable again"
+    else:
+        fix = f"fix what stops writing into {run_dir}"
+    try:
+        progress = read_progress(run_dir)
+    except (UserError, OSError):
+        progress = None
+    if progress is None:
+        then = "then train it again (--force replaces what it wrote)"
+    else:
+        then = (
+            f"then continue from its checkpoint at {progress['episodes']} episodes: gh-harvest train --resume {run_dir}"
+        )
+    return f"cannot write {where}: {cause}; {fix}, {then}"
+
+
+def write_trained_config(run_dir: Path, config: dict[str, Any]) -> None:
+    """Record, beside the checkpoints, the config they are trained with (``config.yaml`` may be edited later)."""
     folder = run_dir / CHECKPOINTS
     folder.mkdir(exist_ok=True)
-    counted = model._episode_num
-    model._episode_num = episodes
-    path = folder / f"model_{episodes}.zip"
-    try:
-        model.save(path)
-    finally:
-        model._episode_num = counted
-    buffer = None
-    if isinstance(model, OffPolicyAlgorithm):
-        buffer = folder / REPLAY_BUFFER
-        partial = folder / (REPLAY_BUFFER + ".partial")
-        model.save_replay_buffer(partial)
-        partial.replace(buffer)
-    progress = {"episodes": episodes, "timesteps": int(model.num_timesteps), "model": path.name}
-    if validation is not None:
-        state = folder / VALIDATION_STATE.format(episodes=episodes)
-        partial = folder / (state.name + ".partial")
-        torch.save(validation.state_dict(), partial)
-        partial.replace(state)
-        progress["validation"] = state.name
-    partial = folder / (PROGRESS_FILE + ".partial")
-    partial.write_text(json.dumps(progress, indent=2) + "\n")
-    partial.replace(folder / PROGRESS_FILE)
-    return path
+    (folder / TRAINED_CONFIG).write_text(to_yaml(config))
+
+
+def read_trained_config(run_dir: Path) -> dict[str, Any] | None:
+    """The config the run's checkpoints were trained with; None for a run from before it was recorded."""
+    path = run_dir / CHECKPOINTS / TRAINED_CONFIG
+    if not path.is_file():
+        return None
+    return read_yaml(path)
 
 
 def read_progress(run_dir: Path) -> dict[str, Any] | None:

@@ -26,7 +26,14 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.utils import get_device
 
-from gh_harvest.algorithms import build_algorithm, load_model, run_wrapping, saved_episodes
+from gh_harvest.algorithms import (
+    build_algorithm,
+    check_run_memory,
+    config_memory,
+    load_model,
+    run_wrapping,
+    saved_episodes,
+)
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.config import HarvestConfig
 from gh_harvest.curves import plot_curves
@@ -36,20 +43,27 @@ from gh_harvest.evaluation_report import EvaluationResult, write_evaluation
 from gh_harvest.machine import machine_line
 from gh_harvest.make import make_vec_env
 from gh_harvest.planners import FrontierPlanner, OraclePlanner
+from gh_harvest.run_config import changed_settings
 from gh_harvest.run_dir import (
     CHECKPOINTS,
     EPISODE_COLUMNS,
     PROGRESS_FILE,
     REPLAY_BUFFER,
+    TRAINED_CONFIG,
+    check_free_space,
     check_run_dir,
     checkpoint_model,
     prepare_run_dir,
     read_progress,
+    read_trained_config,
     run_dir_lock,
     save_checkpoint,
     truncate_episode_log,
+    write_failure,
+    write_trained_config,
 )
 from gh_harvest.seeds import VALIDATION_SEED_START
+from gh_harvest.stopping import interrupts_deferred, raise_deferred, signal_of
 from gh_harvest.yaml_files import to_yaml
 
 
@@ -63,6 +77,7 @@ class RunResult:
     seconds: float
     interrupted: bool
     evaluation: dict[str, EvaluationResult] | None
+    stop_signal: int = signal.SIGINT  # what stopped it, when ``interrupted``: SIGINT (Ctrl-C), SIGTERM or SIGHUP
     evaluated_only: bool = False  # a resume that wrote the evaluation of a run stopped during it, training nothing
     ended_from_checkpoint: bool = False  # ... and, first, the end files of a run killed before it wrote them
 
@@ -172,8 +187,7 @@ class EpisodeMonitor(BaseCallback):
         # Written whole: a Ctrl-C meanwhile stops the run once the checkpoint is (it was lost inside the saving).
         with interrupts_deferred() as pressed:
             path = save_checkpoint(self.model, self.run_dir, self.episodes, self.validation)
-        if pressed:
-            raise KeyboardInterrupt
+        raise_deferred(pressed)
         return path
 
 
@@ -192,16 +206,55 @@ def train(
     there): counters, replay data and the episode log carry on.
     """
     torch.set_num_threads(1)
-    with run_dir_lock(run_dir):
-        if resume and end_pending(run_dir, config):
-            return finish_run(config, run_dir, command, on_evaluation)
-        return _train(config, run_dir, command, force, resume, on_progress, on_evaluation)
+    try:
+        with run_dir_lock(run_dir), _writer_thread_errors_raised_in_main():
+            if resume:
+                check_trained_config(config, run_dir)
+            if resume and end_pending(run_dir, config):
+                return finish_run(config, run_dir, command, on_evaluation)
+            return _train(config, run_dir, command, force, resume, on_progress, on_evaluation)
+    except OSError as error:  # the machine refused a write: a full disk, a directory made read-only
+        raise UserError(write_failure(error, run_dir)) from None
+
+
+@contextlib.contextmanager
+def _writer_thread_errors_raised_in_main() -> Iterator[None]:
+    """Keep TensorBoard's writer thread from printing a traceback when its write fails (a full disk): the writer
+    raises the same error in the main thread at its next write, where ``train`` reports it in one line."""
+    previous = threading.excepthook
+
+    def hook(args: threading.ExceptHookArgs) -> None:
+        if not (isinstance(args.exc_value, OSError) and type(args.thread).__name__ == "_AsyncWriterThread"):
+            previous(args)
+
+    threading.excepthook = hook
+    try:
+        yield
+    finally:
+        threading.excepthook = previous
+
+
+def check_trained_config(config: dict[str, Any], run_dir: Path) -> None:
+    """Refuse to resume the run in ``run_dir`` with a config that differs from the one its checkpoints were trained
+    with, but in what a resume may change (``RESUMABLE_KEYS``): its model would keep its network while the
+    continuation trained on another greenhouse, and config.yaml would describe neither."""
+    trained = read_trained_config(run_dir)
+    changed = [] if trained is None else changed_settings(trained, config)  # None: a run from before it was kept
+    if changed:
+        shown = "; ".join(changed[:4]) + (f"; and {len(changed) - 4} more" if len(changed) > 4 else "")
+        raise UserError(
+            f"the config of {run_dir} no longer matches the one its checkpoints were trained with "
+            f"({run_dir / CHECKPOINTS / TRAINED_CONFIG}): {shown}; undo the edit to resume it, or train a new run "
+            f"with it: gh-harvest train --config {run_dir / 'config.yaml'} --run-dir NEW"
+        )
 
 
 def _record_resume(config: dict[str, Any], run_dir: Path, command: str, episodes_done: int | None = None) -> None:
     """The resumed run's config (a longer --episodes is now its length) and command; with ``episodes_done``, the
     checkpoint the training continued from and its seed, which config.yaml does not hold."""
     (run_dir / "config.yaml").write_text(to_yaml(config))
+    if read_trained_config(run_dir) is None:  # a run from before it was kept: checked from this resume on
+        write_trained_config(run_dir, config)
     with open(run_dir / "command.txt", "a") as file:
         if episodes_done is not None:
             seed = continuation_seed(config, episodes_done)
@@ -246,16 +299,18 @@ def finish_run(
             write_run_end(model, config, run_dir, keep_best)
         if pressed:
             return RunResult(run_dir, episodes, timesteps, 0.0, interrupted=True, evaluation=None, evaluated_only=True,
-                             ended_from_checkpoint=True)  # fmt: skip
+                             ended_from_checkpoint=True, stop_signal=pressed[0])  # fmt: skip
     else:
         model = load_model(run_dir / "model.zip", device=config["device"])
         _record_resume(config, run_dir, command)
+    stop_signal = signal.SIGINT
     try:
         evaluation = evaluate_run(model, config, run_dir, on_evaluation)
-    except KeyboardInterrupt:
-        evaluation = None
+    except KeyboardInterrupt as error:
+        evaluation, stop_signal = None, signal_of(error)
     return RunResult(run_dir, episodes, timesteps, 0.0, interrupted=evaluation is None, evaluation=evaluation,
-                     evaluated_only=True, ended_from_checkpoint=ended_from_checkpoint)  # fmt: skip
+                     evaluated_only=True, ended_from_checkpoint=ended_from_checkpoint,
+                     stop_signal=stop_signal)  # fmt: skip
 
 
 def _end_from_checkpoint(
@@ -275,25 +330,6 @@ def _end_from_checkpoint(
         keep_best.end_stopped_training(model, progress["timesteps"])
     model._episode_num = progress["episodes"]
     return model, keep_best
-
-
-@contextlib.contextmanager
-def interrupts_deferred() -> Iterator[list[int]]:
-    """Hold off Ctrl-C (SIGINT) until the block ends; the list it yields says whether one came meanwhile.
-
-    The end of a run writes files that a Ctrl-C halfway through would leave partial or missing (a model.zip
-    without curves, a checkpoint cut short). Outside the main thread, where signals cannot be handled, it does
-    nothing.
-    """
-    pressed: list[int] = []
-    if threading.current_thread() is not threading.main_thread():
-        yield pressed
-        return
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: pressed.append(signum))
-    try:
-        yield pressed
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 def _train(
@@ -317,8 +353,10 @@ def _train(
         # Built before an old run is replaced: a config that cannot be built leaves that run as it was.
         venv = _make_venv(config, config["seed"], wrapping)
         model = build_algorithm(config, venv, config["seed"], tensorboard_log=str(run_dir / "tb"))
+        check_free_space(run_dir, _checkpoint_bytes(config, model), "a checkpoint of this run")
         prepare_run_dir(run_dir)
         (run_dir / "config.yaml").write_text(to_yaml(config))
+        write_trained_config(run_dir, config)
         (run_dir / "command.txt").write_text(_command_record(command))
         (run_dir / "episodes.csv").write_text(",".join(EPISODE_COLUMNS) + "\n")
         episodes_done = 0
@@ -334,11 +372,11 @@ def _train(
     step_cap = (total - episodes_done + config["n_envs"]) * config["env"].get("max_steps", 200)
     # DRQN's schedule runs over the run's episodes: a resumed learn trains those left, counting the ones done.
     learn_kwargs: dict[str, Any] = {"total_episodes": total - episodes_done} if algo == "drqn" else {}
-    started, interrupted = time.perf_counter(), False
+    started, interrupted, stop_signal = time.perf_counter(), False, signal.SIGINT
     try:
         model.learn(step_cap, callback=callbacks, reset_num_timesteps=not resume, tb_log_name=algo, **learn_kwargs)
-    except KeyboardInterrupt:
-        interrupted = True
+    except KeyboardInterrupt as error:  # Ctrl-C, or SIGTERM / SIGHUP under stopping.stop_signals_interrupt
+        interrupted, stop_signal = True, signal_of(error)
     finally:
         monitor.close()
     if not interrupted:
@@ -352,14 +390,24 @@ def _train(
         model._episode_num = monitor.episodes
         if finished:
             write_run_end(model, config, run_dir, keep_best)
-    interrupted = interrupted or bool(pressed)
+    if pressed and not interrupted:
+        interrupted, stop_signal = True, pressed[0]
     evaluation = None
     if finished and not interrupted:
         try:
             evaluation = evaluate_run(model, config, run_dir, on_evaluation)
-        except KeyboardInterrupt:  # the model is saved: --resume writes the evaluation (finish_run)
-            interrupted = True
-    return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation)
+        except KeyboardInterrupt as error:  # the model is saved: --resume writes the evaluation (finish_run)
+            interrupted, stop_signal = True, signal_of(error)
+    return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation,
+                     stop_signal=stop_signal)  # fmt: skip
+
+
+def _checkpoint_bytes(config: dict[str, Any], model: BaseAlgorithm) -> int:
+    """About what a checkpoint of ``model`` writes: its replay buffer, full, and its weights and optimiser state
+    (Adam's two moments), twice (the checkpoint's model and the run's model.zip)."""
+    weights = sum(p.numel() * p.element_size() for p in model.policy.parameters())
+    replay = config_memory(config, model.get_env()).parts.get("replay buffer", (0, ""))[0]
+    return replay + 2 * 3 * weights
 
 
 def write_run_end(
@@ -430,7 +478,9 @@ def _resume(config: dict[str, Any], run_dir: Path, wrapping: dict[str, Any]) -> 
         )
     seed = continuation_seed(config, episodes_done)
     venv = _make_venv(config, seed, wrapping)
+    check_run_memory(config, venv)  # the replay buffer it reads back is in memory whole
     model = load_model(checkpoint_model(run_dir, progress), device=config["device"], env=venv)
+    check_free_space(run_dir, _checkpoint_bytes(config, model), "a checkpoint of this run")  # before it writes
     # SB3's load reseeds the env (and torch's and numpy's generators) with the run's seed, which would replay the
     # run's first layouts and exploration draws: the continuation takes its own seed instead.
     model.set_random_seed(seed)

@@ -119,9 +119,10 @@ def test_a_killed_worker_s_trial_is_retried_and_nothing_finished_is_lost(tmp_pat
     _resume_and_check(config, out, finished, stopped, "died")
 
 
-def test_ctrl_c_queues_the_interrupted_trial_again(tmp_path):
-    config, out, finished, stopped, worker, stderr = _interrupt_during_a_trial(tmp_path, signal.SIGINT)
-    assert worker.returncode == 130, stderr  # CI once saw exit 1 here: the worker's traceback says why, next time
+@pytest.mark.parametrize("how", [signal.SIGINT, signal.SIGTERM])  # Ctrl-C, or a scheduler's stop (issue 26)
+def test_ctrl_c_queues_the_interrupted_trial_again(tmp_path, how):
+    config, out, finished, stopped, worker, stderr = _interrupt_during_a_trial(tmp_path, how)
+    assert worker.returncode == 128 + how, stderr  # CI once saw exit 1 here: the worker's traceback says why
     assert stopped.state == TrialState.FAIL
     assert (out / "report.md").exists()  # the results so far were written on the way out
     _resume_and_check(config, out, finished, stopped, "interrupted")

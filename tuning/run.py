@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import shlex
 from pathlib import Path
 from typing import Any
@@ -18,6 +20,7 @@ from gh_harvest.drqn import DRQN, resolve_policy
 from gh_harvest.errors import UserError
 from gh_harvest.machine import machine_line
 from gh_harvest.seeds import MAX_SEED, VALIDATION_SEED_START
+from gh_harvest.stopping import exit_status, signal_of
 from gh_harvest.yaml_files import load_yaml_file
 from tuning.base import build_model, load_base_config
 from tuning.objective import Objective
@@ -139,18 +142,43 @@ def run_study(options: TuneOptions) -> None:
                 + ([MaxTrialsCallback(options.max_trials, states=FINISHED)] if options.max_trials else []),
                 gc_after_trial=True,
             )
-        finally:
-            # Whatever stops this worker, the trials finished so far are reported.
-            write_results(study, out)
-    except KeyboardInterrupt:
+        except BaseException as error:
+            # Whatever stops this worker, the trials finished so far are reported, where --out takes them.
+            with contextlib.suppress(OSError):
+                write_results(study, out)
+            refused = _os_error_in(error)
+            if refused is not None and refused is not error:  # Optuna's tell, failing, raises an AssertionError
+                raise refused from None
+            raise
+        write_results(study, out)
+    except KeyboardInterrupt as error:  # Ctrl-C, SIGTERM or SIGHUP (gh_harvest.stopping)
         say(
             f"interrupted: finished trials are kept in the study and the interrupted one is queued again; "
             f"run the same command to resume. Results so far: {out / 'report.md'}"
         )
-        raise typer.Exit(130) from None
+        raise typer.Exit(exit_status(signal_of(error))) from None
     best = best_trial(study)
     summary = f"best: trial {best.number}, objective {best.value:.1f}" if best else "no complete trial yet"
     say(f"{summary}; wrote {out / 'report.md'}" + (f" and {out / 'best.yaml'}" if best else ""))
+
+
+def _os_error_in(error: BaseException) -> OSError | None:
+    """The ``OSError`` (a write the machine refused) that ``error`` is, or that it was raised while handling."""
+    seen: BaseException | None = error
+    while seen is not None:
+        if isinstance(seen, OSError):
+            return seen
+        seen = seen.__cause__ or seen.__context__
+    return None
+
+
+def write_failure(error: OSError, out: Path) -> str:
+    """The one line for a write of the study that the machine refused (its journal, report or lock files)."""
+    fix = "free space on its disk" if error.errno in (errno.ENOSPC, errno.EDQUOT) else f"make {out} writable again"
+    return (
+        f"cannot write {error.filename or out}: {error.strerror or error}; {fix}, then run the same command to resume "
+        "(the finished trials are in the study; the one that was running is run again)"
+    )
 
 
 def _trials_to_run(n_trials: int, max_trials: int | None, done_before: int) -> str:
