@@ -8,6 +8,7 @@ import json
 import numbers
 import pickle
 import re
+import struct
 import typing
 import zipfile
 import zlib
@@ -145,13 +146,14 @@ def load_model(model_path: str | Path, device: str = "cpu", env: Any = None) -> 
             "(buffer_size, the network's sizes); is it the model of this machine's run?"
         ) from None
     except _DAMAGED_MODEL as error:
-        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise UserError(f"cannot load {algo} model {model_path}: {message}") from None
+        raise UserError(f"cannot load {algo} model {model_path}: {first_line(error)}") from None
 
 
-# What SB3's load raises for a zip with damaged members or settings of the wrong kinds or sizes.
+# What SB3's load raises for a zip with damaged members or settings of the wrong kinds or sizes (it asserts some:
+# a learning_rate of null).
 _DAMAGED_MODEL = (ValueError, KeyError, RuntimeError, EOFError, zipfile.BadZipFile, pickle.PickleError, TypeError,
-                  AttributeError, IndexError, OSError, zlib.error, NotImplementedError)  # fmt: skip
+                  AttributeError, IndexError, OSError, zlib.error, NotImplementedError, AssertionError,
+                  struct.error, ArithmeticError)  # fmt: skip
 
 
 def check_saved_settings(model_path: str | Path, algo: str) -> None:
@@ -160,14 +162,38 @@ def check_saved_settings(model_path: str | Path, algo: str) -> None:
     try:
         hints = typing.get_type_hints(algorithm_class(algo).__init__)
     except (NameError, TypeError):
-        return
-    for key, value in (saved_model_data(model_path) or {}).items():
+        hints = {}
+    data = saved_model_data(model_path) or {}
+    for key, value in data.items():
         expected = kind_mismatch(hints.get(key), value)
+        if expected is None and key in _SAVED_STATE:
+            kind, least = _SAVED_STATE[key]
+            number = isinstance(value, (int, float) if kind is float else int) and not isinstance(value, bool)
+            expected = (
+                None if number and value >= least else f"{'an integer' if kind is int else 'a number'} >= {least}"
+            )
+        if expected is None and key in _SAVED_OBJECTS and not (isinstance(value, dict) and ":serialized:" in value):
+            expected = "an object SB3 serialised"
         if expected is not None:
             raise UserError(
                 f"cannot load {algo} model {model_path}: its setting {key} must be {expected}, got {value!r} "
                 "(a damaged or edited zip); restore it, or train the model again"
             )
+
+
+# The state SB3 and DRQN save beside the constructor's arguments, which loading and resuming count on: numbers (their
+# kind and least value), and objects SB3 writes serialised ({":type:": ..., ":serialized:": ...}).
+_SAVED_STATE = {"n_envs": (int, 1), "num_timesteps": (int, 0), "_total_timesteps": (int, 0),
+                "_num_timesteps_at_start": (int, 0), "_episode_num": (int, 0), "_n_updates": (int, 0),
+                "_n_calls": (int, 0), "exploration_rate": (float, 0)}  # fmt: skip
+_SAVED_OBJECTS = ("policy_class", "observation_space", "action_space", "train_freq", "lr_schedule", "ep_info_buffer",
+                  "ep_success_buffer")  # fmt: skip
+
+
+def first_line(error: BaseException) -> str:
+    """The first line of ``error``'s message (torch's and numpy's run to several), or its type's name if it has none."""
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__
 
 
 def saved_episodes(model_path: Path) -> int | None:
@@ -224,8 +250,7 @@ def build_algorithm(config: dict[str, Any], venv: Any, seed: int, tensorboard_lo
     # SB3 asserts some of its settings; torch raises RuntimeError (a negative size) and numpy MemoryError.
     except (TypeError, ValueError, KeyError, AssertionError, RuntimeError, MemoryError) as error:
         hint = _policy_hint(error, config) if algo == "drqn" else ""
-        message = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise UserError(f"cannot build {algo} from the config's {algo} section: {message}{hint}") from None
+        raise UserError(f"cannot build {algo} from the config's {algo} section: {first_line(error)}{hint}") from None
 
 
 def with_run_arguments(config: dict[str, Any], venv: Any, kwargs: dict[str, Any]) -> dict[str, Any]:

@@ -57,12 +57,31 @@ def with_data(tmp_path: Path, **changes) -> Path:
         ({"burn_in": None}, "its setting burn_in must be an integer, got None"),
         ({"episode_windows": "yes"}, "its setting episode_windows must be true or false, got 'yes'"),
         ({"buffer_size": 10**15}, "not enough memory for what its settings ask"),  # its buffer, allocated on load
+        # Found by tests/test_fuzz.py: SB3 asserts its schedule is a callable; n_envs 0 divided by zero.
+        ({"learning_rate": None}, "The learning rate schedule must be a float or a callable, not None"),
+        ({"n_envs": 0}, "its setting n_envs must be an integer >= 1, got 0"),
+        # The state SB3 and DRQN save beside their settings (each a TypeError or AttributeError in a resumed learn).
+        ({"num_timesteps": []}, "its setting num_timesteps must be an integer >= 0, got []"),
+        ({"_n_calls": "x"}, "its setting _n_calls must be an integer >= 0, got 'x'"),
+        ({"exploration_rate": "x"}, "its setting exploration_rate must be a number >= 0, got 'x'"),
+        ({"ep_info_buffer": 1}, "its setting ep_info_buffer must be an object SB3 serialised, got 1"),
     ],
 )
 def test_evaluate_refuses_a_model_whose_settings_are_of_the_wrong_kind(capsys, tmp_path, changes, expected):
     model = with_data(tmp_path, **changes)
     result = run_cli(capsys, "evaluate", "--model", model, "--episodes", "1", "--no-compare", "--no-progress")
     assert_one_line_error(result, f"cannot load drqn model {model}", expected)
+
+
+@pytest.mark.parametrize(
+    ("member", "content"),
+    # b"M", found by tests/test_fuzz.py, was a struct.error in torch's unpickler; the others were refused already.
+    [("policy.pth", b"M"), ("policy.pth", b""), ("data", b"[]"), ("data", b'{"seq_len": 4}')],
+)
+def test_evaluate_refuses_a_model_zip_with_a_damaged_member_in_one_line(capsys, tmp_path, member, content):
+    model = rewrite_zip(MODELS / "drqn-paper.zip", tmp_path / "model.zip", member, content)
+    result = run_cli(capsys, "evaluate", "--model", model, "--episodes", "1", "--no-compare", "--no-progress")
+    assert_one_line_error(result, str(model))
 
 
 # --- 2. sizes the machine cannot hold -----------------------------------------------------------------------------
@@ -230,6 +249,16 @@ def test_resume_refuses_a_config_yaml_edited_since_the_checkpoint_naming_the_key
         "gh-harvest train --config",
     )
     assert {path: path.read_bytes() for path in before} == before  # nothing of the run was touched
+
+
+def test_resume_refuses_a_checkpoint_whose_state_is_of_the_wrong_kind(capsys, tmp_path, trained_run):
+    # Found by tests/test_fuzz.py: "num_timesteps": [] loaded, then failed in SB3's learn with a TypeError.
+    run = copy_run(trained_run, tmp_path)
+    model = run / "checkpoints" / json.loads((run / "checkpoints" / "progress.json").read_text())["model"]
+    data = json.loads(zipfile.ZipFile(model).read("data"))
+    rewrite_zip(trained_run / "checkpoints" / model.name, model, "data", json.dumps(data | {"num_timesteps": []}))
+    result = run_cli(capsys, "train", "--resume", run, "--episodes", "6", "--no-progress")
+    assert_one_line_error(result, f"cannot load drqn model {model}: its setting num_timesteps must be an integer")
 
 
 def test_resume_takes_what_it_may_change_in_config_yaml_or_as_flags(capsys, tmp_path, trained_run):

@@ -146,8 +146,8 @@ def run_study(options: TuneOptions) -> None:
             # Whatever stops this worker, the trials finished so far are reported, where --out takes them.
             with contextlib.suppress(OSError):
                 write_results(study, out)
-            refused = _os_error_in(error)
-            if refused is not None and refused is not error:  # Optuna's tell, failing, raises an AssertionError
+            refused = _os_error_in(error) if isinstance(error, AssertionError) else None
+            if refused is not None:  # Optuna's tell, failing to write, raises "Should not reach." over the OSError
                 raise refused from None
             raise
         write_results(study, out)
@@ -163,7 +163,7 @@ def run_study(options: TuneOptions) -> None:
 
 
 def _os_error_in(error: BaseException) -> OSError | None:
-    """The ``OSError`` (a write the machine refused) that ``error`` is, or that it was raised while handling."""
+    """The ``OSError`` (a write the machine refused) that ``error`` was raised while handling, if any."""
     seen: BaseException | None = error
     while seen is not None:
         if isinstance(seen, OSError):
