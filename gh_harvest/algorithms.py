@@ -21,12 +21,14 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.utils import get_device
 
+from gh_harvest.config import HarvestConfig
 from gh_harvest.drqn import DRQN
 from gh_harvest.drqn.arguments import ARGUMENT_RANGES, check_arguments
 from gh_harvest.drqn.drqn import wrap_env_in_its_layout
 from gh_harvest.drqn.policy_registry import resolve_policy
 from gh_harvest.errors import UserError
-from gh_harvest.memory import RunMemory, available_memory, run_memory
+from gh_harvest.layout import Layout
+from gh_harvest.memory import RunMemory, available_memory, greenhouses_memory, run_memory
 from gh_harvest.plain_types import kind_mismatch
 from gh_harvest.schedules import learning_rate
 from gh_harvest.wrappers import extra_inputs
@@ -293,6 +295,15 @@ def check_run_memory(config: dict[str, Any], venv: Any, kwargs: dict[str, Any] |
     """Refuse (``UserError``) a run of ``config`` on ``venv`` that would not fit in the memory free now; ``kwargs``:
     its algorithm's arguments, if not the config's section as written."""
     config_memory(config, venv, kwargs).check(available_memory())
+
+
+def check_greenhouses_memory(config: dict[str, Any]) -> None:
+    """Refuse (``UserError``) a run whose ``n_envs`` greenhouses (with their stacked frames) would not fit in the
+    memory free now: checked before they are built, as the model is."""
+    harvest = HarvestConfig.from_kwargs(**config["env"])
+    shape = Layout.from_string(harvest.layout).shape if harvest.layout else (harvest.height, harvest.width)
+    frames = run_wrapping(config)["frame_stack"]
+    greenhouses_memory(config["algo"], config["n_envs"], shape, harvest.view_radius, frames).check(available_memory())
 
 
 def config_memory(config: dict[str, Any], venv: Any, kwargs: dict[str, Any] | None = None) -> RunMemory:

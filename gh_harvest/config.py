@@ -18,6 +18,7 @@ LAYOUT_KINDS = ("random", "rows")
 # The longest episode: a bound a run's step budget and an evaluation's time can be counted against (a robot that
 # never finishes would otherwise be stepped for hours without a word).
 MAX_STEPS = 1_000_000
+MAX_REGROW_STEPS = 2**31 - 2  # the world counts regrowth down in int32, from regrow_steps + 1
 
 # Keyword arguments of other APIs that users reach for, and the setting that does their job here.
 SETTING_HINTS = {
@@ -115,7 +116,7 @@ class HarvestConfig:
         for name in ("persistent", "staggered", "pick_action"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        _check_int("regrow_steps", self.regrow_steps, low=0)
+        _check_int("regrow_steps", self.regrow_steps, low=0, high=MAX_REGROW_STEPS)
         if self.persistent and self.regrow_steps == 0:
             raise ConfigError(
                 "a persistent greenhouse with regrow_steps=0 runs out of fruit for good; set regrow_steps >= 1"

@@ -88,8 +88,9 @@ def mlp_parameters(inputs: int, sizes: list[int], outputs: int) -> int:
 
 
 def lstm_parameters(inputs: int, hidden: int, layers: int) -> int:
-    """Weights and biases of ``nn.LSTM(inputs, hidden, layers)``: four gates per layer."""
-    return sum(4 * hidden * ((inputs if layer == 0 else hidden) + hidden + 2) for layer in range(layers))
+    """Weights and biases of ``nn.LSTM(inputs, hidden, layers)``: four gates per layer, the first fed ``inputs``, the
+    others ``hidden`` (counted without a loop: ``layers`` may be absurd)."""
+    return 4 * hidden * (inputs + hidden + 2) + (layers - 1) * 4 * hidden * (2 * hidden + 2)
 
 
 class RunMemory:
@@ -216,3 +217,17 @@ def _recurrent_ppo_parts(settings: dict[str, Any], shape: _Shape) -> dict[str, t
         "rollout buffer": (rollout, "n_steps"),
         "training batch": (batch, "batch_size"),
     }
+
+
+def greenhouses_memory(algo: str, n_envs: int, shape: tuple[int, int], view_radius: int, frame_stack: int) -> RunMemory:
+    """What ``n_envs`` greenhouses of ``shape`` (height, width) allocate: the batched world (``World``) and, stacked,
+    ``frame_stack`` observations of each; the envs are built before the model, so they are checked first."""
+    padded = (shape[0] + 2 * view_radius) * (shape[1] + 2 * view_radius)
+    window = 3 * (2 * view_radius + 1) ** 2
+    # World per env: four arrays over its padded cells (uint8, int16, uint8, int32), nine counters (int64) and its
+    # random generator (about 1 kB of Python objects); the frame stack keeps frame_stack windows of it.
+    per_env = 8 * padded + 9 * 8 + 1000
+    parts = {"greenhouses": (n_envs * per_env, "n_envs")}
+    if frame_stack > 1:
+        parts["frame stack"] = (n_envs * window * frame_stack, "frame_stack")
+    return RunMemory(algo, parts)

@@ -28,6 +28,7 @@ from stable_baselines3.common.utils import get_device
 
 from gh_harvest.algorithms import (
     build_algorithm,
+    check_greenhouses_memory,
     check_run_memory,
     config_memory,
     load_model,
@@ -431,6 +432,7 @@ def write_run_end(
 
 def _make_venv(config: dict[str, Any], seed: int, wrapping: dict[str, Any]) -> Any:
     """The run's ``n_envs`` training greenhouses, with a one-line error when memory cannot hold them."""
+    check_greenhouses_memory(config)
     try:
         return make_vec_env(config["n_envs"], seed=seed, env_kwargs=config["env"], **wrapping)
     except MemoryError:

@@ -393,16 +393,18 @@ def test_bad_input_is_one_line_and_exit_2(capsys, files, case):
 def test_more_greenhouses_than_memory_holds_is_a_one_line_error(capsys, tmp_path, monkeypatch):
     import gh_harvest.training
 
+    # Estimated before they are built (an allocation could be granted lazily, overcommitted, and fill the memory).
+    code, _, err = run_cli(capsys, "train", "--n-envs", "100000000000", "--run-dir", tmp_path / "run", *TINY[:2])
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "this drqn run needs about" in err and "(greenhouses " in err and err.strip().endswith("lower n_envs")
+    assert not (tmp_path / "run").exists()
+
     def out_of_memory(n_envs, **kwargs):
-        # What numpy raises for HarvestVecEnv(10**11) where the OS refuses the allocation; a real one could be
-        # granted lazily (overcommit) and fill the machine's memory instead.
-        raise MemoryError(f"Unable to allocate arrays for {n_envs} greenhouses")
+        raise MemoryError(f"Unable to allocate arrays for {n_envs} greenhouses")  # numpy's, where the OS refuses
 
     monkeypatch.setattr(gh_harvest.training, "make_vec_env", out_of_memory)
-    code, _, err = run_cli(capsys, "train", "--n-envs", "100000000000", "--run-dir", tmp_path / "run", *TINY[:2])
-    assert code == 2 and err.strip() == "gh-harvest: error: not enough memory for 100,000,000,000 greenhouses; " + (
-        "lower --n-envs"
-    )
+    code, _, err = run_cli(capsys, "train", "--n-envs", "3", "--run-dir", tmp_path / "run", *TINY[:2])
+    assert code == 2 and err.strip() == "gh-harvest: error: not enough memory for 3 greenhouses; lower --n-envs"
     assert not (tmp_path / "run").exists()
 
 

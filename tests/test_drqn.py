@@ -411,7 +411,7 @@ def test_an_n_step_horizon_longer_than_the_window_stops_at_the_windows_end():
     model.n_steps = 3  # the window's length: every return runs to the window's last step, then bootstraps
     whole = model.n_step_targets(data, next_values)
     assert whole[0].item() == pytest.approx(1 + 0.5 * 2 + 0.25 * 4 + 0.125 * 40)
-    for longer in (4, 7):
+    for longer in (4, 7, 10**12):  # 10**12 hung the training: the loop stops past the window
         model.n_steps = longer
         assert th.equal(model.n_step_targets(data, next_values), whole), longer
 

@@ -115,5 +115,12 @@ def test_available_memory_reads_this_machine():
     assert total is None or free <= int(total) * 1024
 
 
+def test_an_absurd_number_of_layers_is_counted_not_looped_over():
+    # The estimate itself must not hang on n_lstm_layers: 10**12 (the refusal follows it).
+    config, venv = small_run("drqn")
+    config["drqn"]["policy_kwargs"] |= {"n_lstm_layers": 10**12}
+    assert config_memory(config, venv).parts["networks"][0] > 10**15
+
+
 def test_sizes_read_as_people_write_them():
     assert [format_bytes(n) for n in (616, 123_400_000, 2.46e12, 8e17)] == ["616 B", "123 MB", "2.46 TB", "800 PB"]

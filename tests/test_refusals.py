@@ -95,13 +95,19 @@ def test_evaluate_refuses_a_model_zip_with_a_damaged_member_in_one_line(capsys, 
         ("drqn.batch_size=100000000", "training batch", "lower drqn.batch_size"),  # at the first sample, 34 s in
         ("dqn.buffer_size=100000000000", "replay buffer", "lower dqn.buffer_size"),
         ("recurrent-ppo.n_steps=10000000000", "rollout buffer", "lower recurrent-ppo.n_steps"),
+        # numpy's "array is too big" ValueError, and frame stacks a message that named --n-envs.
+        (f"n_envs={2**63 - 1}", "greenhouses", "lower n_envs"),
+        (f"dqn.frame_stack={2**63 - 1}", "frame stack", "lower frame_stack"),
+        ("dqn.frame_stack=1000000000000", "frame stack", "lower frame_stack"),
     ],
 )
 def test_a_size_the_machine_cannot_hold_is_refused_before_the_run_starts(capsys, tmp_path, setting, part, remedy):
     run = tmp_path / "run"
-    algo = setting.split(".")[0]
+    algo = setting.split(".")[0] if "." in setting else "drqn"
+    setting = setting.removeprefix("dqn.") if "frame_stack" in setting else setting  # a run setting of dqn runs
     started = time.perf_counter()
-    result = run_cli(capsys, "train", "--algo", algo, "--set", setting, "--run-dir", run, *SHORT)
+    flags = ["--episodes", "2", "--eval-episodes", "1", "--no-progress"]  # the preset's n_envs, or the setting's
+    result = run_cli(capsys, "train", "--algo", algo, "--set", setting, "--run-dir", run, *flags)
     assert_one_line_error(result, f"this {algo} run needs about", part, "is available", remedy)
     assert not run.exists() and time.perf_counter() - started < 30
 
@@ -197,13 +203,19 @@ def test_a_named_layout_and_a_map_text_are_recorded_as_given(tmp_path):
 
 def test_a_map_larger_than_256_cells_a_side_is_refused_before_it_is_read_into_a_grid(capsys, tmp_path):
     big = tmp_path / "big.txt"
-    big.write_text("B" + "." * 2999 + "\n" + ("." * 3000 + "\n") * 2999)  # 3000x3000: 2.9 GB for the planners
+    big.write_text("BFF" + "." * 2997 + "\n" + ("." * 3000 + "\n") * 2999)  # 3000x3000: 2.9 GB for the planners
     started = time.perf_counter()
     result = run_cli(capsys, "evaluate", "--baseline", "frontier", "--layout", big, "--episodes", "1", "--no-progress")
     assert_one_line_error(result, "the map is 3000x3000 cells; a greenhouse has at most 256 cells a side")
     assert time.perf_counter() - started < 30
     with pytest.raises(ValueError, match="at most 256 cells a side"):
-        HarvestEnv().reset(seed=0, options={"layout": "B" + "." * 299})
+        HarvestEnv().reset(seed=0, options={"layout": "BFF" + "." * 297})
+
+
+def test_a_regrowth_longer_than_the_worlds_counter_is_refused(capsys, tmp_path):
+    # An OverflowError from numpy's int32 countdown.
+    result = run_cli(capsys, "train", "--set", f"env.regrow_steps={2**63 - 1}", "--run-dir", tmp_path / "run", *SHORT)
+    assert_one_line_error(result, "regrow_steps must be between 0 and 2147483646")
 
 
 def test_an_episode_longer_than_a_million_steps_is_refused(capsys, tmp_path):

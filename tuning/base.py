@@ -6,7 +6,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from gh_harvest.algorithms import build_algorithm, run_wrapping
+from gh_harvest.algorithms import build_algorithm, check_greenhouses_memory, run_wrapping
 from gh_harvest.config import HarvestConfig
 from gh_harvest.errors import UserError
 from gh_harvest.make import make_vec_env
@@ -26,6 +26,7 @@ def load_base_config(path: str | Path | None, settings: Sequence[str] = ()) -> d
         raise UserError(f"gh-harvest tune studies DRQN; the base config trains algo {config['algo']!r}: set algo: drqn")
     config["env"] = HarvestConfig.from_kwargs(**config["env"]).to_dict()
     config.setdefault("drqn", {})
+    check_greenhouses_memory(config)  # before the study starts: every trial builds them
     return config
 
 

@@ -503,7 +503,9 @@ class DRQN(OffPolicyAlgorithm):
         targets = th.zeros_like(rewards)
         running = th.ones_like(rewards)  # 1 where step j's return has not stopped before reward k
         discount = 1.0  # gamma^k
-        for k in range(self.n_steps):  # a loop over the n-step horizon; time is vectorised
+        # A loop over the n-step horizon (time is vectorised); past the window's end every return has stopped, so
+        # a longer n_steps changes nothing: looping to it would hang on n_steps = 10**12.
+        for k in range(min(self.n_steps, window + 1)):
             targets += running * discount * ahead(rewards, k, 0.0)
             discount *= self.gamma  # gamma^(k+1), the bootstrap's discount
             stops_here = running * (ahead(stop, k, 1.0) if k < self.n_steps - 1 else th.ones_like(stop))
