@@ -129,6 +129,7 @@ BAD_DRQN_SETTINGS = [
     ("train_freq", -1),
     ("train_freq", (0, "episode")),
     ("n_torch_threads", 0),
+    ("n_torch_threads", 1.0),  # found by tests/test_fuzz.py: torch's RuntimeError from the Python API
     ("gamma", 5.0),
     ("gamma", math.nan),
     ("tau", 2.0),

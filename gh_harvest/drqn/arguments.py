@@ -31,7 +31,11 @@ ARGUMENT_RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "auxiliary_loss": (lambda v: 0 <= v < math.inf, "a finite weight >= 0"),
     "auxiliary_targets": (lambda v: v >= 0, "0 or more entries"),
     "stats_window_size": (lambda v: v >= 1, "a positive number of episodes"),
-    "n_torch_threads": (lambda v: v >= 1, "a positive number of threads, or None (YAML: null; torch's own setting)"),
+    # torch.set_num_threads takes an int only (1.0 was its RuntimeError).
+    "n_torch_threads": (
+        lambda v: isinstance(v, numbers.Integral) and v >= 1,
+        "a positive integer number of threads, or None (YAML: null; torch's own setting)",
+    ),
 }
 
 
