@@ -12,9 +12,13 @@ from typing import Any
 
 import numpy as np
 
-from gh_harvest.layout import NAMED_LAYOUTS, Layout, LayoutError, as_layout, read_map_file, rows_free_cells
+from gh_harvest.layout import MAX_SIDE, NAMED_LAYOUTS, Layout, LayoutError, as_layout, read_map_file, rows_free_cells
 
 LAYOUT_KINDS = ("random", "rows")
+# The longest episode: a bound a run's step budget and an evaluation's time can be counted against (a robot that
+# never finishes would otherwise be stepped for hours without a word).
+MAX_STEPS = 1_000_000
+MAX_REGROW_STEPS = 2**31 - 2  # the world counts regrowth down in int32, from regrow_steps + 1
 
 # Other APIs' keywords users reach for, pointed to ours.
 SETTING_HINTS = {
@@ -84,10 +88,10 @@ class HarvestConfig:
         self._plain_numbers()
         for name in ("height", "width", "min_fruits", "max_fruits", "min_obstacles", "max_obstacles"):
             _check_int(name, getattr(self, name), low=0)
-        _check_int("height", self.height, low=2, high=256)
-        _check_int("width", self.width, low=2, high=256)
+        _check_int("height", self.height, low=2, high=MAX_SIDE)
+        _check_int("width", self.width, low=2, high=MAX_SIDE)
         _check_int("capacity", self.capacity, low=1, high=100)
-        _check_int("max_steps", self.max_steps, low=1)
+        _check_int("max_steps", self.max_steps, low=1, high=MAX_STEPS)
         _check_int("view_radius", self.view_radius, low=1, high=10)
         _check_int("fruits_per_plant", self.fruits_per_plant, low=1, high=9)
         cells = self.height * self.width
@@ -117,7 +121,7 @@ class HarvestConfig:
         for name in ("persistent", "staggered", "pick_action"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        _check_int("regrow_steps", self.regrow_steps, low=0)
+        _check_int("regrow_steps", self.regrow_steps, low=0, high=MAX_REGROW_STEPS)
         if self.persistent and self.regrow_steps == 0:
             raise ConfigError(
                 "a persistent greenhouse with regrow_steps=0 runs out of fruit for good; set regrow_steps >= 1"
