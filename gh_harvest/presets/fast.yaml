@@ -22,3 +22,4 @@ drqn:
   seq_len: 20                  # half the LSTM steps per gradient step: about half its cost
   burn_in: 10
   exploration_fraction: 0.5
+  learner_thread: false         # here the thread contends with acting: a batched step took 10-25 % longer
