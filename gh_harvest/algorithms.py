@@ -175,7 +175,9 @@ def check_saved_settings(model_path: str | Path, algo: str) -> None:
             expected = (
                 None if number and value >= least else f"{'an integer' if kind is int else 'a number'} >= {least}"
             )
-        if expected is None and key in _SAVED_OBJECTS and not (isinstance(value, dict) and ":serialized:" in value):
+        unset = value is None and key in _UNSET_UNTIL_LEARN
+        serialised = isinstance(value, dict) and ":serialized:" in value
+        if expected is None and key in _SAVED_OBJECTS and not (serialised or unset):
             expected = "an object SB3 serialised"
         if expected is not None:
             raise UserError(
@@ -191,6 +193,7 @@ _SAVED_STATE = {"n_envs": (int, 1), "num_timesteps": (int, 0), "_total_timesteps
                 "_n_calls": (int, 0), "exploration_rate": (float, 0)}  # fmt: skip
 _SAVED_OBJECTS = ("policy_class", "observation_space", "action_space", "train_freq", "lr_schedule", "ep_info_buffer",
                   "ep_success_buffer")  # fmt: skip
+_UNSET_UNTIL_LEARN = ("ep_info_buffer", "ep_success_buffer")  # SB3 makes them in learn: None in an untrained zip
 
 
 def first_line(error: BaseException) -> str:

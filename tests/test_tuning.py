@@ -6,6 +6,7 @@ import contextlib
 import json
 import os
 import shutil
+import subprocess
 import sys
 import threading
 from pathlib import Path
@@ -15,13 +16,14 @@ import pytest
 import yaml
 from optuna.storages.journal import JournalFileBackend, JournalStorage
 from optuna.trial import TrialState
-from tuning_helpers import dashboard_get, load_study, run_tune, write_tiny_config
+from tuning_helpers import TINY_TRIAL, dashboard_get, load_study, run_tune, write_tiny_config
 
 from gh_harvest.errors import UserError
 from gh_harvest.machine import machine_line
 from gh_harvest.run_config import resolve
-from tuning.base import load_base_config
+from tuning.base import load_base_config, table_i_config
 from tuning.cli import tune
+from tuning.report import slice_png
 from tuning.space import SearchSpace, constructor_default
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -34,23 +36,31 @@ def _base_values(config):
     return SearchSpace.from_file(None).base_values(config, lambda t: constructor_default(t, DRQN, LstmQPolicy))
 
 
-def test_default_space_replays_table_one_with_rewards_relative_to_r_f():
+def test_default_space_replays_the_default_recipe_and_table_one_with_rewards_relative_to_r_f():
     config = load_base_config(None)
+    assert config["training_rewards"] == {"reward_move": -10.0, "reward_collision": -1000.0,
+                                          "reward_fruit": 250.0, "reward_goal": 1000.0}  # fmt: skip
     values = _base_values(config)
     assert values["r_g/r_f"] == pytest.approx(1000 / 250)
-    assert values["r_o/r_f"] == pytest.approx(-300 / 250)
+    assert values["r_o/r_f"] == pytest.approx(-1000 / 250)  # the default recipe's training penalty
     assert values["r_m/r_f"] == pytest.approx(-10 / 250)
-    assert values["eps_initial"] == pytest.approx(0.99)
-    assert values["eps_final"] == 0.0
+    assert (values["eps_initial"], values["eps_final"], values["eps_fraction"]) == pytest.approx((0.99, 0.0, 0.5))
+    assert values["eps_shape"] == "exponential"
+    table_i = _base_values(table_i_config(config))
+    assert table_i["r_o/r_f"] == pytest.approx(-300 / 250) and table_i["r_g/r_f"] == pytest.approx(4.0)
+    assert (table_i["eps_initial"], table_i["eps_final"], table_i["eps_fraction"]) == pytest.approx((0.99, 0.0, 0.8))
+    assert table_i["eps_shape"] == "linear"
     space = SearchSpace.from_file(None)
-    # Applying the base values gives the base config back; other values never move r_f.
+    # Applying the base values gives the base config back; other values never move r_f, nor the task's rewards.
     replayed = space.apply(config, values)
-    assert replayed["env"] == pytest.approx(config["env"])
+    assert replayed["training_rewards"] == pytest.approx(config["training_rewards"])
     assert _contains(replayed["drqn"], config["drqn"])  # plus the defaults the preset leaves unset
     changed = space.apply(config, values | {"r_g/r_f": 2.0, "r_o/r_f": -1.0})
-    assert changed["env"]["reward_fruit"] == 250.0
-    assert changed["env"]["reward_goal"] == 500.0 and changed["env"]["reward_collision"] == -250.0
-    assert config["env"]["reward_goal"] == 1000.0  # the base config is not modified
+    assert changed["training_rewards"]["reward_fruit"] == 250.0
+    assert changed["training_rewards"]["reward_goal"] == 500.0
+    assert changed["training_rewards"]["reward_collision"] == -250.0
+    assert changed["env"] == config["env"]  # the task, which scores every trial, stays Table I
+    assert config["training_rewards"]["reward_goal"] == 1000.0  # the base config is not modified
 
 
 def _contains(bigger: dict, smaller: dict) -> bool:
@@ -103,8 +113,11 @@ def test_bad_space_files_are_one_line_errors(tmp_path, text, message):
 
 def test_a_base_value_outside_the_space_is_refused(tmp_path):
     path = tmp_path / "space.yaml"
-    path.write_text("params: {lr: {target: drqn.learning_rate, type: float, low: 0.1, high: 0.5}}")
-    with pytest.raises(UserError, match=r"lr = 0.001 in the base config is outside \[0.1, 0.5\]"):
+    path.write_text("params: {g: {target: drqn.gamma, type: float, low: 0.1, high: 0.5}}")
+    with pytest.raises(UserError, match=r"g = 0.99 in the base config is outside \[0.1, 0.5\]"):
+        SearchSpace.from_file(path).base_values(load_base_config(None), lambda t: None)
+    path.write_text("params: {lr: {target: drqn.learning_rate, type: float, low: 1.0e-4, high: 1.0e-2}}")
+    with pytest.raises(UserError, match=r"the base config's drqn.learning_rate is 'lin_0.003_0.0003'; set it to a"):
         SearchSpace.from_file(path).base_values(load_base_config(None), lambda t: None)
 
 
@@ -171,6 +184,8 @@ def test_tiny_study_starts_from_the_base_config_and_scores_every_trial(tiny_stud
     base = load_base_config(out.parent / "tiny.yaml")
     assert trials[0].params == pytest.approx(_base_values(base))
     assert trials[0].user_attrs["base_config"] is True
+    assert trials[1].params == pytest.approx(_base_values(table_i_config(base)))
+    assert trials[1].user_attrs["table_i"] is True
     for trial in trials:
         assert trial.user_attrs["config"]["env"]["reward_fruit"] == 250.0
         assert sorted(trial.intermediate_values) == [6, 12]  # two evaluations of seed 0
@@ -196,11 +211,13 @@ def test_report_puts_the_base_config_beside_the_best_trial(tiny_study):
     best = max(study.trials, key=lambda t: t.value)
     report = (out / "report.md").read_text()
     # Which trial wins this study is up to training; both cases are pinned down on made-up studies below.
-    columns = ["base config, trial 0"] + ([f"best, trial {best.number}"] if best.number != 0 else [])
+    columns = ["base config, trial 0", "Table I, trial 1"] + ([f"best, trial {best.number}"] if best.number > 1 else [])
     assert f"| | {' | '.join(columns)} |" in report.splitlines()
     assert f"**{best.value:.1f}**" in report and f"**{study.trials[0].value:.1f}**" in report
     assert "| r_g/r_f | 4 |" in report
-    for png in ("optimization_history.png", "param_importances.png"):
+    slices = [slice_png(name) for name in study.trials[0].params]
+    assert "slice_r_g-r_f.png" in slices and "slice_eps_fraction.png" in slices
+    for png in ("optimization_history.png", "param_importances.png", *slices):
         assert f"]({png})" in report
         assert (out / png).read_bytes()[:8] == PNG_MAGIC
     record = yaml.safe_load((out / "tune.yaml").read_text())
@@ -245,6 +262,30 @@ def test_the_journal_opens_in_optuna_dashboard(tiny_study):
     assert [s["study_name"] for s in studies] == ["drqn"]
     status, body = dashboard_get(app, f"/api/studies/{studies[0]['study_id']}")
     assert status.startswith("200") and [t["state"] for t in json.loads(body)["trials"]] == ["Complete"] * 3
+
+
+def test_trials_dataframe_reads_the_journal_in_a_plain_python_session(tiny_study):
+    script = (
+        "import sys, optuna\n"
+        "from optuna.storages import JournalStorage\n"
+        "from optuna.storages.journal import JournalFileBackend\n"
+        "study = optuna.load_study(study_name='drqn', storage=JournalStorage(JournalFileBackend(sys.argv[1])))\n"
+        "frame = study.trials_dataframe()\n"
+        "print(len(frame), frame['value'].notna().sum(), 'params_r_o/r_f' in frame.columns)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script, str(tiny_study / "study.journal")],
+                          capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["3", "3", "True"]
+
+
+def test_a_worker_says_each_evaluation_within_a_trial(tmp_path):
+    result = run_tune("--config", write_tiny_config(tmp_path), "--out", tmp_path / "out", "--n-trials", "1",
+                      *TINY_TRIAL)  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    said = [line for line in result.stderr.splitlines() if line.startswith("trial 0, seed 0:")]
+    assert [line.split(":")[1].split(",")[0].strip() for line in said] == ["6 of 12 episodes", "12 of 12 episodes"]
+    assert all("validation return" in line and "success" in line for line in said)
 
 
 def test_joining_with_other_settings_or_another_study_dir_is_refused(tiny_study):
@@ -405,7 +446,7 @@ def test_layer_lists_are_searched_as_categorical_choices(tmp_path):
     space.write_text(
         "params:\n"
         "  encoder: {target: drqn.policy_kwargs.net_arch, type: categorical, choices: [[16], [16, 16]]}\n"
-        "  q_head: {target: drqn.policy_kwargs.q_net_arch, type: categorical, choices: [null, [8]]}\n"
+        "  q_head: {target: drqn.policy_kwargs.q_net_arch, type: categorical, choices: [[64], [8]]}\n"
     )
     out = tmp_path / "out"
     tune(
@@ -419,11 +460,11 @@ def test_layer_lists_are_searched_as_categorical_choices(tmp_path):
     )
     trials = load_study(_journal(out)).get_trials()
     assert [t.state for t in trials] == [TrialState.COMPLETE] * 4
-    assert trials[0].params == {"encoder": "[16]", "q_head": None}, "trial 0 replays the base config"
+    assert trials[0].params == {"encoder": "[16]", "q_head": "[64]"}, "trial 0 replays the base config"
     for trial in trials:
         policy_kwargs = trial.user_attrs["config"]["drqn"]["policy_kwargs"]
         assert policy_kwargs["net_arch"] == json.loads(trial.params["encoder"])
-        assert policy_kwargs.get("q_net_arch") == (None if trial.params["q_head"] is None else [8])
+        assert policy_kwargs["q_net_arch"] == json.loads(trial.params["q_head"])
     best = yaml.safe_load((out / "best.yaml").read_text())["drqn"]["policy_kwargs"]
     assert best["net_arch"] in ([16], [16, 16]), "best.yaml trains the list, not its text"
 
@@ -500,7 +541,8 @@ def test_recounting_an_episode_s_return_with_other_rewards_equals_playing_them(t
     if agent == "frontier planner":
         base_env, player, episodes = load_base_config(None)["env"], FrontierPlanner(), 30
     else:
-        config = load_base_config(write_tiny_config(tmp_path))
+        # An agent that sees no reward: its actions, and so the events, do not depend on the rewards.
+        config = load_base_config(write_tiny_config(tmp_path, "previous_action_reward: false\n"))
         assert not config["previous_action_reward"]
         base_env, player, episodes = config["env"], build_model(config, 0), 8
     base_rewards = {key: base_env[key] for key in REWARD_FIELDS}
@@ -556,13 +598,14 @@ def test_trial_n_samples_with_seed_plus_n_in_parallel_threads_too(name):
 
 def test_a_config_the_algorithm_refuses_fails_its_trial_and_the_study_goes_on(tmp_path):
     space = tmp_path / "space.yaml"
-    space.write_text("params:\n  d: {target: drqn.exploration_decay, type: categorical, choices: [linear, bogus]}\n")
+    space.write_text("params: {d: {target: drqn.exploration_decay, type: categorical, choices: [exponential, bogus]}}")
     out = tmp_path / "out"
     options = {"episodes": 4, "eval_episodes": 2, "n_evals": 1}
-    # Seed 0's random draws: trial 0 replays the base config (linear), trial 1 draws bogus, trial 2 linear.
+    # Seed 0's random draws: trial 0 replays the base config (exponential), trial 1 draws bogus (Table I's linear
+    # is no choice: no trial of it), trial 2 exponential.
     tune(config=write_tiny_config(tmp_path), space=space, out=out, n_trials=3, sampler="random", **options)
     trials = load_study(_journal(out)).get_trials()
-    assert [t.params["d"] for t in trials] == ["linear", "bogus", "linear"]
+    assert [t.params["d"] for t in trials] == ["exponential", "bogus", "exponential"]
     assert [t.state for t in trials] == [TrialState.COMPLETE, TrialState.FAIL, TrialState.COMPLETE]
     reason = trials[1].user_attrs["fail_reason"]
     assert reason.startswith("UserError: cannot build drqn") and "exploration_decay must be one of" in reason
@@ -643,7 +686,7 @@ def test_best_yaml_trains_the_seed_the_trial_trained(tmp_path):
     out = tmp_path / "out"
     options = {"episodes": 4, "eval_episodes": 2, "n_evals": 1}
     tune(config=write_tiny_config(tmp_path), out=out, n_trials=1, seed=7, seeds=2, **options)
-    (trial,) = load_study(_journal(out)).trials
+    trial = load_study(_journal(out)).trials[0]  # trial 1, Table I, waits for a worker
     assert trial.state == TrialState.COMPLETE
     assert trial.user_attrs["config"]["seed"] == 7 and trial.user_attrs["seeds"] == [7, 8]
     assert [result["seed"] for result in trial.user_attrs["per_seed"]] == [7, 8]
@@ -955,8 +998,11 @@ def test_set_changes_the_base_config_as_train_takes_it_and_a_rejoin_must_repeat_
         tune(config=config, out=out, n_trials=1, **TINY_OPTIONS)
     tune(config=config, set_=["drqn.policy=GruQPolicy", "drqn.gamma=0.95"], out=out, n_trials=1, **TINY_OPTIONS)
     assert len(load_study(_journal(out)).trials) == 2, "the same items, in another order, join the study"
+    space = tmp_path / "space.yaml"
+    space.write_text("params: {lstm: {target: drqn.policy_kwargs.lstm_hidden_size, type: categorical, choices: [32]}}")
     with pytest.raises(UserError, match="the base config's drqn.policy_kwargs is null, not a mapping"):
-        # the default space sizes the LSTM through policy_kwargs: a plugin that drops them needs its own space
-        tune(config=config, set_=["drqn.policy_kwargs=null"], out=tmp_path / "null", n_trials=1, **TINY_OPTIONS)
+        # a space that sizes the LSTM through policy_kwargs: a plugin that drops them needs its own space
+        tune(config=config, set_=["drqn.policy_kwargs=null"], out=tmp_path / "null", space=space, n_trials=1,
+             **TINY_OPTIONS)  # fmt: skip
     with pytest.raises(UserError, match="--set takes KEY=VALUE"):
         tune(config=config, set_=["gamma"], out=tmp_path / "other", n_trials=1, **TINY_OPTIONS)

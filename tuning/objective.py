@@ -31,6 +31,7 @@ import optuna
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from gh_harvest.console import say
 from gh_harvest.evaluation import evaluate
 from gh_harvest.evaluation_report import EvaluationResult
 from gh_harvest.seeds import VALIDATION_SEED_START
@@ -197,6 +198,10 @@ class TrialEvalCallback(BaseCallback):
             scored = self.objective.score(result)
             self.last = {"seed": self.seed, "episodes": episodes} | scored
             self.trial.report(scored["mean_return"], self.step_offset + episodes)
+            say(
+                f"trial {self.trial.number}, seed {self.seed}: {episodes:,} of {self.objective.episodes:,} episodes, "
+                f"validation return {scored['mean_return']:.1f}, success {scored['success_rate']:.1%}"
+            )
             if self.trial.should_prune():
                 self.prune_reason = (
                     f"pruned at seed {self.seed}, episode {episodes}: mean return {scored['mean_return']:.1f}"

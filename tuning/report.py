@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import os
+import re
 import warnings
 from pathlib import Path
 from typing import Any
@@ -13,7 +15,7 @@ import yaml
 from optuna.trial import FrozenTrial, TrialState
 
 from gh_harvest.evaluation_report import format_metric
-from tuning.storage import BASE_TRIAL_ATTR, FAIL_REASON_ATTR, RETRY_ATTR
+from tuning.storage import BASE_TRIAL_ATTR, FAIL_REASON_ATTR, RETRY_ATTR, TABLE_I_TRIAL_ATTR
 from tuning.study import SETTINGS_ATTR
 
 CONFIG_ATTR = "config"
@@ -22,6 +24,7 @@ PRUNED_REASON_ATTR = "pruned_reason"
 SEEDS_ATTR = "seeds"
 HISTORY_PNG = "optimization_history.png"
 IMPORTANCE_PNG = "param_importances.png"
+SLICE_PREFIX = "slice:"
 METRIC_ROWS = {
     "mean_return": "mean return (base rewards)",
     "success_rate": "success rate",
@@ -31,10 +34,11 @@ METRIC_ROWS = {
 }
 
 
-def base_trial(study: optuna.Study) -> FrozenTrial | None:
-    """The finished replay of the base config (trial 0, or its retry), if any."""
+def base_trial(study: optuna.Study, attr: str = BASE_TRIAL_ATTR) -> FrozenTrial | None:
+    """The finished replay of the base config (trial 0, or its retry), if any; ``attr=TABLE_I_TRIAL_ATTR``: of
+    Table I's rewards and schedule on it (trial 1)."""
     for trial in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
-        if trial.user_attrs.get(BASE_TRIAL_ATTR):
+        if trial.user_attrs.get(attr):
             return trial
     return None
 
@@ -94,11 +98,11 @@ def report_markdown(study: optuna.Study, plots: dict[str, str | None]) -> str:
         "Trials: " + ", ".join(f"{n} {name}" for name, n in counts.items() if n) + ".",
         "",
     ]
-    paper, best = base_trial(study), best_trial(study)
+    paper, table_i, best = base_trial(study), base_trial(study, TABLE_I_TRIAL_ATTR), best_trial(study)
     if best is None:
         lines += ["No trial has completed yet.", ""]
     else:
-        lines += _side_by_side(paper, best)
+        lines += _side_by_side(paper, best, table_i)
     lines += [
         "## All trials",
         "",
@@ -119,12 +123,21 @@ def report_markdown(study: optuna.Study, plots: dict[str, str | None]) -> str:
         lines += [f"## {title}", ""]
         lines.append(f"![{title}]({plots[key]})" if plots.get(key) else f"(not drawn: {plots.get(key + '_why')})")
         lines.append("")
+    slices = [key for key in plots if key.startswith(SLICE_PREFIX) and not key.endswith("_why")]
+    if slices:
+        lines += ["## Slices", "", "The objective of each complete trial against one parameter.", ""]
+    for key in slices:
+        name = key.removeprefix(SLICE_PREFIX)
+        lines.append(f"![{name}]({plots[key]})" if plots[key] else f"{name}: (not drawn: {plots.get(key + '_why')})")
+        lines.append("")
     return "\n".join(lines)
 
 
-def _side_by_side(paper: FrozenTrial | None, best: FrozenTrial) -> list[str]:
+def _side_by_side(paper: FrozenTrial | None, best: FrozenTrial, table_i: FrozenTrial | None = None) -> list[str]:
     columns = [(f"base config, trial {paper.number}", paper)] if paper is not None else []
-    if paper is None or paper.number != best.number:
+    if table_i is not None:
+        columns.append((f"Table I, trial {table_i.number}", table_i))
+    if best.number not in {trial.number for _, trial in columns}:
         columns.append((f"best, trial {best.number}", best))
     names = list(best.params)
     lines = ["## Base config and best trial", ""]
@@ -145,6 +158,8 @@ def _note(trial: FrozenTrial) -> str:
     notes = []
     if trial.user_attrs.get(BASE_TRIAL_ATTR):
         notes.append("base config")
+    if trial.user_attrs.get(TABLE_I_TRIAL_ATTR):
+        notes.append("Table I's rewards and epsilon schedule")
     retried = trial.user_attrs.get(RETRY_ATTR, trial.system_attrs.get("failed_trial"))
     if retried is not None:
         notes.append(f"retry of trial {retried}")
@@ -168,7 +183,8 @@ def _number(value: Any) -> str:
 
 
 def _write_plots(study: optuna.Study, out: Path) -> dict[str, str | None]:
-    """Save the optimisation history and parameter importances as PNG; say why when one cannot be drawn."""
+    """Save the optimisation history, the parameter importances and a slice per parameter as PNG; say why when one
+    cannot be drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -177,10 +193,13 @@ def _write_plots(study: optuna.Study, out: Path) -> dict[str, str | None]:
 
     result: dict[str, str | None] = {}
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-    for key, name, draw, needed in (
+    params = list(dict.fromkeys(name for trial in complete for name in trial.params))
+    plots = [
         ("history", HISTORY_PNG, optuna_plots.plot_optimization_history, 1),
         ("importance", IMPORTANCE_PNG, optuna_plots.plot_param_importances, 2),
-    ):
+    ] + [(SLICE_PREFIX + name, slice_png(name), functools.partial(optuna_plots.plot_slice, params=[name]), 1)
+         for name in params]  # fmt: skip
+    for key, name, draw, needed in plots:
         result[key] = None
         if len(complete) < needed:
             result[key + "_why"] = f"needs {needed} complete trial(s), the study has {len(complete)}"
@@ -200,6 +219,11 @@ def _write_plots(study: optuna.Study, out: Path) -> dict[str, str | None]:
         except (RuntimeError, ValueError) as error:  # e.g. importances of equal trials
             result[key + "_why"] = str(error).splitlines()[0] if str(error) else type(error).__name__
     return result
+
+
+def slice_png(param: str) -> str:
+    """The file of ``param``'s slice plot: ``slice_r_g-r_f.png`` for ``r_g/r_f``."""
+    return "slice_" + re.sub(r"[^A-Za-z0-9_.]+", "-", param) + ".png"
 
 
 def _atomic_write(path: Path, text: str) -> Path:

@@ -22,7 +22,7 @@ from gh_harvest.machine import machine_line
 from gh_harvest.seeds import MAX_SEED, VALIDATION_SEED_START
 from gh_harvest.stopping import exit_status, signal_of
 from gh_harvest.yaml_files import load_yaml_file
-from tuning.base import build_model, load_base_config
+from tuning.base import build_model, load_base_config, table_i_config
 from tuning.objective import Objective
 from tuning.options import TUNE_RECORD, TuneOptions
 from tuning.report import PRUNED_REASON_ATTR, best_trial, write_results
@@ -62,7 +62,15 @@ def run_study(options: TuneOptions) -> None:
         policy_class = resolve_policy(base_config["drqn"].get("policy", "LstmQPolicy"), DRQN.policy_aliases)
     except ValueError as error:  # validate let only names through
         raise UserError(f"drqn.policy: {error}") from None
-    base_params = space.base_values(base_config, lambda target: constructor_default(target, DRQN, policy_class))
+
+    def default(target: str) -> Any:
+        return constructor_default(target, DRQN, policy_class)
+
+    base_params = space.base_values(base_config, default)
+    try:
+        table_i_params = space.base_values(table_i_config(base_config), default)
+    except UserError:  # a space that leaves Table I out: no trial of it
+        table_i_params = None
     settings = {
         "base_config": base_config,
         "space": space.text,
@@ -94,6 +102,7 @@ def run_study(options: TuneOptions) -> None:
                 base_params,
                 make_sampler(options.sampler, seed),
                 make_pruner(options.pruner),
+                table_i_params=table_i_params,
             )
             retried = retry_dead_local_workers(study) if journal else []
     except UserError:

@@ -13,11 +13,13 @@ from pathlib import Path
 from typing import Any
 
 from gh_harvest.algorithm_arguments import check_argument_types, constructor_hints
+from gh_harvest.config import REWARD_FIELDS
 from gh_harvest.errors import UserError
 from gh_harvest.overrides import NotAMapping, set_path
 from gh_harvest.yaml_files import load_yaml_file, text_number_hint
 
 DEFAULT_SPACE = "space.yaml"
+TRAINING_REWARDS = "training_rewards"  # the config's section of what the learner is paid
 _KEYS = {
     "float": {"target", "relative_to", "type", "low", "high", "log", "step"},
     "int": {"target", "type", "low", "high", "log", "step"},
@@ -123,6 +125,11 @@ class SearchSpace:
                 value = get_path(config, p.target)
             except KeyError:
                 value = default(p.target)
+            if p.kind != "categorical" and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise UserError(
+                    f"{self.source}: {p.name} searches numbers, but the base config's {p.target} is {value!r}; set it "
+                    f"to a number in the base config (--set {p.target}=...) or search a space without {p.name}"
+                )
             if p.relative_to is not None:
                 value = value / get_path(config, p.relative_to)
             if not p.contains(value):
@@ -146,19 +153,24 @@ class SearchSpace:
         greenhouse refuses (an unknown ``exploration_decay``, a negative ``max_steps``) fails only the trials that
         draw it.
         """
-        sections = {"env", config.get("algo")}
+        sections = {"env", TRAINING_REWARDS, config.get("algo")}
         env_settings = constructor_hints("env")
         for p in self.params:
             section, _, key = p.target.partition(".")
             if section not in sections:
                 raise UserError(
                     f"{self.source}: {p.name} targets {p.target} but the base config trains algo "
-                    f"{config.get('algo')!r}; target env.* or {config.get('algo')}.*"
+                    f"{config.get('algo')!r}; target env.*, {TRAINING_REWARDS}.* or {config.get('algo')}.*"
                 )
             if section == "env" and key not in env_settings:
                 raise UserError(
                     f"{self.source}: {p.name} targets {p.target}, which is no greenhouse setting; valid: "
                     f"{', '.join(sorted(env_settings))}"
+                )
+            if section == TRAINING_REWARDS and key not in REWARD_FIELDS:
+                raise UserError(
+                    f"{self.source}: {p.name} targets {p.target}, which is no reward of a step; valid: "
+                    f"{', '.join(REWARD_FIELDS)}"
                 )
             try:  # as apply() will set it
                 set_path(copy.deepcopy(dict(config)), p.target, None)
@@ -169,7 +181,9 @@ class SearchSpace:
                     f"{self.source}: {p.name} targets {p.target}, but the base config's {error.parent} is {shown}, "
                     f"not a mapping; give it one ({error.parent}: {{}}) or search a space without {p.name}"
                 ) from None
-            if p.kind == "categorical" and "." not in key:
+            if section == TRAINING_REWARDS:
+                pass  # floats, as REWARD_FIELDS
+            elif p.kind == "categorical" and "." not in key:
                 for choice in p.choices:
                     try:
                         check_argument_types(section, {key: choice})

@@ -34,6 +34,7 @@ JOURNAL_NAME = "study.journal"
 WORKER_ATTR = "worker"
 RETRY_ATTR = "retry_of"
 BASE_TRIAL_ATTR = "base_config"
+TABLE_I_TRIAL_ATTR = "table_i"  # the paper's rewards and schedule on the base recipe
 FAIL_REASON_ATTR = "fail_reason"
 # Every journal line's start (_write_log puts op_code first).
 JOURNAL_RECORD_START = b'{"op_code":'
@@ -311,5 +312,5 @@ def retry_dead_local_workers(study: Any) -> list[int]:
 
 def enqueue_retry(study: Any, trial: Any) -> None:
     """Queue the parameters of an unfinished trial again, marked as its retry (and as the base trial if it was)."""
-    kept = {key: trial.user_attrs[key] for key in (BASE_TRIAL_ATTR,) if key in trial.user_attrs}
+    kept = {key: trial.user_attrs[key] for key in (BASE_TRIAL_ATTR, TABLE_I_TRIAL_ATTR) if key in trial.user_attrs}
     study.enqueue_trial(trial.params, user_attrs={RETRY_ATTR: trial.number} | kept)

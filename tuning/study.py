@@ -12,7 +12,7 @@ import optuna
 from optuna.trial import FrozenTrial
 
 from gh_harvest.errors import UserError
-from tuning.storage import BASE_TRIAL_ATTR
+from tuning.storage import BASE_TRIAL_ATTR, TABLE_I_TRIAL_ATTR
 
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "halving", "none")
@@ -109,13 +109,15 @@ def create_or_join(
     sampler: Any,
     pruner: Any,
     settle_seconds: float = 10.0,
+    table_i_params: dict[str, Any] | None = None,
 ) -> tuple[Any, bool]:
     """Open study ``study_name`` (maximised), creating it if new; returns ``(study, created)``.
 
     The worker that creates the study (the storage's unique study name settles races) records
-    ``settings`` and enqueues trial 0 with ``base_params``. A joining worker must bring the same
-    settings: trials trained on other budgets or spaces would not be comparable. A study found without
-    settings is waited on for ``settle_seconds`` (its creator may be about to record them) before it is refused.
+    ``settings`` and enqueues trial 0 with ``base_params``, then trial 1 with ``table_i_params`` (when given and
+    different). A joining worker must bring the same settings: trials trained on other budgets or spaces would
+    not be comparable. A study found without settings is waited on for ``settle_seconds`` (its creator may be
+    about to record them) before it is refused.
     """
     try:
         study = optuna.create_study(
@@ -126,6 +128,8 @@ def create_or_join(
     if study is not None:
         study.set_user_attr(SETTINGS_ATTR, _plain(settings))
         study.enqueue_trial(base_params, user_attrs={BASE_TRIAL_ATTR: True})
+        if table_i_params is not None and table_i_params != base_params:
+            study.enqueue_trial(table_i_params, user_attrs={TABLE_I_TRIAL_ATTR: True})
         return study, True
     study = optuna.load_study(storage=storage, study_name=study_name, sampler=sampler, pruner=pruner)
     _wait_for_settings(study, settle_seconds)
