@@ -1,14 +1,14 @@
 """``KeepBestOnValidation``: SB3's ``EvalCallback(best_model_save_path)`` idea, on validation greenhouses.
 
-A greedy Q-learner's held-out success swings by several points from one thousand episodes to the next.
-This callback plays the model every ``every`` training episodes on validation layouts (episode k plays
-``HarvestEnv.reset(seed=VALIDATION_SEED_START + k)``: never trained on, and disjoint from the evaluation
-layouts, so choosing on them leaves the held-out figures unbiased) and, when training ends, puts back the
-weights that scored best. Its evaluation time is part of the training time.
+A greedy Q-learner's held-out success varies from one snapshot to the next, so this callback plays the model
+every ``every`` training episodes on validation layouts (episode k plays
+``HarvestEnv.reset(seed=VALIDATION_SEED_START + k)``: never trained on, and disjoint from the evaluation layouts,
+so choosing on them leaves the held-out figures unbiased) and, when training ends, puts back the weights that
+scored best. Its evaluation time is part of the training time.
 
 With ``max_collisions``, the choice is constrained: snapshots whose validation collisions per episode stay
-within it rank above all others (a greedy policy's collisions rise late in training, when epsilon is 0, while
-its return may still rise), then by the metric.
+within it rank above all others (once epsilon is 0, a greedy policy's collisions can rise while its return
+still does), then by the metric.
 """
 
 from __future__ import annotations
@@ -38,8 +38,11 @@ def validation_rank(summary: dict[str, Any], metric: str, max_collisions: float 
 
 
 def training_env_kwargs(venv: Any) -> dict[str, Any] | None:
-    """The ``HarvestConfig`` settings of a training env: a ``HarvestVecEnv`` under any ``VecEnvWrapper`` s, or a
-    vec env of ``HarvestEnv`` s (read from its first env); None for any other env."""
+    """The ``HarvestConfig`` settings of a training env; None for an env that is not a greenhouse.
+
+    ``venv`` is a ``HarvestVecEnv`` under any ``VecEnvWrapper`` s, or a vec env of ``HarvestEnv`` s (read from its
+    first env).
+    """
     if venv is None:
         return None
     base = venv.unwrapped
@@ -97,7 +100,7 @@ class KeepBestOnValidation(BaseCallback):
         if unknown:
             raise ValueError(f"stop_at bounds {', '.join(sorted(unknown))}: not validation figures")
         self.stop_at = dict(stop_at or {})
-        self.goal_met_at: int | None = None  # the episode count of the check that met stop_at
+        self.goal_met_at: int | None = None  # episodes at the check that met stop_at
         self.env_kwargs = dict(env_kwargs or {})
         self._env_kwargs_given = env_kwargs is not None
         self.first_check = max(start, every)
@@ -113,8 +116,11 @@ class KeepBestOnValidation(BaseCallback):
 
     @classmethod
     def from_run_config(cls, config: dict[str, Any], episodes_done: int = 0) -> Self:
-        """The callback a run config asks for: ``validate_every``, ``validate_from``, ``validation_episodes`` and
-        ``validation_max_collisions`` (None: no limit) on its ``env`` settings, for a run ``episodes_done`` in."""
+        """The callback a run config asks for, for a run ``episodes_done`` episodes in.
+
+        It reads ``validate_every``, ``validate_from``, ``validation_episodes``, ``validation_max_collisions``
+        (None: no limit) and ``validation_goal``, and validates on the config's ``env`` settings.
+        """
         return cls(
             config["validate_every"],
             config["validation_episodes"],
@@ -127,8 +133,7 @@ class KeepBestOnValidation(BaseCallback):
 
     def _init_callback(self) -> None:
         if not self._env_kwargs_given:
-            # The observation spaces of most settings match, so validating on the default greenhouse would run
-            # without complaint and choose the snapshot that plays another greenhouse best.
+            # Spaces match: a wrong greenhouse runs silently
             self.env_kwargs = training_env_kwargs(self.training_env) or {}
 
     def _due_after(self, episodes: int) -> int:
@@ -173,7 +178,7 @@ class KeepBestOnValidation(BaseCallback):
         """The check's figures as ``validation/*`` in SB3's logger (TensorBoard), as EvalCallback logs ``eval/*``."""
         try:
             logger = self.model.logger
-        except AttributeError:  # a model loaded to end a stopped run has no logger: validation.json has the check
+        except AttributeError:  # a loaded model has no logger
             return
         for key, value in summary.items():
             if key != "episodes" and value is not None:
@@ -205,26 +210,31 @@ class KeepBestOnValidation(BaseCallback):
         self.best_rank, self.best_episodes = (bool(within), float(score)), state["best_episodes"]
         self.best_weights, self.history = state["best_weights"], list(state["history"])
         self.seconds = float(state["seconds"])
-        self.goal_met_at = state.get("goal_met_at")  # absent from checkpoints made before the goal existed
+        self.goal_met_at = state.get("goal_met_at")  # absent in older checkpoints
         self.next_check = self._due_after(self.history[-1]["training_episodes"]) if self.history else self.first_check
 
     def _on_training_start(self) -> None:
-        if self.episodes >= self.next_check:  # due before this learn began (a resumed run's stopped check)
+        if self.episodes >= self.next_check:  # a resumed run's stopped check
             self.next_check = self._due_after(self.episodes)
             self.num_timesteps = self.model.num_timesteps
             self.validate()
 
     def end_stopped_training(self, model: Any, timesteps: int) -> None:
-        """End a training that stopped before this callback's end (a run killed after its last checkpoint, whose
-        ``model`` holds the final weights, at ``timesteps``): the final check unless it was made, then the kept
-        weights into ``model``, as at the end of ``learn``."""
+        """End a stopped training: the final check unless it was made, then the kept weights into ``model``.
+
+        For a run killed after its last checkpoint, whose ``model`` holds the final weights, at ``timesteps``; as at
+        the end of ``learn``.
+        """
         self.model, self.num_timesteps = model, timesteps
         self._on_training_end()
 
     @contextmanager
     def last_weights(self) -> Iterator[None]:
-        """Within: the model holds the weights training ended with (to checkpoint or report them); after: the kept
-        ones again. A no-op before training ended (the model still holds its last weights then)."""
+        """Within: the model holds the weights training ended with; after: the kept ones again.
+
+        For checkpointing or reporting the last weights. A no-op before training ended (the model still holds its
+        last weights then).
+        """
         if self.final_weights is None or self.best_weights is None:
             yield
             return
@@ -236,7 +246,7 @@ class KeepBestOnValidation(BaseCallback):
 
     def _on_training_end(self) -> None:
         if self._checked_at_timesteps != self.num_timesteps:
-            self.validate()  # the last weights, unless the final check just played them
+            self.validate()  # unless the last check played these
         self.final_weights = copy.deepcopy(self.model.policy.state_dict())  # for reporting the last snapshot too
         if self.best_weights is not None:
             self.model.policy.load_state_dict(self.best_weights)

@@ -1,6 +1,6 @@
 """``GruQPolicy``: ``LstmQPolicy`` with a GRU for its recurrent core, found through the ``gh_harvest.policies`` group.
 
-It is what a plugin that swaps the recurrent core looks like (see the README's "Writing a policy"): a network
+It is what a plugin that swaps the recurrent core looks like (see "Writing a policy" in docs/policies.md): a network
 that overrides ``LstmQNetwork``'s four core methods and a policy that names it. DRQN, its replay buffer and
 ``predict`` carry a state pair ``(h, c)``; a GRU has no cell state, so ``c`` stays the zeros it starts as. The
 sizes keep ``LstmQPolicy``'s names (``lstm_hidden_size``, ``n_lstm_layers``: the GRU's units and layers), so

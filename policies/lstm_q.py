@@ -57,7 +57,7 @@ class LstmQNetwork(nn.Module):
         auxiliary_targets: int = 0,
     ):
         super().__init__()
-        # A zero-width layer would leave the Q-values its bias alone, the same for every observation.
+        # Zero width: Q would be the bias alone
         for name, sizes in (("net_arch", net_arch), ("q_net_arch", q_net_arch)):
             if not all(
                 isinstance(size, numbers.Integral) and not isinstance(size, bool) and size > 0 for size in sizes
@@ -67,7 +67,7 @@ class LstmQNetwork(nn.Module):
             if isinstance(count, bool) or not isinstance(count, numbers.Integral) or count < 1:
                 raise ValueError(f"{name} must be a positive integer, got {count!r}")
         self.obs_shape = observation_space.shape
-        # Pixels, as SB3 normalises images: uint8 bounded 0-255 (a uint8 count in 0-10 is not scaled).
+        # Pixels only, as SB3 normalises images
         self.scale_uint8 = bool(
             observation_space.dtype == np.uint8
             and np.all(observation_space.low == 0)
@@ -123,17 +123,17 @@ class LstmQNetwork(nn.Module):
         return th.cat([self.encoder(x[..., :split]), x[..., split:]], dim=-1)
 
     def step(self, obs: th.Tensor, state: tuple[th.Tensor, th.Tensor]) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
-        """``forward`` for a single step, (batch, *obs_shape) -> (batch, n_actions), about twice as fast.
+        """``forward`` for a single step, (batch, *obs_shape) -> (batch, n_actions), by the cell functions.
 
         Acting calls this once per env step; ``nn.LSTM``'s sequence machinery costs more than the math there.
         """
         x = obs.reshape(obs.shape[0], -1).float()
         if self.scale_uint8:
-            x = x * (1.0 / 255.0)  # not in place: x may share the caller's float array
+            x = x * (1.0 / 255.0)  # not in place: x may be the caller's
         out, state = self.step_core(self.encode(x), state)
         return self.q_head(out), state
 
-    # --- the recurrent core: another one (``policies.gru_q``) overrides these four -------------------------------
+    # --- the recurrent core (see policies.gru_q) ---
 
     def build_core(self, input_size: int, hidden_size: int, n_layers: int) -> None:
         """Create the recurrent layers (here ``self.lstm``), between the encoder and the Q head."""
@@ -143,7 +143,7 @@ class LstmQNetwork(nn.Module):
         self, x: th.Tensor, state: tuple[th.Tensor, th.Tensor]
     ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
         """Outputs (seq_len, batch, hidden) of encoded inputs (seq_len, batch, size), and the final state."""
-        # One cuDNN/ATen LSTM call over the whole sequence: no Python loop over time.
+        # One fused call: no Python loop over time
         return self.lstm(x, state)
 
     def step_core(
@@ -192,7 +192,7 @@ class LstmQPolicy(BasePolicy):
 
     q_net: LstmQNetwork
     q_net_target: LstmQNetwork
-    network_class: type[LstmQNetwork] = LstmQNetwork  # what make_q_net builds: a subclass swaps the recurrent core
+    network_class: type[LstmQNetwork] = LstmQNetwork  # a subclass swaps the recurrent core
 
     def __init__(
         self,
@@ -266,7 +266,7 @@ class LstmQPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.pop("normalize_images", None)  # BasePolicy's; this policy scales uint8 observations itself
+        data.pop("normalize_images", None)  # the network scales pixels itself
         data.update(
             lr_schedule=self._dummy_schedule,
             net_arch=self.net_arch,
@@ -298,9 +298,8 @@ class LstmQPolicy(BasePolicy):
     ) -> tuple[np.ndarray, tuple[th.Tensor, th.Tensor]]:
         """Greedy actions for a batch already in the policy's layout, the state kept in torch: the collection path.
 
-        Runs in ``torch.inference_mode`` (the network step about a quarter faster than under ``no_grad`` here):
-        the returned state is an inference tensor, to be changed in place only inside inference mode
-        (``DRQN._sample_action`` does so).
+        Runs in ``torch.inference_mode`` (cheaper than ``no_grad``): the returned state is an inference tensor,
+        to be changed in place only inside inference mode (``DRQN._sample_action`` does so).
         """
         with th.inference_mode():
             q_values, state = self.q_net.step(th.as_tensor(observation, device=state[0].device), state)
@@ -309,13 +308,15 @@ class LstmQPolicy(BasePolicy):
     def forward(
         self, obs: th.Tensor, state: tuple[th.Tensor, th.Tensor], episode_start: th.Tensor
     ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
-        """Greedy actions and the next ``(h, c)`` of one step, tensors in and out (what an export traces), as
-        sb3-contrib's recurrent policies take the state and episode starts beside the observation."""
+        """Greedy actions and the next ``(h, c)`` of one step, tensors in and out (what an export traces).
+
+        As in sb3-contrib's recurrent policies, the state and episode starts come beside the observation.
+        """
         q_values, state = self.step_q_values(obs, state, episode_start)
         return q_values.argmax(dim=1), state
 
     def _predict(self, observation: th.Tensor, deterministic: bool = True) -> th.Tensor:
-        # Memoryless call (zero state), for SB3 code paths that ignore the state.
+        # Zero state, for SB3 paths that drop it
         state = self.initial_state(observation.shape[0])
         start = th.ones(observation.shape[0], device=self.device)
         q_values, _ = self.step_q_values(observation, tuple(th.as_tensor(s, device=self.device) for s in state), start)
@@ -331,7 +332,7 @@ class LstmQPolicy(BasePolicy):
         if self.training:
             self.set_training_mode(False)
         if isinstance(observation, np.ndarray) and observation.shape[1:] == self.observation_space.shape:
-            # Already a batch in the policy's layout (the collection loop's case): skip SB3's per-call checks.
+            # Already a batch: skip SB3's checks
             obs_tensor, vectorized = th.as_tensor(observation, device=self.device), True
         else:
             obs_tensor, vectorized = self.obs_to_tensor(observation)
@@ -346,7 +347,7 @@ class LstmQPolicy(BasePolicy):
             raise ValueError(
                 f"episode_start has {np.size(episode_start)} entries for {n_envs} observations; pass one per env"
             )
-        device = obs_tensor.device  # BasePolicy.device walks the parameters: once per call is enough
+        device = obs_tensor.device  # BasePolicy.device walks the params
         with th.no_grad():
             h, c = (th.as_tensor(np.asarray(s), dtype=th.float32, device=device) for s in state)
             starts = th.as_tensor(np.asarray(episode_start).reshape(n_envs), dtype=th.float32, device=device)
@@ -360,7 +361,7 @@ class LstmQPolicy(BasePolicy):
             raise ValueError(
                 f"state must be the (h, c) pair predict returned, or None to start anew, got {type(state)}"
             )
-        layers, _, hidden = self.lstm_hidden_state_shape  # no zero arrays allocated on every predict
+        layers, _, hidden = self.lstm_hidden_state_shape  # no zero arrays per predict
         expected = (layers, n_envs, hidden)
         for name, part in zip("hc", state, strict=True):
             if np.shape(part) != expected:

@@ -10,7 +10,7 @@ import torch
 
 import gh_harvest
 
-# Small networks on 2 cores: more than one torch thread is much slower (see README).
+# One thread suits small networks (docs/drqn.md)
 torch.set_num_threads(1)
 os.environ.setdefault("MPLBACKEND", "Agg")
 
@@ -19,8 +19,10 @@ UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 
 @pytest.fixture(autouse=True, scope="session")
 def sb3_logs_in_one_folder(tmp_path_factory):
-    """SB3 makes a new /tmp/SB3-<time> folder at every ``learn`` without a TensorBoard log (over a thousand a run
-    of this suite); its ``SB3_LOGDIR`` puts them all in one folder of the session's."""
+    """Put SB3's log folders in one folder of the session's, through ``SB3_LOGDIR``.
+
+    Without a TensorBoard log, SB3 makes a new /tmp/SB3-<time> folder at every ``learn``.
+    """
     os.environ.setdefault("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
 
 

@@ -1,4 +1,8 @@
-"""The allowed values of DRQN's numeric arguments, checked when it is built (SB3's DQN and RecurrentPPO share them)."""
+"""The allowed values of DRQN's numeric arguments, checked when it is built (SB3's DQN and RecurrentPPO share them).
+
+Out of range, a value would pass the constructor and fail inside ``learn`` (``batch_size`` 0, ``train_freq`` 0) or
+train nonsense silently (``gamma`` 5).
+"""
 
 from __future__ import annotations
 
@@ -7,9 +11,7 @@ import numbers
 from collections.abc import Callable
 from typing import Any
 
-# The allowed values of DRQN's numeric arguments: (test, what is allowed). Out-of-range values would otherwise pass
-# the constructor and fail inside ``learn`` (batch_size 0, train_freq 0) or train nonsense silently (gamma 5).
-# NaN fails every test; infinity every one that needs a finite number.
+# name: (test, meaning); NaN fails every test
 ARGUMENT_RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "learning_rate": (lambda v: 0 < v < math.inf, "a positive finite number, or a schedule"),
     "buffer_size": (lambda v: v >= 1, "a positive number of transitions"),
@@ -18,7 +20,7 @@ ARGUMENT_RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "tau": (lambda v: 0 < v <= 1, "in (0, 1]: the share of the way the target network moves (1: a copy)"),
     "gamma": (lambda v: 0 <= v <= 1, "a discount factor between 0 and 1"),
     "train_freq": (lambda v: v >= 1, "a positive number of steps or episodes"),
-    # SB3's OffPolicyAlgorithm.learn reads -1 as "as many as env steps collected" and skips training at 0.
+    # SB3: -1 = as many as collected, 0 = none
     "gradient_steps": (lambda v: v >= -1, "0 or more, or -1 (as many as env steps collected)"),
     "target_update_interval": (lambda v: v >= 1, "a positive number of env steps"),
     "exploration_initial_eps": (lambda v: 0 <= v <= 1, "a probability between 0 and 1"),
@@ -33,7 +35,7 @@ ARGUMENT_RANGES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "priority_exponent": (lambda v: 0 <= v < math.inf, "a finite exponent >= 0 (0: uniform replay)"),
     "importance_exponent": (lambda v: 0 <= v <= 1, "between 0 and 1 (1: unbiased importance weights)"),
     "stats_window_size": (lambda v: v >= 1, "a positive number of episodes"),
-    # torch.set_num_threads takes an int only (1.0 was its RuntimeError).
+    # torch.set_num_threads takes an int only
     "n_torch_threads": (
         lambda v: isinstance(v, numbers.Integral) and v >= 1,
         "a positive integer number of threads, or None (YAML: null; torch's own setting)",

@@ -35,15 +35,15 @@ class SequenceSamples(NamedTuple):
     observations: th.Tensor  # (window + 1, batch, *obs_shape), raw dtype
     actions: th.Tensor  # (window, batch) int64
     rewards: th.Tensor  # (window, batch) float32
-    terminated: th.Tensor  # (window, batch) float32: the episode ended in a terminal state (no bootstrap)
-    episode_end: th.Tensor  # (window, batch) bool: the episode ended here (terminated or truncated)
-    valid: th.Tensor  # (window, batch) bool: the step is stored and belongs to the window's episode
-    loss_mask: th.Tensor  # (window, batch) float32: valid steps that are trained on (after the burn-in)
-    state: tuple[th.Tensor, th.Tensor]  # (h, c), each (n_layers, batch, hidden): the stored state before step 0
-    action_counts: th.Tensor  # (window, batch, n_actions) float32: each action's count in the episode before the step
-    auxiliary_targets: th.Tensor | None = None  # (window, batch, k) float32: each step's info["auxiliary_target"]
-    weights: th.Tensor | None = None  # (batch,) float32: importance weights of prioritized sampling (None: uniform)
-    starts: tuple[np.ndarray, np.ndarray] | None = None  # (physical step, env) of each window's first trained step
+    terminated: th.Tensor  # (window, batch) float32: no bootstrap
+    episode_end: th.Tensor  # (window, batch) bool: terminated or truncated
+    valid: th.Tensor  # (window, batch) bool: in the window's episode
+    loss_mask: th.Tensor  # (window, batch) float32: valid, after burn-in
+    state: tuple[th.Tensor, th.Tensor]  # (h, c), each (n_layers, batch, hidden)
+    action_counts: th.Tensor  # (window, batch, n_actions): counts so far
+    auxiliary_targets: th.Tensor | None = None  # (window, batch, k)
+    weights: th.Tensor | None = None  # (batch,); None: uniform replay
+    starts: tuple[np.ndarray, np.ndarray] | None = None  # (physical step, env) of each training start
 
 
 def tensor_of(x: np.ndarray, device: th.device | str) -> th.Tensor:
@@ -105,7 +105,7 @@ class SequenceReplayBuffer(BaseBuffer):
         seed: int | None = None,
     ):
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=n_envs)
-        self.buffer_size = max(buffer_size // n_envs, 1)  # steps per env, as SB3's ReplayBuffer counts them
+        self.buffer_size = max(buffer_size // n_envs, 1)  # per env, as SB3's ReplayBuffer
         if optimize_memory_usage:
             raise ValueError("SequenceReplayBuffer keeps next observations anyway; use optimize_memory_usage=False")
         if seq_len < 1 or burn_in < 0:
@@ -130,14 +130,14 @@ class SequenceReplayBuffer(BaseBuffer):
         self.terminated = np.zeros(shape, dtype=bool)
         self.episode_end = np.zeros(shape, dtype=bool)
         self.episode_step = np.zeros(shape, dtype=np.int64)
-        # How often each action was taken earlier in the step's episode: the target of DRQN's action-count loss.
+        # Targets of DRQN's action-count loss
         self.n_actions = int(action_space.n)  # type: ignore[attr-defined]
         self.action_counts = np.zeros((*shape, self.n_actions), dtype=np.float32)
         self._running_counts = np.zeros((self.n_envs, self.n_actions), dtype=np.float32)
         self.auxiliary_targets = np.zeros((*shape, auxiliary_targets), dtype=np.float32) if auxiliary_targets else None
-        # Priorities to the exponent; NaN until the learner first samples the step (it then gets max_priority).
+        # NaN: not yet drawn (then max_priority)
         self.scaled_priorities = np.full(shape, np.nan, dtype=np.float64) if priority_exponent else None
-        # The LSTM state arrays take their size from the first state stored.
+        # Sized by the first state stored
         self.hidden: np.ndarray | None = None
         self.cell: np.ndarray | None = None
 
@@ -222,7 +222,7 @@ class SequenceReplayBuffer(BaseBuffer):
         """Per window: env, logical index (0 = oldest stored step) of its first step, and of its first trained step."""
         rng = self.rng
         if self.episode_windows:
-            # Logical positions of stored episode starts (an episode whose start was overwritten is never drawn).
+            # Only episodes whose start is still stored
             starts = np.flatnonzero(np.roll(self.episode_step[:count], -oldest, axis=0).ravel() == 0)
             if len(starts) == 0:
                 raise self._no_episode_start()
@@ -266,11 +266,11 @@ class SequenceReplayBuffer(BaseBuffer):
         assert self.scaled_priorities is not None
         priorities = np.maximum(np.asarray(priorities, dtype=np.float64), 1e-6)
         self.scaled_priorities[starts] = priorities**self.priority_exponent
-        self.max_priority = float(priorities.max())  # the latest batch's: an early outlier would outweigh all
+        self.max_priority = float(priorities.max())  # latest batch's, so an outlier fades
 
     def _no_episode_start(self) -> RuntimeError:
         """The error for sampling whole episodes from a buffer that holds no episode's first step."""
-        if self.full:  # every start overwritten: an env's share of the buffer is shorter than its episodes
+        if self.full:  # every start overwritten
             return RuntimeError(
                 f"the replay buffer keeps {self.buffer_size} steps per env, too few to hold an episode's start; "
                 "raise buffer_size"
@@ -281,12 +281,12 @@ class SequenceReplayBuffer(BaseBuffer):
         """Every stored episode whose first step is still stored: its env, logical start and stored length."""
         steps = np.roll(self.episode_step[:count], -oldest, axis=0)
         ends = np.roll(self.episode_end[:count], -oldest, axis=0)
-        ends[-1] = True  # the newest stored step closes each env's unfinished episode
+        ends[-1] = True  # close unfinished episodes
         envs, starts, lengths = [], [], []
         for env in range(self.n_envs):
             first = np.flatnonzero(steps[:, env] == 0)
             last = np.flatnonzero(ends[:, env])
-            last = last[np.searchsorted(last, first)]  # each episode's first end at or after its start
+            last = last[np.searchsorted(last, first)]  # each episode's end
             envs.append(np.full(len(first), env))
             starts.append(first)
             lengths.append(last - first + 1)
@@ -317,7 +317,7 @@ class SequenceReplayBuffer(BaseBuffer):
         envs = env_idx[:, None]
         stored = logical < count
         episode_end = self.episode_end[physical, envs] & stored
-        # A step is valid while no earlier step of the window ended the episode (and it is stored).
+        # Valid until an earlier step ends the episode
         ended_before = np.cumsum(episode_end, axis=1) - episode_end
         valid = stored & (ended_before == 0)
         trained = (logical >= train_start[:, None]) & (logical < train_start[:, None] + self.seq_len)
@@ -327,8 +327,7 @@ class SequenceReplayBuffer(BaseBuffer):
             weights = tensor_of(weights / weights.max(), self.device)
             starts = ((oldest + train_start) % self.buffer_size, env_idx)
 
-        # Gathered time first, (window, batch, ...), as the LSTM takes them: indexing with the transposed
-        # indices writes that layout directly.
+        # Transposed indices gather time first, for the LSTM
         steps, step_envs = physical.T, env_idx[None, :]
         first_obs = self.observations[physical[:, 0], env_idx][None]
         observations = self._normalize_obs(np.concatenate([first_obs, self.next_observations[steps, step_envs]]), env)
@@ -338,7 +337,7 @@ class SequenceReplayBuffer(BaseBuffer):
             return th.as_tensor(x, device=self.device)
 
         def batch_second(x: np.ndarray) -> th.Tensor:
-            # (batch, X, ...) -> (X, batch, ...): time first for the masks, layers first for the LSTM state.
+            # (batch, X, ...) -> (X, batch, ...)
             return tensor(np.ascontiguousarray(np.swapaxes(x, 0, 1)))
 
         return SequenceSamples(

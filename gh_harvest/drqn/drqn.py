@@ -45,11 +45,8 @@ from gh_harvest.model_inputs import record_inputs, refuse_plain_observation
 SelfDRQN = TypeVar("SelfDRQN", bound="DRQN")
 
 EXPLORATION_DECAYS = ("linear", "exponential")
-# The exponential decay's rate: e^-5 of it is left at the end, normalised away so that it ends exactly at the final
-# value; 5 front-loads the fall (half of it is done by 14 % of the decay).
-_EXPONENTIAL_RATE = 5.0
-# Action counts are regressed in tens: an excursion of a few dozen steps gives targets of order one.
-ACTION_COUNT_SCALE = 0.1
+_EXPONENTIAL_RATE = 5.0  # front-loaded: half the fall by 14 %
+ACTION_COUNT_SCALE = 0.1  # count targets of order one
 
 
 def wrap_env_in_its_layout(env: GymEnv, verbose: int = 0, monitor_wrapper: bool = True) -> VecEnv:
@@ -62,7 +59,7 @@ def wrap_env_in_its_layout(env: GymEnv, verbose: int = 0, monitor_wrapper: bool 
     """
     wrapped = BaseAlgorithm._wrap_env(env, verbose, monitor_wrapper)
     if isinstance(wrapped, VecTransposeImage) and wrapped is not env:
-        return wrapped.venv  # added just now (one the caller put there stays)
+        return wrapped.venv  # ours; a caller's own stays
     return wrapped
 
 
@@ -95,15 +92,17 @@ def greedy_accuracy(q_values: th.Tensor, actions: th.Tensor, targets: th.Tensor,
 
 
 class EpisodeProgressBar(ProgressBarCallback):
-    """SB3's progress bar counted in episodes, for ``learn(total_episodes=N, progress_bar=True)``: counted in
-    timesteps, of which ``total_timesteps`` is then only a bound, it would end far short of full."""
+    """SB3's progress bar counted in episodes, for ``learn(total_episodes=N, progress_bar=True)``.
+
+    Counted in timesteps, of which ``total_timesteps`` is then only a bound, it would end far short of full.
+    """
 
     def _on_training_start(self) -> None:
         total = self.model._total_episodes - self.model._episode_num
         self.pbar = sb3_callbacks.tqdm(total=total, unit="episode")
 
     def _on_step(self) -> bool:
-        # The envs that finished an episode on this step (DRQN counts them after the callbacks).
+        # DRQN counts episodes after callbacks
         self.pbar.update(min(int(np.sum(self.locals["dones"])), self.pbar.total - self.pbar.n))
         return True
 
@@ -121,13 +120,14 @@ class DRQN(OffPolicyAlgorithm):
     :param buffer_size: transitions kept in replay, over all envs.
     :param learning_starts: env steps of uniformly random actions before learning begins.
     :param batch_size: windows per gradient step.
-    :param tau: polyak coefficient of each target-network update (1 = hard copy). The paper's alpha = 0.3
-        maps here (see the README): each update moves the target alpha of the way toward the online network.
+    :param tau: polyak coefficient of each target-network update (1 = hard copy): the share of the way the
+        target moves toward the online network. The paper's alpha = 0.3 maps here (docs/drqn.md, "How the
+        paper's alpha = 0.3 maps onto DRQN").
     :param gamma: discount factor.
     :param train_freq: collect this many env steps (per env) between trainings, or ``(n, "episode")``.
     :param gradient_steps: gradient steps per training (-1: as many as env steps collected).
-    :param n_steps: n-step returns (1: plain one-step TD targets); a return never runs past its episode's end.
-        The default 3 and ``reward_scale=0.01`` are what made the defaults learn masked CartPole (see the README).
+    :param n_steps: n-step returns (1: plain one-step TD targets; default 3); a return never runs past its
+        episode's end.
     :param target_update_interval: env steps between target-network updates.
     :param exploration_fraction: fraction of the training (of ``total_episodes`` when given to ``learn``,
         else of ``total_timesteps``) over which epsilon decays.
@@ -139,9 +139,9 @@ class DRQN(OffPolicyAlgorithm):
         ``episode_windows``, whose windows start from the exact zero state).
     :param episode_windows: windows open at episode starts from the zero state instead of anywhere.
     :param double_q: Double-DQN target (the online network picks the next action, the target network values it).
-    :param reward_scale: rewards are multiplied by this inside the learner (Q-values are in scaled units). Keep the
-        scaled returns of order 1-10: the Huber loss then stays quadratic, where unscaled returns of ~100 put it
-        in its linear part (constant gradients) and the defaults learned nothing on masked CartPole.
+    :param reward_scale: rewards are multiplied by this inside the learner (Q-values are in scaled units;
+        default 0.01). Keep the scaled returns of order 1-10, where the Huber loss stays quadratic: returns of
+        ~100 put it in its linear part (constant gradients).
     :param max_grad_norm: gradient clipping norm.
     :param action_count_loss: weight of an auxiliary, self-supervised loss (0: off): a linear read-out of the LSTM
         output predicts how often each action was taken so far in the episode. The agent knows its own actions,
@@ -155,7 +155,7 @@ class DRQN(OffPolicyAlgorithm):
     :param auxiliary_targets: entries of ``info["auxiliary_target"]``; the replay buffer stores them and the
         policy gets an ``auxiliary_head`` of that size.
     :param n_torch_threads: torch intra-op threads set when the model is built or loaded (None leaves torch's
-        setting alone); one thread is much faster for these small networks on a shared CPU.
+        setting alone); the default 1 suits these small networks.
     :param priority_exponent: prioritized sequence replay (R2D2's; 0: uniform): a window's training start is
         drawn with probability proportional to its priority to this power, the priority being
         ``0.9 * max + 0.1 * mean`` of its last absolute TD errors; losses carry importance weights.
@@ -166,9 +166,9 @@ class DRQN(OffPolicyAlgorithm):
         in steps; off, the two alternate as in SB3's DQN.
     """
 
-    # Empty: every policy, LstmQPolicy included, comes from the gh_harvest.policies entry-point group.
+    # All policies come from the entry-point group
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {}
-    inputs: dict[str, Any] | None = None  # what the model takes (``gh_harvest.model_inputs``), saved in its zip
+    inputs: dict[str, Any] | None = None  # saved in the zip (see model_inputs)
     policy: BasePolicy
     q_net: th.nn.Module
     q_net_target: th.nn.Module
@@ -270,23 +270,23 @@ class DRQN(OffPolicyAlgorithm):
         self.priority_exponent = priority_exponent
         self.importance_exponent = importance_exponent
         self.learner_thread = learner_thread
-        self.exploration_rate = 0.0  # greedy until learn starts the schedule, as SB3's DQN
+        self.exploration_rate = 0.0  # greedy until learn, as SB3's DQN
         self._n_calls = 0
-        self._total_episodes: int | None = None  # the episode count at which learn stops, when it got one
-        self._target_updates_due = 0  # polyak updates owed since the last training (applied at its start)
+        self._total_episodes: int | None = None  # learn's episode limit, if any
+        self._target_updates_due = 0  # applied at the next training
         self._learner = BackgroundLearner()
         self._in_learn = False
         if _init_setup_model:
             self._setup_model()
 
-    # The env's (H, W, C) window at every view radius, not SB3's transposed one where it reads it as channel-last.
+    # Keep the env's (H, W, C) layout
     _wrap_env = staticmethod(wrap_env_in_its_layout)
 
     def _get_policy_from_name(self, policy_name: str) -> type[BasePolicy]:
         return resolve_policy(policy_name, self.policy_aliases)
 
     def _setup_model(self) -> None:
-        # Here rather than in __init__: ``load`` runs __init__ with the defaults, then this with the saved settings.
+        # Not in __init__: load runs this with saved settings
         if self.n_torch_threads is not None:
             th.set_num_threads(self.n_torch_threads)
         self._setup_lr_schedule()
@@ -315,7 +315,7 @@ class DRQN(OffPolicyAlgorithm):
             raise ValueError("train_freq in episodes needs a single env; count it in steps with several envs")
         self.q_net = self.policy.q_net
         self.q_net_target = self.policy.q_net_target
-        # The learner thread trains the policy while the collection acts with this copy, synced each training.
+        # Acts while the learner thread trains
         self._acting_policy = deepcopy(self.policy) if self._threaded() else self.policy
         if self.action_count_loss > 0 and getattr(self.q_net, "count_head", None) is None:
             raise ValueError("action_count_loss needs a policy with a count_head (LstmQPolicy: action_count_head=True)")
@@ -325,7 +325,7 @@ class DRQN(OffPolicyAlgorithm):
 
     def _reset_rollout_state(self) -> None:
         """Per-env collection state: the LSTM state, the step within the episode, and episode statistics."""
-        # The collection loop keeps the LSTM state in torch, to spare conversions on every step.
+        # Kept in torch: no conversion per step
         zeros = [th.as_tensor(s, device=self.device) for s in self.policy.initial_state(self.n_envs)]
         self._lstm_state = (zeros[0], zeros[1])
         self._acting_state = (zeros[0].clone(), zeros[1].clone())
@@ -336,11 +336,13 @@ class DRQN(OffPolicyAlgorithm):
         self._ep_lengths: deque[int] = deque(maxlen=self._stats_window_size)
         self._ep_collisions: deque[float] = deque(maxlen=self._stats_window_size)
 
-    # --- exploration -------------------------------------------------------------------------------------------
+    # --- exploration ---
 
     def _episodes_done_fraction(self) -> float:
-        """The part of the episodes to train that are done (when ``learn`` got ``total_episodes``): since the first
-        ``learn``, as SB3 counts a continued learn's progress in timesteps."""
+        """The share of the episodes to train that are done (when ``learn`` got ``total_episodes``).
+
+        Counted since the first ``learn``, as SB3 counts a continued learn's progress in timesteps.
+        """
         assert self._total_episodes
         return self._episode_num / self._total_episodes
 
@@ -395,17 +397,17 @@ class DRQN(OffPolicyAlgorithm):
             actions = flat.reshape(np.shape(actions))
         return actions, state
 
-    # --- collection --------------------------------------------------------------------------------------------
+    # --- collection ---
 
     def _sample_action(
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
-        # Zero the state of the envs whose episode begins, and remember it: it is the state stored with this step.
+        # This step's stored state: zero at episode starts
         h, c = self._lstm_state
         starts = np.flatnonzero(self._last_episode_starts)
         if len(starts):
-            with th.inference_mode():  # the state comes from policy.act, an inference tensor
-                h[:, starts] = 0.0  # in place: the previous step's state was already copied into the buffer
+            with th.inference_mode():  # policy.act's state is an inference tensor
+                h[:, starts] = 0.0  # in place: the buffer has a copy
                 c[:, starts] = 0.0
         self._acting_state = (h, c)
         actions, self._lstm_state = self._acting_policy.act(self._last_obs, self._acting_state)  # type: ignore[arg-type]
@@ -430,11 +432,11 @@ class DRQN(OffPolicyAlgorithm):
             reward_ = self._vec_normalize_env.get_original_reward()
         else:
             self._last_original_obs, new_obs_, reward_ = self._last_obs, new_obs, reward
-        next_obs = new_obs_  # the buffer copies it; a copy is needed only to patch in terminal observations
+        next_obs = new_obs_  # copied only to patch terminal obs
         finished = np.flatnonzero(dones)
         if len(finished):
             next_obs = deepcopy(new_obs_)
-        # The VecEnv has already reset finished envs: their true next observation is the terminal one.
+        # Finished envs are reset: store terminal obs
         for i in finished:
             terminal = infos[i].get("terminal_observation")
             if terminal is not None:
@@ -505,7 +507,7 @@ class DRQN(OffPolicyAlgorithm):
                 self._episode_num += finished
                 if log_interval is not None and self._episode_num // log_interval > before // log_interval:
                     self.dump_logs()
-            # After the count: counted in episodes, the progress includes those that ended on this step.
+            # After the count: includes this step's episodes
             self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
             self._on_step()
             if self._total_episodes and self._episode_num >= self._total_episodes:
@@ -528,7 +530,7 @@ class DRQN(OffPolicyAlgorithm):
         self.exploration_rate = self.epsilon(self.exploration_progress())
         self.logger.record("rollout/exploration_rate", self.exploration_rate)
 
-    # --- learning ----------------------------------------------------------------------------------------------
+    # --- learning ---
 
     def n_step_targets(self, data: SequenceSamples, next_values: th.Tensor) -> th.Tensor:
         """TD targets (window, batch): up to ``n_steps`` scaled rewards, then the discounted bootstrap value.
@@ -536,6 +538,9 @@ class DRQN(OffPolicyAlgorithm):
         ``next_values[j]`` is the value of the observation after step ``j``. A return stops early at its
         episode's end (bootstrapping only when the episode was truncated, not terminated) and at the last
         valid step of the window (the next observation of that step is stored, so it bootstraps there).
+
+        Step j's target is ``r_j + gamma r_{j+1} + ... + gamma^k r_{j+k}``, k the first where its return stops
+        (or ``n_steps - 1``), plus ``gamma^(k+1)`` times the value after step ``j + k``.
         """
         window, batch = data.rewards.shape
         rewards = data.rewards * self.reward_scale
@@ -543,19 +548,16 @@ class DRQN(OffPolicyAlgorithm):
         stop = (data.episode_end | ~valid_next).float()
 
         def ahead(x: th.Tensor, k: int, fill: float) -> th.Tensor:
-            # k may pass the window's end (n_steps longer than the window): every row is fill then.
+            # k past the window's end: all fill
             return th.cat([x[k:], th.full((min(k, window), batch), fill, device=self.device)]) if k else x
 
-        # Step j's target: rewards r_j .. r_{j+k} (discounted by gamma^0 .. gamma^k) up to the first k where its
-        # return stops (the episode or window ends, or k = n_steps - 1), then gamma^(k+1) times the value after it.
         targets = th.zeros_like(rewards)
-        running = th.ones_like(rewards)  # 1 where step j's return has not stopped before reward k
+        running = th.ones_like(rewards)  # 1 until step j's return stops
         discount = 1.0  # gamma^k
-        # A loop over the n-step horizon (time is vectorised); past the window's end every return has stopped, so
-        # a longer n_steps changes nothing: looping to it would hang on n_steps = 10**12.
+        # Past the window all have stopped: cap the loop
         for k in range(min(self.n_steps, window + 1)):
             targets += running * discount * ahead(rewards, k, 0.0)
-            discount *= self.gamma  # gamma^(k+1), the bootstrap's discount
+            discount *= self.gamma  # gamma^(k+1)
             stops_here = running * (ahead(stop, k, 1.0) if k < self.n_steps - 1 else th.ones_like(stop))
             targets += stops_here * discount * (1.0 - ahead(data.terminated, k, 1.0)) * ahead(next_values, k, 0.0)
             running = running - stops_here
@@ -574,7 +576,7 @@ class DRQN(OffPolicyAlgorithm):
         self._wait_for_learner()
         self._update_learning_rate(self.policy.optimizer)
         self._sync_acting_policy()
-        # The next collection overwrites up to train_freq steps per env: the job must not read them.
+        # Skip steps the next collection overwrites
         extent = self.replay_buffer.extent(reserve=self.train_freq.frequency)
         self._learner.submit(self._gradient_steps, gradient_steps, batch_size, self._take_target_updates(), extent)
 
@@ -595,7 +597,6 @@ class DRQN(OffPolicyAlgorithm):
         losses, accuracies, q_means, count_losses, auxiliary_losses = [], [], [], [], []
         for _ in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env, extent=extent)
-            # One LSTM call per network over the whole window: rows 0..W-1 are the steps, rows 1..W their next obs.
             features, _ = self.q_net.features(data.observations, data.state)
             q_values = self.q_net.q_head(features)
             with th.no_grad():
@@ -606,13 +607,13 @@ class DRQN(OffPolicyAlgorithm):
             mask = data.loss_mask
             n_trained = mask.sum().clamp(min=1.0)
             td_errors = F.smooth_l1_loss(taken_q, targets, reduction="none") * mask
-            if data.weights is not None:  # prioritized: importance-weighted, and the windows' new priorities
+            if data.weights is not None:  # prioritized replay
                 self.replay_buffer.update_priorities(data.starts, sequence_priorities(taken_q, targets, mask))
                 td_errors = td_errors * data.weights
             td_loss = td_errors.sum() / n_trained
             loss = td_loss
             if self.action_count_loss > 0:
-                # Row j's LSTM output chose action j: it should know the counts of the actions before it.
+                # Row j predicts counts before action j
                 predicted = self.q_net.count_head(features[:-1])
                 counts = data.action_counts * ACTION_COUNT_SCALE
                 count_error = F.smooth_l1_loss(predicted, counts, reduction="none").sum(dim=2)
@@ -693,18 +694,17 @@ class DRQN(OffPolicyAlgorithm):
         """
         if total_episodes is not None and total_episodes < 1:
             raise ValueError(f"total_episodes must be a positive number of episodes, got {total_episodes}")
-        # As SB3 counts total_timesteps: a continued learn (reset_num_timesteps=False) trains total_episodes more,
-        # and its schedules run over all the episodes since the first learn (SB3 zeroes _episode_num otherwise).
+        # Continued learn: N more than done so far
         self._total_episodes = total_episodes
         if total_episodes is not None and not reset_num_timesteps:
             self._total_episodes = total_episodes + self._episode_num
         if reset_num_timesteps or self._last_obs is None:
-            # SB3 resets the env: the buffer's unfinished episodes end here (as truncations).
+            # SB3 resets the env: end stored episodes
             self.replay_buffer.truncate_last_steps()
             self._reset_rollout_state()
-        if reset_num_timesteps:  # a fresh schedule; a continued learn keeps the rate it reached
+        if reset_num_timesteps:  # a continued learn keeps its rate
             self.exploration_rate = self.exploration_initial_eps
-        self._sync_acting_policy()  # weights loaded or set since the last learn
+        self._sync_acting_policy()  # weights set since the last learn
         self._in_learn = True
         try:
             return super().learn(
@@ -750,12 +750,12 @@ class DRQN(OffPolicyAlgorithm):
         buffer = load_from_pkl(path, self.verbose)
         if not isinstance(buffer, SequenceReplayBuffer):
             raise TypeError(f"DRQN needs a SequenceReplayBuffer, {path} holds a {type(buffer).__name__}")
-        if buffer.n_envs != self.n_envs:  # its windows are per env: it would fail at the first sample
+        if buffer.n_envs != self.n_envs:  # else the first sample fails
             raise ValueError(f"{path} holds the steps of {buffer.n_envs} envs; this model collects from {self.n_envs}")
         buffer.device = self.device
         if truncate_last_traj:
             buffer.truncate_last_steps()
-            self._last_obs = None  # so the next ``learn`` resets the env and starts new episodes, as the buffer does
+            self._last_obs = None  # next learn resets the env
         self.replay_buffer = buffer
 
     def dump_logs(self) -> None:
@@ -767,7 +767,7 @@ class DRQN(OffPolicyAlgorithm):
             self.logger.record("rollout/ep_len_mean", safe_mean(list(self._ep_lengths)))
         if self._ep_collisions:
             self.logger.record("rollout/ep_collisions_mean", safe_mean(list(self._ep_collisions)))
-        # Hide Monitor's episode infos so SB3 keeps our ep_rew_mean (counted the same way, with or without Monitor).
+        # Hide Monitor's infos: SB3 keeps our ep_rew_mean
         saved = self.ep_info_buffer
         self.ep_info_buffer = deque(maxlen=1)
         try:

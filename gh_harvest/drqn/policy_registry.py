@@ -1,5 +1,7 @@
-"""Finding DRQN's policy by name: its ``policy_aliases``, then the ``gh_harvest.policies`` entry-point group; and
-checking that what it found is a recurrent Q-policy DRQN can drive."""
+"""Finding DRQN's policy by name, and checking that it is a recurrent Q-policy DRQN can drive.
+
+A name resolves through DRQN's ``policy_aliases``, then the ``gh_harvest.policies`` entry-point group.
+"""
 
 from __future__ import annotations
 
@@ -13,8 +15,9 @@ POLICY_ENTRY_POINT_GROUP = "gh_harvest.policies"
 
 
 def policy_declarations() -> dict[str, list[tuple[str, EntryPoint]]]:
-    """Each name in the ``gh_harvest.policies`` group with its declarations, ``(package, entry point)`` in the
-    order found, one per package (by its normalised name: ``gh_harvest`` is ``gh-harvest``).
+    """Each name in the ``gh_harvest.policies`` group with its ``(package, entry point)`` declarations.
+
+    They are in the order found, one per package (by its normalised name: ``gh_harvest`` is ``gh-harvest``).
 
     Walks all distributions rather than ``entry_points(group=...)``, which keeps only the first metadata found per
     distribution name: a stale ``*.egg-info`` in the working directory would hide the installed declarations of
@@ -62,16 +65,16 @@ def resolve_policy(name: str, aliases: dict[str, type[BasePolicy]]) -> type[Base
     where = f"entry point {entry_point.value} of the package {package}"
     try:
         policy_class = entry_point.load()
-    except Exception as error:  # a plugin's import can fail in any way: say which plugin, and how
+    except Exception as error:  # a plugin can fail in any way
         raise ValueError(
             f"policy {name!r} ({where}) cannot be imported: {type(error).__name__}: {error}; fix or reinstall {package}"
-        ) from error  # the plugin's own traceback, for its author (the CLI prints the line only)
+        ) from error  # the traceback, for the plugin's author
     if not (isinstance(policy_class, type) and issubclass(policy_class, BasePolicy)):
         raise ValueError(f"policy {name!r} ({where}) is not an SB3 BasePolicy subclass; fix {package}'s entry point")
     return policy_class
 
 
-# What DRQN uses of a policy (LstmQPolicy has them all; the README's "Writing a policy" says what each does).
+# What DRQN uses (docs/policies.md, "Writing a policy")
 RECURRENT_Q_POLICY = ("q_net", "q_net_target", "optimizer", "initial_state", "act", "set_training_mode")
 RECURRENT_Q_NETWORK = ("features", "q_head")
 
@@ -82,10 +85,10 @@ def check_recurrent_q_policy(policy: BasePolicy, n_envs: int) -> None:
     q_net = getattr(policy, "q_net", None)
     missing = [attr for attr in RECURRENT_Q_POLICY if not hasattr(policy, attr)]
     missing += [f"q_net.{attr}" for attr in RECURRENT_Q_NETWORK if q_net is not None and not hasattr(q_net, attr)]
-    if type(policy).predict is BasePolicy.predict:  # SB3's passes the state through: evaluation would forget
+    if type(policy).predict is BasePolicy.predict:  # SB3's ignores the state
         missing.append("predict of its own (BasePolicy's ignores the state)")
     if missing:
-        # e.g. DRQN.load of another algorithm's zip, whose policy class it names
+        # e.g. DRQN.load of another algorithm's zip
         raise ValueError(
             f"{name} is not a recurrent Q-policy for DRQN: it has no {', '.join(missing)} (see LstmQPolicy); "
             "a model of another algorithm loads with that algorithm's class"
@@ -98,5 +101,5 @@ def check_recurrent_q_policy(policy: BasePolicy, n_envs: int) -> None:
             f"{name}.initial_state({n_envs}) must return (h, c), two numpy arrays of shape (layers, {n_envs}, hidden) "
             f"(a core without a cell state, such as a GRU, returns zeros of h's shape for c), got {got}"
         )
-    if any(s.dtype != np.float32 for s in state):  # the replay buffer stores float32, and acting feeds it back
+    if any(s.dtype != np.float32 for s in state):  # the buffer stores float32
         raise ValueError(f"{name}.initial_state must return float32 arrays, got {state[0].dtype} and {state[1].dtype}")
