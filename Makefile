@@ -26,8 +26,8 @@ lint: setup
 bench: setup
 	$(BIN)/python benchmarks/bench_env.py
 
-# A short DRQN run on the paper's defaults (1,000 of its 20,000 episodes), then the held-out evaluation.
+# The default recipe (stops at its validation goal), then the held-out evaluation beside the planners.
 QUICKSTART_DIR ?= runs/quickstart
 quickstart: setup
-	$(BIN)/gh-harvest train --episodes 1000 --run-dir $(QUICKSTART_DIR)
+	$(BIN)/gh-harvest train --run-dir $(QUICKSTART_DIR)
 	$(BIN)/gh-harvest evaluate --model $(QUICKSTART_DIR)/model.zip
