@@ -1,4 +1,4 @@
-"""``gh-harvest``: train, evaluate and tune greenhouse harvesting agents.
+"""``gh-harvest``: train, evaluate, tune and export greenhouse harvesting agents.
 
 Every bad input ends in ``main`` as one line on stderr and exit status 2 (no traceback). ``tune`` is a command of
 the ``gh_harvest.commands`` entry-point group, as another package's commands would be. A command imports its
@@ -39,9 +39,10 @@ COMMAND_ENTRY_POINT_GROUP = "gh_harvest.commands"
 # Measured on the 1,000 held-out layouts (docs/drqn.md): what each preset reaches, and in how long.
 PRESET_HELP = (
     "Base settings. fast (the default for drqn; the baselines start from paper): DRQN with the visits losses, "
-    "the base's direction, 32 envs and a tuned learner; held-out success 96.1-98.5 % on seeds 0-4, stopping at "
-    "its validation goal or 15,000 episodes (MINUTES). visits: 20,000 episodes, 95.0-99.1 % (8 seeds), "
-    "11.8-15.1 min. odometry: 88.6-95.0 %. paper: the paper's network and Table I, 37.3 % in 20.1 min."
+    "the base's direction, 32 envs and a tuned learner; held-out success 97.3-97.7 % on seeds 0-4, stopping at "
+    "its validation goal after 14,000-17,000 episodes, 3.5-4.3 min on 2 cores. visits: 20,000 episodes, "
+    "95.0-99.1 % (8 seeds), 11.8-23.9 min. odometry: 88.6-95.0 %. paper: the paper's network and Table I, "
+    "37.3 % in 20.1 min."
 )
 EXPORT_PACKAGES = ("onnx", "onnxscript", "onnxruntime")  # the export extra
 # Float rounding's share of |Q| (measured: a few 1e-6 on the shipped models).
@@ -65,13 +66,15 @@ def train(
         ),
     ] = None,
     episodes: Annotated[
-        int | None, typer.Option(help="Training episodes (default: the preset's; fast: at most 15,000, paper: 20,000).")
+        int | None,
+        typer.Option(help="Training episodes (default: the preset's, 20,000; fast stops at its validation goal)."),
     ] = None,
     seed: Annotated[
         int | None, typer.Option(help="Seed of the envs and the learner, 0 to 2^32 - 1 (default 0).")
     ] = None,
     n_envs: Annotated[
-        int | None, typer.Option(help="Greenhouses stepped together (HarvestVecEnv; default 16).")
+        int | None,
+        typer.Option(help="Greenhouses stepped together (HarvestVecEnv; default: the preset's, fast 32, others 16)."),
     ] = None,
     device: Annotated[str | None, typer.Option(help="torch device: cpu (default), cuda, cuda:N, mps or auto.")] = None,
     env_id: Annotated[str | None, typer.Option(help="A registered variant, e.g. GreenhouseHarvest-Static-v0.")] = None,
@@ -92,7 +95,8 @@ def train(
     checkpoint_every: Annotated[int | None, typer.Option(help="Episodes between checkpoints (default 2,000).")] = None,
     progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
 ) -> None:
-    """Train an agent for N episodes; the run directory gets the model, config, curves and an evaluation."""
+    """Train an agent for up to N episodes (the default recipe stops at its goal); the run directory gets the model,
+    config, curves and an evaluation."""
     from gh_harvest import run_config
     from gh_harvest.overrides import merge, parse_settings
     from gh_harvest.training import train as run_training

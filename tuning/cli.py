@@ -1,4 +1,4 @@
-"""``gh-harvest tune``: an Optuna study of the rewards, the epsilon schedule and the network, against Table I.
+"""``gh-harvest tune``: an Optuna study of the rewards the learner is paid and the epsilon schedule, against Table I.
 
 Importing this module is cheap (Optuna, torch and SB3 load when the command runs), so the CLI starts fast. It is
 the ``tune`` command of the ``gh_harvest.commands`` entry-point group.
@@ -42,7 +42,9 @@ def tune(
     ),
     n_jobs: Annotated[int, typer.Option(help="Trials run in parallel threads by this worker.")] = 1,
     space: Annotated[Path | None, typer.Option(help="Search space YAML (default: tuning/space.yaml).")] = None,
-    config: Annotated[Path | None, typer.Option(help="Base training config (default: the paper preset).")] = None,
+    config: Annotated[
+        Path | None, typer.Option(help="Base config over the default recipe (default: the recipe).")
+    ] = None,
     set_: Annotated[
         list[str] | None,
         typer.Option("--set", metavar="KEY=VALUE", help="KEY=VALUE over --config's, repeatable, as train takes it."),
@@ -60,9 +62,10 @@ def tune(
         int, typer.Option(help="Database storage: seconds between heartbeats (dead after twice that).")
     ] = 60,
 ) -> None:
-    """Search the rewards (relative to r_f), the epsilon schedule, learning rate, alpha and the LSTM.
+    """Search the rewards the learner is paid (relative to r_f) and the epsilon schedule (tuning/space.yaml).
 
-    Trial 0 replays the base config (the paper's Table I); each trial trains DRQN on --seeds seeds.
+    Trial 0 replays the base config (the default recipe unless --config), trial 1 Table I's rewards and schedule
+    on it; each trial trains DRQN on --seeds seeds.
 
     Objective: the mean return, with the base config's fixed rewards, of the greedy agent on validation layouts
     (reset(seed=2_000_000 + k): not the held-out layouts that gh-harvest evaluate reports).

@@ -52,7 +52,7 @@ class Diverged(Exception):
 class Objective:
     """Callable for ``study.optimize``: one trial trains ``seeds`` agents for ``episodes`` episodes each.
 
-    :param base_config: the training config the space modifies (the paper preset by default).
+    :param base_config: the training config the space modifies (the default recipe by default).
     :param space: the search space.
     :param build_model: ``build_model(config, seed) -> model`` (an SB3 algorithm with ``learn(total_episodes=)``).
     :param episodes: training episodes per seed.

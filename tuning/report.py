@@ -87,7 +87,7 @@ def report_markdown(study: optuna.Study, plots: dict[str, str | None]) -> str:
     lines = [
         f"# Study `{study.study_name}`",
         "",
-        f"Objective: the mean return, with the base config's fixed rewards (the paper preset's: Table I), "
+        "Objective: the mean return, with the task's rewards (Table I, whatever the learner is paid), "
         f"of the greedy agent on "
         f"{settings.get('eval_episodes')} validation layouts (episode k plays the layout of "
         f"`HarvestEnv.reset(seed={settings.get('eval_seed')} + k)`; the held-out layouts of "
