@@ -1,8 +1,17 @@
-# Best trial 6 of study 'drqn' (gh-harvest tune): objective -1755.0 = mean return with the base config's rewards on validation layouts.
-# The trial trained 1000 episodes per seed (seed(s) 0); this config trains seed 0 for the base config's 20000.
+# Best trial 22 of study 'drqn' (gh-harvest tune): objective 425.4 = mean return with the base config's rewards on validation layouts.
+# The trial trained 5000 episodes per seed (seed(s) 0); this config trains seed 0 for the base config's 20000.
 # Train it with: gh-harvest train --config best.yaml
-validation_max_collisions: null
-home_targets: false
+validation_max_collisions: 0.05
+home_targets: true
+validation_goal:
+  success_rate: 0.97
+  mean_return: 850
+  collisions_per_episode: 0.02
+training_rewards:
+  reward_move: -2.05129580175142
+  reward_collision: -1324.3748471309682
+  reward_fruit: 250.0
+  reward_goal: 2299.1939393467455
 env_id: GreenhouseHarvest-v0
 env:
   height: 10
@@ -14,10 +23,10 @@ env:
   capacity: 2
   max_steps: 200
   view_radius: 1
-  reward_goal: 1402.3530222737286
+  reward_goal: 1000.0
   reward_fruit: 250.0
-  reward_collision: -787.7159568368104
-  reward_move: -10.0609474272303
+  reward_collision: -300.0
+  reward_move: -10.0
   layout: null
   layout_kind: random
   persistent: false
@@ -29,31 +38,31 @@ env:
   ripen_prob: 0.1
 episodes: 20000
 seed: 0
-n_envs: 16
+n_envs: 32
 algo: drqn
 device: cpu
 eval_episodes: 1000
 checkpoint_every: 2000
 frame_stack: 4
-previous_action_reward: false
-visit_targets: false
-validate_every: 0
-validate_from: 0
-validation_episodes: 200
+previous_action_reward: true
+visit_targets: true
+validate_every: 1000
+validate_from: 8000
+validation_episodes: 1000
 drqn:
   policy: LstmQPolicy
   gamma: 0.99
-  exploration_initial_eps: 0.6301580844792856
-  exploration_final_eps: 0.042726725225244636
-  exploration_fraction: 0.4417259124769806
-  tau: 0.08909279492003827
+  exploration_initial_eps: 0.956200463195283
+  exploration_final_eps: 0.04312366349302812
+  exploration_fraction: 0.19662842282434442
+  tau: 0.3
   target_update_interval: 1000
-  learning_rate: 0.0024697403668896612
+  learning_rate: lin_0.003_0.0003
   buffer_size: 200000
   learning_starts: 2000
-  batch_size: 64
-  seq_len: 40
-  burn_in: 20
+  batch_size: 32
+  seq_len: 20
+  burn_in: 10
   episode_windows: false
   n_steps: 3
   reward_scale: 0.01
@@ -62,9 +71,13 @@ drqn:
   policy_kwargs:
     net_arch:
     - 64
-    lstm_hidden_size: 128
-    n_lstm_layers: 1
+    lstm_hidden_size: 64
+    q_net_arch:
+    - 64
+  action_count_loss: 1.0
   exploration_decay: linear
+  auxiliary_loss: 1.0
+  learner_thread: false
 recurrent-ppo:
   policy: MlpLstmPolicy
   gamma: 0.99
