@@ -1,6 +1,6 @@
 # Two entry points for a fresh clone: `make quickstart` (train and evaluate) and `make test`.
-# Both create .venv first. TORCH picks the torch wheel: the default is a CPU build (see README
-# for CUDA); TORCH_PIP_ARGS passes extra pip arguments for it, e.g. an --index-url.
+# Both create .venv first. TORCH pins the torch wheel (from PyPI on Linux x86-64 that is a CUDA build;
+# README has the CPU one); TORCH_PIP_ARGS passes extra pip arguments for it, e.g. an --index-url.
 PYTHON ?= python3
 VENV ?= .venv
 TORCH ?= torch==2.13.0
