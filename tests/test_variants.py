@@ -363,7 +363,7 @@ def test_the_rows_variant_plays_a_20x40_field():
     [
         ({"persistent": True}, "regrow_steps=0 runs out of fruit"),
         ({"persistent": 1, "regrow_steps": 5}, "persistent must be true or false"),
-        ({"regrow_steps": -1}, "regrow_steps must be >= 0"),
+        ({"regrow_steps": -1}, "regrow_steps must be between 0 and"),
         ({"staggered": True}, "a staggered greenhouse needs plants that regrow"),
         ({"ripeness_levels": 0}, "ripeness_levels must be between 1 and 16"),
         ({"ripen_prob": 1.5}, "ripen_prob must be a probability"),
