@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import numbers
 import os
 from dataclasses import dataclass, field
@@ -13,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from gh_harvest.layout import MAX_SIDE, NAMED_LAYOUTS, Layout, LayoutError, as_layout, read_map_file, rows_free_cells
+from gh_harvest.plain_types import is_finite_number
 
 LAYOUT_KINDS = ("random", "rows")
 # The longest episode: a bound a run's step budget and an evaluation's time can be counted against (a robot that
@@ -116,7 +116,7 @@ class HarvestConfig:
             )
         for name in REWARD_FIELDS:
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            if not is_finite_number(value):
                 raise ConfigError(f"{name} must be a number, not infinite or NaN, got {value!r}")  # inf: NaN returns
         for name in ("persistent", "staggered", "pick_action"):
             if not isinstance(getattr(self, name), bool):

@@ -3,6 +3,7 @@ of a config's settings and of the settings a saved model's zip records."""
 
 from __future__ import annotations
 
+import math
 import types
 import typing
 from typing import Any
@@ -23,6 +24,11 @@ def kind_mismatch(hint: Any, value: Any) -> str | None:
     if not kinds or any(_is_kind(value, kind) for kind in kinds):
         return None
     return " or ".join(_KIND_NAMES[kind] for kind in kinds)
+
+
+def is_finite_number(value: Any) -> bool:
+    """Whether ``value`` is an int or float (not a bool), neither infinite nor NaN."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _is_kind(value: Any, kind: type) -> bool:

@@ -8,7 +8,7 @@ written to a run directory is complete, so ``--config RUN/config.yaml`` repeats 
 
 from __future__ import annotations
 
-import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +19,7 @@ from gh_harvest.env_ids import env_kwargs
 from gh_harvest.errors import UserError
 from gh_harvest.layout import NAMED_LAYOUTS, Layout
 from gh_harvest.overrides import merge
+from gh_harvest.plain_types import is_finite_number
 from gh_harvest.schedules import learning_rate
 from gh_harvest.seeds import MAX_SEED
 from gh_harvest.validation_goal import GOAL_UPPER_BOUNDS, VALIDATION_METRICS
@@ -169,9 +170,7 @@ def validate(config: dict[str, Any]) -> None:
         raise UserError(f"seed must be between 0 and {MAX_SEED}, got {config['seed']}")
     check_device(config["device"])
     limit = config["validation_max_collisions"]
-    if limit is not None and (
-        isinstance(limit, bool) or not isinstance(limit, (int, float)) or not math.isfinite(limit) or limit < 0
-    ):  # JSON (validation.json) has no NaN or inf
+    if limit is not None and not (is_finite_number(limit) and limit >= 0):  # JSON (validation.json) has no NaN or inf
         raise UserError(f"validation_max_collisions must be a finite number >= 0 or null (no limit), got {limit!r}")
     check_validation_goal(config)
     check_training_rewards(config["training_rewards"])
@@ -217,11 +216,7 @@ def check_validation_goal(config: dict[str, Any]) -> None:
     figures = [*VALIDATION_METRICS, *GOAL_UPPER_BOUNDS]
     if not isinstance(goal, dict) or not goal:
         raise UserError(f"validation_goal must be a mapping of figures to bounds ({', '.join(figures)}) or null")
-    for metric, bound in goal.items():
-        if metric not in figures:
-            raise UserError(f"validation_goal: unknown figure {metric!r}; choose among {', '.join(figures)}")
-        if isinstance(bound, bool) or not isinstance(bound, (int, float)) or not math.isfinite(bound):
-            raise UserError(f"validation_goal: {metric} must be a finite number, got {bound!r}")
+    _check_numbers("validation_goal", goal, figures, "figure")
     if not config["validate_every"]:
         raise UserError("validation_goal is checked at each validation: set validate_every to a number of episodes")
 
@@ -230,8 +225,13 @@ def check_training_rewards(rewards: Any) -> None:
     """``training_rewards``: a mapping of ``REWARD_FIELDS`` to finite numbers (empty: the task's own)."""
     if not isinstance(rewards, dict):
         raise UserError(f"training_rewards must be a mapping of {', '.join(REWARD_FIELDS)} to numbers, got {rewards!r}")
-    for name, value in rewards.items():
-        if name not in REWARD_FIELDS:
-            raise UserError(f"training_rewards: unknown reward {name!r}; choose among {', '.join(REWARD_FIELDS)}")
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise UserError(f"training_rewards: {name} must be a finite number, got {value!r}")
+    _check_numbers("training_rewards", rewards, REWARD_FIELDS, "reward")
+
+
+def _check_numbers(key: str, mapping: dict[str, Any], names: Sequence[str], noun: str) -> None:
+    """Refuse an entry of ``mapping`` (the run setting ``key``) not among ``names``, or not a finite number."""
+    for name, value in mapping.items():
+        if name not in names:
+            raise UserError(f"{key}: unknown {noun} {name!r}; choose among {', '.join(names)}")
+        if not is_finite_number(value):
+            raise UserError(f"{key}: {name} must be a finite number, got {value!r}")

@@ -10,6 +10,7 @@ from typing import Any
 from stable_baselines3.common.utils import LinearSchedule
 
 from gh_harvest.errors import UserError
+from gh_harvest.plain_types import is_finite_number
 from gh_harvest.yaml_files import text_number_hint
 
 _DECIMAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")  # 0.001, 1e-3, 3.: no "_", inf or nan
@@ -29,7 +30,7 @@ def learning_rate(value: Any) -> float | Callable[[float], float]:
             start, end = float(ends[0]), float(ends[1]) if len(ends) == 2 else 0.0
             if 0 < start < math.inf and 0 <= end < math.inf:  # a negative rate would climb the loss
                 return LinearSchedule(start, end, 1.0)
-    elif isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+    elif is_finite_number(value):
         return float(value)
     raise UserError(
         "learning_rate must be a finite number, lin_<start> (linear decay to 0) or lin_<start>_<end> (start > 0, "

@@ -31,6 +31,7 @@ import optuna
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
+from gh_harvest.config import REWARD_FIELDS  # a trial plays with its rewards, scored with the base's
 from gh_harvest.console import say
 from gh_harvest.evaluation import evaluate
 from gh_harvest.evaluation_report import EvaluationResult
@@ -40,8 +41,6 @@ from tuning.space import SearchSpace
 from tuning.storage import FAIL_REASON_ATTR, WORKER_ATTR, enqueue_retry, worker_id
 
 PER_SEED_ATTR = "per_seed"
-# A trial plays with its rewards, scored with the base's.
-REWARD_FIELDS = ("reward_move", "reward_collision", "reward_fruit", "reward_goal")
 SCORED_METRICS = ("mean_return", "success_rate", "collisions_per_episode", "fruits_per_100_steps", "steps_per_success")
 
 

@@ -16,6 +16,7 @@ from gh_harvest.algorithm_arguments import check_argument_types, constructor_hin
 from gh_harvest.config import REWARD_FIELDS
 from gh_harvest.errors import UserError
 from gh_harvest.overrides import NotAMapping, set_path
+from gh_harvest.plain_types import is_finite_number
 from gh_harvest.yaml_files import load_yaml_file, text_number_hint
 
 DEFAULT_SPACE = "space.yaml"
@@ -59,7 +60,7 @@ class Parameter:
         """Whether ``value`` is a point of this parameter's distribution."""
         if self.kind == "categorical":
             return value in self.choices
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if not is_finite_number(value):
             return False
         if self.kind == "int" and value != int(value):
             return False
@@ -234,7 +235,7 @@ def _parse_parameter(source: str, name: str, spec: Any) -> Parameter:
         return Parameter(name, target, kind, choices=tuple(choices))
     low, high = spec.get("low"), spec.get("high")
     for key, value in (("low", low), ("high", high)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if not is_finite_number(value):
             hint = text_number_hint(value, integer=kind == "int")
             raise UserError(f"{where}: {key} must be a finite number, got {value!r}{hint}")
         if kind == "int" and not isinstance(value, int):
