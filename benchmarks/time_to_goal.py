@@ -28,10 +28,11 @@ GOALS = {"success_rate": 0.95, "mean_return": 700.0, "collisions_per_episode": 0
 COLUMNS = ("seed", "minutes", "episodes", "env steps", "success", "return", "collisions/ep", "goals met")
 
 
-def run_seed(preset: str, seed: int, run_dir: Path, extra: Sequence[str]) -> None:
-    """Train one seed through the command line, as a user would; its output goes to ``run_dir/train.log``."""
-    command = [Path(sys.executable).with_name("gh-harvest"), "train", "--preset", preset, "--seed", str(seed),
-               "--run-dir", run_dir, "--no-progress", *extra]  # fmt: skip
+def run_seed(options: Sequence[str], seed: int, run_dir: Path) -> None:
+    """Train one seed through the command line, as a user would (``gh-harvest train OPTIONS``); its output goes to
+    ``run_dir.log``."""
+    command = [Path(sys.executable).with_name("gh-harvest"), "train", *options, "--seed", str(seed),
+               "--run-dir", run_dir, "--no-progress"]  # fmt: skip
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     with open(f"{run_dir}.log", "w") as log:
         done = subprocess.run([str(word) for word in command], stdout=log, stderr=subprocess.STDOUT)
@@ -96,7 +97,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows = []
     for seed in args.seeds:
         run_dir = out / f"seed-{seed}"
-        run_seed(args.preset, seed, run_dir, extra)
+        run_seed(["--preset", args.preset, *extra], seed, run_dir)
         rows.append(row(seed, run_dir))
         print(format_row(rows[-1]), flush=True)
     minutes = [float(r["minutes"]) for r in rows]  # type: ignore[arg-type]

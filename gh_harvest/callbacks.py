@@ -24,8 +24,15 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from gh_harvest.config import HarvestConfig
 from gh_harvest.evaluation import evaluate
+from gh_harvest.planners import FrontierPlanner
 from gh_harvest.seeds import VALIDATION_SEED_START
-from gh_harvest.validation_goal import GOAL_UPPER_BOUNDS, VALIDATION_METRICS, meets_goal
+from gh_harvest.validation_goal import (
+    GOAL_FIGURES,
+    RETURN_VS_FRONTIER,
+    VALIDATION_METRICS,
+    meets_goal,
+    return_vs_frontier,
+)
 
 
 def validation_rank(summary: dict[str, Any], metric: str, max_collisions: float | None) -> tuple[bool, float]:
@@ -70,7 +77,8 @@ class KeepBestOnValidation(BaseCallback):
     :param episodes_done: episodes the run trained before this ``learn`` (a resumed run): counts are run-wide.
     :param stop_at: stop training at the first check whose figures reach all of these bounds, e.g.
         ``{"success_rate": 0.96, "collisions_per_episode": 0.02}``: at least for ``VALIDATION_METRICS``, at most
-        for ``GOAL_UPPER_BOUNDS``. None: train to the end.
+        for ``GOAL_UPPER_BOUNDS``. A ``return_vs_frontier`` bound is on the mean return over the frontier
+        planner's on the same layouts (played once, at the first check). None: train to the end.
     """
 
     def __init__(
@@ -96,11 +104,12 @@ class KeepBestOnValidation(BaseCallback):
             )
         self.every, self.n_episodes, self.metric = every, n_episodes, metric
         self.max_collisions = max_collisions
-        unknown = set(stop_at or {}) - {*VALIDATION_METRICS, *GOAL_UPPER_BOUNDS}
+        unknown = set(stop_at or {}) - set(GOAL_FIGURES)
         if unknown:
             raise ValueError(f"stop_at bounds {', '.join(sorted(unknown))}: not validation figures")
         self.stop_at = dict(stop_at or {})
         self.goal_met_at: int | None = None  # episodes at the check that met stop_at
+        self.frontier_return: float | None = None  # the planner's on the validation layouts, once asked
         self.env_kwargs = dict(env_kwargs or {})
         self._env_kwargs_given = env_kwargs is not None
         self.first_check = max(start, every)
@@ -159,6 +168,8 @@ class KeepBestOnValidation(BaseCallback):
         started = time.perf_counter()
         result = evaluate(self.model, self.n_episodes, seed=VALIDATION_SEED_START, env_kwargs=self.env_kwargs)
         summary = result.summary()
+        if RETURN_VS_FRONTIER in self.stop_at:
+            summary[RETURN_VS_FRONTIER] = return_vs_frontier(summary["mean_return"], self.frontier_mean_return())
         rank = validation_rank(summary, self.metric, self.max_collisions)
         score = rank[1]
         self.history.append({**summary, "training_episodes": self.episodes})
@@ -173,6 +184,14 @@ class KeepBestOnValidation(BaseCallback):
         if self.verbose:
             print(f"validation at {self.episodes} episodes: {self.metric} {score:.1f} (best {self.best_score:.1f})")
         return score
+
+    def frontier_mean_return(self) -> float:
+        """The frontier planner's mean return on the validation layouts (played on the first call)."""
+        if self.frontier_return is None:
+            planner = FrontierPlanner(HarvestConfig(**self.env_kwargs))
+            result = evaluate(planner, self.n_episodes, seed=VALIDATION_SEED_START, env_kwargs=self.env_kwargs)
+            self.frontier_return = float(result.summary()["mean_return"])
+        return self.frontier_return
 
     def _log(self, summary: dict[str, Any]) -> None:
         """The check's figures as ``validation/*`` in SB3's logger (TensorBoard), as EvalCallback logs ``eval/*``."""
@@ -196,6 +215,7 @@ class KeepBestOnValidation(BaseCallback):
             "history": self.history,
             "seconds": self.seconds,
             "goal_met_at": self.goal_met_at,
+            "frontier_return": self.frontier_return,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -211,6 +231,7 @@ class KeepBestOnValidation(BaseCallback):
         self.best_weights, self.history = state["best_weights"], list(state["history"])
         self.seconds = float(state["seconds"])
         self.goal_met_at = state.get("goal_met_at")  # absent in older checkpoints
+        self.frontier_return = state.get("frontier_return")
         self.next_check = self._due_after(self.history[-1]["training_episodes"]) if self.history else self.first_check
 
     def _on_training_start(self) -> None:

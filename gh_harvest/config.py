@@ -28,6 +28,9 @@ SETTING_HINTS = {
 
 # The rewards of a step's events (Table I): a move, a collision, a fruit collected, the delivery at the base.
 REWARD_FIELDS = ("reward_move", "reward_collision", "reward_fruit", "reward_goal")
+# Learner-only shaping (a run's training_rewards): a step onto a cell not stood on before in the episode, while the
+# robot still has room for fruit. The greenhouse pays nothing for it.
+SHAPING_REWARDS = ("reward_new_cell",)
 
 
 class ConfigError(ValueError):

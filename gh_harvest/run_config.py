@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from gh_harvest.algorithm_arguments import check_argument_types, constructor_arguments
-from gh_harvest.config import REWARD_FIELDS, ConfigError, HarvestConfig
+from gh_harvest.config import REWARD_FIELDS, SHAPING_REWARDS, ConfigError, HarvestConfig
 from gh_harvest.devices import check_device
 from gh_harvest.env_ids import env_kwargs
 from gh_harvest.errors import UserError
@@ -22,11 +22,18 @@ from gh_harvest.overrides import merge
 from gh_harvest.plain_types import is_finite_number
 from gh_harvest.schedules import learning_rate
 from gh_harvest.seeds import MAX_SEED
-from gh_harvest.validation_goal import GOAL_UPPER_BOUNDS, VALIDATION_METRICS
+from gh_harvest.validation_goal import GOAL_FIGURES
 from gh_harvest.yaml_files import check_names, kind_of, read_yaml
 
 PRESETS_DIR = Path(__file__).parent / "presets"
 DEFAULT_PRESET = "fast"  # what gh-harvest train trains without --preset
+# What DRQN trains without --preset on a variant: the default recipe with the goal and settings it needs there.
+VARIANT_PRESETS = {
+    "GreenhouseHarvest-Static-v0": "frontier-goal",
+    "GreenhouseHarvest-Ripening-v0": "frontier-goal",
+    "GreenhouseHarvest-MultiFruit-v0": "multifruit",
+    "GreenhouseHarvest-Rows-v0": "rows",
+}
 ALGORITHMS = ("drqn", "recurrent-ppo", "dqn")
 RUN_KEYS = {
     "env_id": str,
@@ -50,15 +57,19 @@ OPTIONAL_RUN_KEYS: dict[str, Any] = {
     "home_targets": False,
     "validation_goal": None,
     "training_rewards": {},
+    "curriculum": [],
 }
 # What --resume may change of a stopped run; the rest would train another network or greenhouse.
 RESUMABLE_KEYS = ("episodes", "device", "eval_episodes", "checkpoint_every")
 _DEFAULT_POLICIES = {"drqn": "LstmQPolicy", "recurrent-ppo": "MlpLstmPolicy", "dqn": "MlpPolicy"}
 
 
-def default_preset(algo: str | None) -> str:
-    """The preset a run of ``algo`` starts from without ``--preset``: the baselines' settings are the paper's."""
-    return DEFAULT_PRESET if algo in (None, "drqn") else "paper"
+def default_preset(algo: str | None, env_id: str | None = None) -> str:
+    """The preset a run of ``algo`` on ``env_id`` starts from without ``--preset``: the baselines' settings are the
+    paper's; DRQN's the default recipe, or the variant's (``VARIANT_PRESETS``)."""
+    if algo not in (None, "drqn"):
+        return "paper"
+    return VARIANT_PRESETS.get(env_id or "", DEFAULT_PRESET)
 
 
 def presets() -> list[str]:
@@ -118,7 +129,9 @@ def resolve(
         check_names(settings, "--set")
     if preset is None:
         layers = (overrides or {}, settings or {}, given)
-        preset = default_preset(next((layer["algo"] for layer in layers if layer.get("algo") is not None), None))
+        algo, env_id = (next((layer[key] for layer in layers if layer.get(key) is not None), None)
+                        for key in ("algo", "env_id"))  # fmt: skip
+        preset = default_preset(algo, env_id)
     config = merge(load_preset(preset), given)
     if settings:
         config = merge(config, settings)
@@ -193,19 +206,24 @@ def validate(config: dict[str, Any]) -> None:
     except ConfigError as error:
         raise UserError(f"env: {error}") from None
     for algo in ALGORITHMS:
-        section = config.get(algo, {})
-        if "learning_rate" in section:
-            learning_rate(section["learning_rate"])
-        valid_args = constructor_arguments(algo)
-        unknown = sorted(set(section) - set(valid_args))
-        if unknown:
-            raise UserError(
-                f"unknown {algo} setting(s) {', '.join(unknown)}; valid {algo} settings: {', '.join(valid_args)}"
-            )
-        check_argument_types(algo, section)
-        policy = section.get("policy", _DEFAULT_POLICIES[algo])
-        if not (isinstance(policy, type) or (isinstance(policy, str) and policy.strip())):
-            raise UserError(f"{algo}.policy must be a policy's name (e.g. {_DEFAULT_POLICIES[algo]}), got {policy!r}")
+        check_algorithm_section(algo, config.get(algo, {}))
+    check_curriculum(config)
+
+
+def check_algorithm_section(algo: str, section: dict[str, Any]) -> None:
+    """An algorithm's section: its constructor's arguments, of the types they take."""
+    if "learning_rate" in section:
+        learning_rate(section["learning_rate"])
+    valid_args = constructor_arguments(algo)
+    unknown = sorted(set(section) - set(valid_args))
+    if unknown:
+        raise UserError(
+            f"unknown {algo} setting(s) {', '.join(unknown)}; valid {algo} settings: {', '.join(valid_args)}"
+        )
+    check_argument_types(algo, section)
+    policy = section.get("policy", _DEFAULT_POLICIES[algo])
+    if not (isinstance(policy, type) or (isinstance(policy, str) and policy.strip())):
+        raise UserError(f"{algo}.policy must be a policy's name (e.g. {_DEFAULT_POLICIES[algo]}), got {policy!r}")
 
 
 def check_validation_goal(config: dict[str, Any]) -> None:
@@ -213,7 +231,7 @@ def check_validation_goal(config: dict[str, Any]) -> None:
     goal = config["validation_goal"]
     if goal is None:
         return
-    figures = [*VALIDATION_METRICS, *GOAL_UPPER_BOUNDS]
+    figures = GOAL_FIGURES
     if not isinstance(goal, dict) or not goal:
         raise UserError(f"validation_goal must be a mapping of figures to bounds ({', '.join(figures)}) or null")
     _check_numbers("validation_goal", goal, figures, "figure")
@@ -221,11 +239,45 @@ def check_validation_goal(config: dict[str, Any]) -> None:
         raise UserError("validation_goal is checked at each validation: set validate_every to a number of episodes")
 
 
+def check_curriculum(config: dict[str, Any]) -> None:
+    """``curriculum``: a list of stages, each a positive number of episodes on valid greenhouse settings, and
+    settings of the run's algorithm over its own."""
+    stages, algo = config["curriculum"], config["algo"]
+    if not isinstance(stages, list):
+        raise UserError(f"curriculum must be a list of stages ({{episodes: N, env: {{...}}}}), got {stages!r}")
+    for k, stage in enumerate(stages):
+        where = f"curriculum stage {k + 1}"
+        if not isinstance(stage, dict) or "episodes" not in stage or set(stage) - {"episodes", "env", algo}:
+            raise UserError(f"{where} must be a mapping of episodes, env and {algo} settings, got {stage!r}")
+        episodes = stage["episodes"]
+        if not (is_finite_number(episodes) and isinstance(episodes, int)) or episodes < 1:
+            raise UserError(f"{where}: episodes must be a whole number >= 1, got {episodes!r}")
+        for key in ("env", algo):
+            if not isinstance(stage.get(key, {}), dict):
+                raise UserError(f"{where}: {key} must be a mapping of settings, got {stage[key]!r}")
+        try:
+            HarvestConfig.from_kwargs(**stage_config(config, stage)["env"])
+        except ConfigError as error:
+            raise UserError(f"{where}: {error}") from None
+        check_algorithm_section(algo, stage_config(config, stage)[algo])
+
+
+def stage_config(config: dict[str, Any], stage: dict[str, Any]) -> dict[str, Any]:
+    """The run config a curriculum stage trains: its ``env`` and algorithm settings over the run's."""
+    algo = config["algo"]
+    return config | {
+        "env": {**env_kwargs(config), **(stage.get("env") or {})},
+        algo: merge(config.get(algo) or {}, stage.get(algo) or {}),
+        "episodes": stage["episodes"],
+    }
+
+
 def check_training_rewards(rewards: Any) -> None:
-    """``training_rewards``: a mapping of ``REWARD_FIELDS`` to finite numbers (empty: the task's own)."""
+    """``training_rewards``: a mapping of ``REWARD_FIELDS`` and ``SHAPING_REWARDS`` to finite numbers (empty: the
+    task's own)."""
     if not isinstance(rewards, dict):
         raise UserError(f"training_rewards must be a mapping of {', '.join(REWARD_FIELDS)} to numbers, got {rewards!r}")
-    _check_numbers("training_rewards", rewards, REWARD_FIELDS, "reward")
+    _check_numbers("training_rewards", rewards, (*REWARD_FIELDS, *SHAPING_REWARDS), "reward")
 
 
 def _check_numbers(key: str, mapping: dict[str, Any], names: Sequence[str], noun: str) -> None:

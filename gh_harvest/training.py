@@ -37,6 +37,7 @@ from gh_harvest.algorithms import (
 )
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.config import REWARD_FIELDS, HarvestConfig
+from gh_harvest.curriculum import train_curriculum
 from gh_harvest.curves import plot_curves
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import evaluate
@@ -398,6 +399,8 @@ def _train(
     # A resumed DRQN schedule counts the episodes done.
     learn_kwargs: dict[str, Any] = {"total_episodes": total - episodes_done} if algo == "drqn" else {}
     started, interrupted, stop_signal = time.perf_counter(), False, signal.SIGINT
+    if config["curriculum"] and not resume:
+        _start_from_curriculum(model, config)
     try:
         model.learn(step_cap, callback=callbacks, reset_num_timesteps=not resume, tb_log_name=algo, **learn_kwargs)
     except KeyboardInterrupt as error:  # Ctrl-C, or SIGTERM / SIGHUP under stopping.stop_signals_interrupt
@@ -427,6 +430,19 @@ def _train(
             interrupted, stop_signal = True, signal_of(error)
     return RunResult(run_dir, monitor.episodes, int(model.num_timesteps), seconds, interrupted, evaluation,
                      goal_met=goal_met, stop_signal=stop_signal)  # fmt: skip
+
+
+def _start_from_curriculum(model: BaseAlgorithm, config: dict[str, Any]) -> None:
+    """Train the run's curriculum and start ``model`` from its last stage's weights."""
+    try:
+        weights, _ = train_curriculum(config, config["seed"])
+    except KeyboardInterrupt:
+        raise UserError(
+            "stopped during the run's curriculum, before its first checkpoint: nothing to resume; train it again "
+            "with --force"
+        ) from None
+    assert weights is not None
+    model.policy.load_state_dict(weights)
 
 
 def write_training_record(
@@ -462,6 +478,8 @@ def write_run_end(
         kept = {"kept_episodes": keep_best.best_episodes or 0, "metric": keep_best.metric,
                 "max_collisions": keep_best.max_collisions}  # fmt: skip
         record = {**kept, "seed_start": VALIDATION_SEED_START, "checks": keep_best.history}
+        if keep_best.frontier_return is not None:
+            record["frontier_mean_return"] = keep_best.frontier_return
         (run_dir / "validation.json").write_text(json.dumps(record, indent=2) + "\n")
     algo = config["algo"]
     title = f"{algo} on {config['env_id']}"

@@ -442,3 +442,53 @@ def test_probe_and_failure_modes_outputs_name_their_command_and_commit(bench, mo
     counted = json.loads(out)
     assert "failure_modes.py" in counted["command"] and re.fullmatch(r"[0-9a-f]{40}(-dirty)?", counted["git_commit"])
     assert counted["seed_start"] == 1_000_000 and counted["episodes"] == 2
+
+
+# variants.py
+
+
+def fake_variant_run(run_dir: Path, seconds: float = 300.0) -> None:
+    """A finished run directory: an untrained DRQN on a small greenhouse and the records train writes."""
+    import yaml
+
+    env = {"height": 5, "width": 5, "min_fruits": 2, "max_fruits": 3, "min_obstacles": 1, "max_obstacles": 2,
+           "max_steps": 20}  # fmt: skip
+    run_dir.mkdir(parents=True)
+    DRQN("LstmQPolicy", HarvestVecEnv(2, seed=0, **env), policy_kwargs={"lstm_hidden_size": 8}).save(
+        run_dir / "model.zip"
+    )
+    (run_dir / "config.yaml").write_text(yaml.safe_dump({"env_id": "GreenhouseHarvest-v0", "env": env, "drqn": {}}))
+    (run_dir / "command.txt").write_text("# on a machine\ngh-harvest train --env-id X --seed 0\n")
+    (run_dir / "training.json").write_text(json.dumps({"seconds": seconds, "episodes": 9000}))
+    agents = {name: {"success_rate": rate, "mean_return": value, "collisions_per_episode": 0.01,
+                     "steps_per_success": 30.0} for name, rate, value in
+              (("drqn", 0.96, 930.0), ("frontier", 1.0, 1000.0), ("oracle", 1.0, 1200.0))}  # fmt: skip
+    (run_dir / "evaluation.json").write_text(json.dumps({"agents": agents}))
+
+
+def test_variants_judges_each_run_against_the_frontier_planner_and_ships_the_chosen_seed(
+    bench, monkeypatch, capsys, tmp_path
+):
+    variants = bench("variants")
+    monkeypatch.setattr(variants, "run_seed", lambda options, seed, run_dir: fake_variant_run(run_dir, 60.0 * seed))
+    monkeypatch.setattr(variants, "MODELS", tmp_path / "models")
+    code, out, err = run(monkeypatch, capsys, variants, "--out", tmp_path / "v", "--variants", "rows",
+                         "--seeds", "0", "61", "--ship", "0")  # fmt: skip
+    assert code == 0, err
+    lines = out.splitlines()
+    assert "commit: " in lines[0] and lines[1].startswith("# machine: ")
+    rows = [line.split() for line in lines if line.startswith("rows ")]
+    assert [row[-1] for row in rows] == ["4/4", "3/4"]  # 93 % of the planner's; 61 minutes is over Rows' 60
+    record = json.loads((tmp_path / "models" / "drqn-rows.json").read_text())
+    assert record["seed"] == 0 and record["train_command"] == "gh-harvest train --env-id X --seed 0"
+    assert len(record["per_episode"]["returns"]) == 1000 and record["figures"]["vs frontier"] == 0.93
+    assert (tmp_path / "models" / "drqn-rows.zip").is_file()
+
+
+def test_variants_refuses_an_existing_output_and_a_ship_seed_it_does_not_train(bench, monkeypatch, capsys, tmp_path):
+    variants = bench("variants")
+    monkeypatch.setattr(variants, "run_seed", never("training"))
+    code, _, err = run(monkeypatch, capsys, variants, "--out", tmp_path, "--seeds", "0")
+    assert_one_line_error(code, err, "exists; choose another --out")
+    code, _, err = run(monkeypatch, capsys, variants, "--out", tmp_path / "new", "--seeds", "0", "--ship", "1")
+    assert_one_line_error(code, err, "--ship 1 is not among --seeds 0")

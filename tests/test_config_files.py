@@ -239,10 +239,12 @@ def test_a_seed_above_32_bits_is_refused_as_a_seed(capsys, workdir):
 
 # --- 7. preset names -------------------------------------------------------------------------------------------
 
+PRESET_NAMES = "fast, frontier-goal, multifruit, odometry, paper, rows, visits"
+
 
 @pytest.mark.parametrize("name", ["../presets/paper", f"{PRESETS_DIR}/paper", "paper.yaml", ""])
 def test_a_preset_is_a_name_from_the_presets_folder(name):
-    with pytest.raises(UserError, match="unknown preset .*; available presets: fast, odometry, paper, visits"):
+    with pytest.raises(UserError, match=f"unknown preset .*; available presets: {PRESET_NAMES}"):
         load_preset(name)
 
 
@@ -250,7 +252,7 @@ def test_train_refuses_a_preset_given_as_a_path(capsys, workdir):
     # A file the old lookup would have read (and refused for its own setting, not as a preset).
     (workdir / "x.yaml").write_text("episodes: 0\n")
     result = run_cli(capsys, "train", "--preset", workdir / "x", *SHORT[2:])
-    assert_one_line_error(result, "unknown preset", "available presets: fast, odometry, paper, visits")
+    assert_one_line_error(result, "unknown preset", f"available presets: {PRESET_NAMES}")
 
 
 # --- --set KEY=VALUE ---------------------------------------------------------------------------------------------

@@ -57,6 +57,23 @@ def test_the_agent_still_sees_the_tasks_previous_reward():
     assert (r_plain[0], r_shaped[0]) == (-310.0, -1010.0)
 
 
+def walk(venv, actions) -> list[float]:
+    """The rewards of ``actions`` on MAP."""
+    venv.unwrapped.set_options([{"layout": Layout.from_string(MAP)}])
+    venv.reset()
+    return [float(venv.step(np.array([action]))[1][0]) for action in actions]
+
+
+def test_a_new_cell_is_paid_once_per_episode_while_the_robot_has_room():
+    bonus = {"reward_new_cell": 8.0}
+    # Down onto a fruit (new), back up to the base (stood on), down again (not new), down (fruit, new, now full),
+    # then right (new, but full: no bonus), left and up home.
+    venv = VecTrainingRewards(HarvestVecEnv(1, seed=0, **SMALL), bonus)
+    assert walk(venv, (DOWN, UP, DOWN, DOWN, RIGHT)) == [248.0, -10.0, -10.0, 240.0, -10.0]
+    # A reset forgets the cells stood on; a collision moves nowhere new.
+    assert walk(venv, (RIGHT, RIGHT, DOWN)) == [-310.0, -310.0, 248.0]
+
+
 def test_an_unknown_reward_is_refused():
     with pytest.raises(ValueError, match="not rewards of a step"):
         VecTrainingRewards(HarvestVecEnv(1, seed=0), {"reward_bump": -1.0})

@@ -7,9 +7,13 @@ import json
 import pytest
 from cli_helpers import run_cli
 
+from gh_harvest import HarvestConfig
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.drqn import DRQN
-from gh_harvest.validation_goal import meets_goal
+from gh_harvest.evaluation import evaluate
+from gh_harvest.planners import FrontierPlanner
+from gh_harvest.seeds import VALIDATION_SEED_START
+from gh_harvest.validation_goal import meets_goal, return_vs_frontier
 from gh_harvest.vec_env import HarvestVecEnv
 
 SMALL = {"height": 5, "width": 5, "min_fruits": 2, "max_fruits": 4, "min_obstacles": 1, "max_obstacles": 3,
@@ -105,3 +109,20 @@ def test_a_goal_needs_validation(capsys, tmp_path):
     code, _, err = run_cli(capsys, "train", "--run-dir", tmp_path / "run", "--preset", "paper", "--episodes", "4",
                            "--no-progress", "--set", "validation_goal.success_rate=0.5")  # fmt: skip
     assert code == 2 and "set validate_every" in err
+
+
+def test_a_goal_relative_to_the_frontier_planner_plays_it_once_on_the_validation_layouts():
+    model = tiny_drqn()
+    keep = KeepBestOnValidation(every=10, n_episodes=5, env_kwargs=SMALL, stop_at={"return_vs_frontier": -1e9})
+    model.learn(10_000, total_episodes=60, callback=keep)
+    planner = evaluate(FrontierPlanner(HarvestConfig(**SMALL)), 5, seed=VALIDATION_SEED_START, env_kwargs=SMALL)
+    assert keep.frontier_return == pytest.approx(planner.summary()["mean_return"])
+    check = keep.history[0]
+    assert check["return_vs_frontier"] == pytest.approx(check["mean_return"] / keep.frontier_return)
+    assert keep.goal_met_at == check["training_episodes"]
+
+
+def test_return_vs_frontier_is_undefined_for_a_planner_without_a_positive_return():
+    assert return_vs_frontier(500.0, 1000.0) == 0.5
+    assert return_vs_frontier(500.0, -20.0) is None
+    assert not meets_goal({"return_vs_frontier": None}, {"return_vs_frontier": 0.9})

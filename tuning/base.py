@@ -26,8 +26,8 @@ def load_base_config(path: str | Path | None, settings: Sequence[str] = ()) -> d
     if config["algo"] != "drqn":
         raise UserError(f"gh-harvest tune studies DRQN; the base config trains algo {config['algo']!r}: set algo: drqn")
     config["env"] = HarvestConfig.from_kwargs(**config["env"]).to_dict()
-    config["training_rewards"] = {name: float(config["training_rewards"].get(name, config["env"][name]))
-                                  for name in REWARD_FIELDS}  # fmt: skip
+    config["training_rewards"] |= {name: float(config["training_rewards"].get(name, config["env"][name]))
+                                   for name in REWARD_FIELDS}  # fmt: skip
     config.setdefault("drqn", {})
     check_greenhouses_memory(config)  # before the study starts: every trial builds them
     return config
