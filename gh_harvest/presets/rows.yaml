@@ -1,10 +1,19 @@
-# The default recipe on GreenhouseHarvest-Rows-v0 (a 20x40 pipe-rail greenhouse, 800 steps an episode).
+# The default recipe for any greenhouse (frontier-goal) on GreenhouseHarvest-Rows-v0, a 20x40 pipe-rail greenhouse
+# of 800-step episodes, learnt first on short rows. Trained on the full field from the start, greedy robots learnt
+# to wait at the base (0 % success at 4,000-6,000 episodes, with or without the new-cell bonus, gamma 0.998 or a
+# linear epsilon decay); on a 12-cell-wide field of the same rows they learn the aisles in a few thousand episodes,
+# and the policy carries over to the long rows.
 extends: frontier-goal
 env_id: GreenhouseHarvest-Rows-v0
-episodes: 10000
-validate_every: 500            # a Rows episode is up to 800 steps: fewer, smaller checks, from earlier
+curriculum:
+  - episodes: 5000
+    env: {width: 12, max_steps: 200}
+    drqn: {exploration_initial_eps: 0.99}
+episodes: 20000                # a budget: the run stops at its validation goal when it meets it sooner
+validate_every: 500
 validate_from: 1000
-validation_episodes: 200
-# In an aisle every sideways step hits a plant row: Table I's collision price, and a bonus for each new cell
-# while the robot has room, against a greedy policy that waits at the base.
-training_rewards: {reward_collision: -300, reward_new_cell: 8}
+validation_episodes: 500       # up to 800 steps each: fewer layouts than fast's 1,000
+# In an aisle every sideways step hits a plant row: Table I's price for a collision.
+training_rewards: {reward_collision: -300}
+drqn:
+  exploration_initial_eps: 0.3 # on the long rows, from the short rows' policy
