@@ -1,11 +1,13 @@
 """The shipped models (``models/drqn-{visits,odometry,paper-network}.zip``; ``drqn-paper.zip``, the issue's
-deliverable, is a link to the visits one) load and still play as recorded."""
+deliverable, is a link to the visits one; one per variant, ``models/drqn-{static,ripening,multifruit,rows}.zip``)
+load and still play as recorded."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
@@ -14,9 +16,14 @@ from gh_harvest.evaluation import evaluate
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 EPISODES = 50  # the first held-out episodes of the recorded 1,000
+VARIANT_MODELS = {"static": "GreenhouseHarvest-Static-v0", "ripening": "GreenhouseHarvest-Ripening-v0",
+                  "multifruit": "GreenhouseHarvest-MultiFruit-v0", "rows": "GreenhouseHarvest-Rows-v0"}  # fmt: skip
 
 
-@pytest.mark.parametrize("name", ["drqn-paper", "drqn-odometry", "drqn-paper-network"])
+@pytest.mark.parametrize(
+    "name",
+    ["drqn-paper", "drqn-odometry", "drqn-paper-network", *(f"drqn-{variant}" for variant in VARIANT_MODELS)],
+)
 def test_shipped_model_loads_and_reproduces_its_recorded_episodes(name):
     record = json.loads((MODELS / f"{name}.json").read_text())
     for key in ("seed", "command", "git_commit", "metrics", "drqn_kwargs"):
@@ -30,6 +37,17 @@ def test_shipped_model_loads_and_reproduces_its_recorded_episodes(name):
     differ = np.flatnonzero(~np.isclose(np.array(result.returns), recorded_returns))
     assert len(differ) <= 2, f"episodes {differ.tolist()} of the first {EPISODES} no longer replay as recorded"
     assert abs(result.success_rate - recorded_successes.mean()) <= 2 / EPISODES
+
+
+@pytest.mark.parametrize(("variant", "env_id"), VARIANT_MODELS.items())
+def test_a_variant_s_model_was_trained_by_the_variant_s_own_command_on_its_greenhouse(variant, env_id):
+    record = json.loads((MODELS / f"drqn-{variant}.json").read_text())
+    assert record["env_id"] == env_id and record["env"] == {**record["env"], **gym.spec(env_id).kwargs}
+    assert record["train_command"].startswith(f"gh-harvest train --env-id {env_id} --seed {record['seed']} ")
+    assert "--set" not in record["train_command"] and "--preset" not in record["train_command"]
+    # The figures the record reports are the replayed episodes'.
+    assert record["metrics"]["success_rate"] == pytest.approx(np.mean(record["per_episode"]["successes"]))
+    assert record["figures"]["success"] == record["metrics"]["success_rate"]
 
 
 def test_the_paper_protocol_s_deliverable_is_the_visits_model_that_meets_its_goals():

@@ -12,7 +12,9 @@ curriculum:
 episodes: 20000                # a budget: the run stops at its validation goal when it meets it sooner
 validate_every: 500
 validate_from: 1000
-validation_episodes: 500       # up to 800 steps each: fewer layouts than fast's 1,000
+# A Rows return varies widely from layout to layout: on 500 validation layouts the frontier planner's mean was
+# 614, on the 1,000 held-out ones 661, so a run that met 92 % of it on validation held 88.6 % out. A margin.
+validation_goal: {return_vs_frontier: 0.95}
 # In an aisle every sideways step hits a plant row: Table I's price for a collision.
 training_rewards: {reward_collision: -300}
 drqn:
