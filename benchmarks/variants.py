@@ -5,7 +5,7 @@ process of its own: without ``--preset`` it trains the variant's preset (``VARIA
 run directory's held-out evaluation (1,000 layouts, DRQN beside the planners on the same layouts) against the
 goals: success >= 95 %, collisions <= 0.05 per episode, mean return >= 90 % of the frontier planner's, and the
 training minutes (validation included) within the variant's limit. ``--ship SEED`` copies that seed's model to
-``models/NAME.zip`` with a record of it, ``models/NAME.json`` (what the replay test checks).
+``models/drqn-NAME.zip`` with a record of it, ``models/drqn-NAME.json`` (what the replay test checks).
 
     python benchmarks/variants.py --out runs/variants
     python benchmarks/variants.py --variants static ripening --seeds 0 --out runs/v --ship 0
@@ -26,6 +26,7 @@ from time_to_goal import run_seed
 from gh_harvest.algorithms import load_model
 from gh_harvest.errors import UserError
 from gh_harvest.evaluation import evaluate
+from gh_harvest.validation_goal import return_vs_frontier
 from gh_harvest.yaml_files import read_yaml
 
 VARIANTS = {
@@ -53,14 +54,14 @@ def row(name: str, seed: int, run_dir: Path) -> dict[str, object]:
         "return": drqn["mean_return"],
         "frontier": frontier["mean_return"],
         "oracle": oracle["mean_return"],
-        "vs frontier": drqn["mean_return"] / frontier["mean_return"],
+        "vs frontier": return_vs_frontier(drqn["mean_return"], frontier["mean_return"]),
         "collisions/ep": drqn["collisions_per_episode"],
         "steps/success": drqn["steps_per_success"],
     }
     met = (
         figures["success"] >= GOALS["success_rate"],
         figures["collisions/ep"] <= GOALS["collisions_per_episode"],
-        figures["vs frontier"] >= GOALS["return_vs_frontier"],
+        figures["vs frontier"] is not None and figures["vs frontier"] >= GOALS["return_vs_frontier"],
         figures["minutes"] <= MINUTES.get(name, 20.0),
     )
     return figures | {"goals met": f"{sum(met)}/4"}
@@ -73,14 +74,15 @@ HEAD = (f"{'variant':<10} {'seed':>4} {'minutes':>7} {'episodes':>8} {'success':
 def format_row(f: dict[str, object]) -> str:
     """A table line."""
     steps = "-" if f["steps/success"] is None else f"{f['steps/success']:.1f}"
+    ratio = "-" if f["vs frontier"] is None else f"{100 * f['vs frontier']:.1f} %"  # type: ignore[operator]
     return (f"{f['variant']:<10} {f['seed']:>4} {f['minutes']:>7.2f} {f['episodes']:>8,} {100 * f['success']:>6.1f} % "  # type: ignore[operator]
-            f"{f['return']:>7,.0f} {f['frontier']:>8,.0f} {100 * f['vs frontier']:>9.1f} % {f['oracle']:>7,.0f} "  # type: ignore[operator]
+            f"{f['return']:>7,.0f} {f['frontier']:>8,.0f} {ratio:>11} {f['oracle']:>7,.0f} "  # type: ignore[operator]
             f"{f['collisions/ep']:>13.3f} {steps:>13} {f['goals met']:>9}")  # fmt: skip
 
 
 def ship(name: str, seed: int, run_dir: Path, figures: dict[str, object], record_head: dict[str, object]) -> Path:
-    """Copy a run's model to ``models/NAME.zip`` and write ``models/NAME.json``: how it was made, its figures and
-    its held-out episodes (replayed again to list them)."""
+    """Copy a run's model to ``models/drqn-NAME.zip`` and write ``models/drqn-NAME.json``: how it was made, its
+    figures and its held-out episodes (replayed again to list them)."""
     config = read_yaml(run_dir / "config.yaml")
     played = evaluate(load_model(run_dir / "model.zip"), 1000, env_kwargs=config["env"])
     agents = json.loads((run_dir / "evaluation.json").read_text())["agents"]

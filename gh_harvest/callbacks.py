@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import time
+import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any, Self
@@ -191,6 +192,12 @@ class KeepBestOnValidation(BaseCallback):
             planner = FrontierPlanner(HarvestConfig(**self.env_kwargs))
             result = evaluate(planner, self.n_episodes, seed=VALIDATION_SEED_START, env_kwargs=self.env_kwargs)
             self.frontier_return = float(result.summary()["mean_return"])
+            if self.frontier_return <= 0:
+                warnings.warn(
+                    f"the frontier planner's mean return on the validation layouts is {self.frontier_return:.1f}: "
+                    "a return_vs_frontier goal is never met there; bound mean_return instead",
+                    stacklevel=2,
+                )
         return self.frontier_return
 
     def _log(self, summary: dict[str, Any]) -> None:

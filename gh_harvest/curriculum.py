@@ -40,6 +40,8 @@ def train_curriculum(
         per_env = -(-episodes // config["n_envs"])  # SB3 counts each env's episodes
         step_cap = (episodes + config["n_envs"]) * staged["env"].get("max_steps", 200)
         learn: dict[str, Any] = {"total_episodes": episodes} if config["algo"] == "drqn" else {}
+        if config["algo"] == "dqn":
+            model.total_episodes = episodes  # EpisodicDQN's epsilon runs over the stage's episodes
         model.learn(step_cap, callback=StopTrainingOnMaxEpisodes(per_env), **learn)
         weights, timesteps = model.policy.state_dict(), timesteps + int(model.num_timesteps)
         venv.close()

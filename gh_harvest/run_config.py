@@ -30,7 +30,7 @@ DEFAULT_PRESET = "fast"  # what gh-harvest train trains without --preset
 # What DRQN trains without --preset on a variant: the default recipe with the goal and settings it needs there.
 VARIANT_PRESETS = {
     "GreenhouseHarvest-Static-v0": "frontier-goal",
-    "GreenhouseHarvest-Ripening-v0": "frontier-goal",
+    "GreenhouseHarvest-Ripening-v0": "ripening",
     "GreenhouseHarvest-MultiFruit-v0": "multifruit",
     "GreenhouseHarvest-Rows-v0": "rows",
 }
@@ -59,6 +59,8 @@ OPTIONAL_RUN_KEYS: dict[str, Any] = {
     "training_rewards": {},
     "curriculum": [],
 }
+# What a curriculum stage's env may not change: the view, the actions, a fixed map (its size with it).
+STAGE_FIXED_ENV = ("view_radius", "pick_action", "layout")
 # What --resume may change of a stopped run; the rest would train another network or greenhouse.
 RESUMABLE_KEYS = ("episodes", "device", "eval_episodes", "checkpoint_every")
 _DEFAULT_POLICIES = {"drqn": "LstmQPolicy", "recurrent-ppo": "MlpLstmPolicy", "dqn": "MlpPolicy"}
@@ -241,7 +243,7 @@ def check_validation_goal(config: dict[str, Any]) -> None:
 
 def check_curriculum(config: dict[str, Any]) -> None:
     """``curriculum``: a list of stages, each a positive number of episodes on valid greenhouse settings, and
-    settings of the run's algorithm over its own."""
+    settings of the run's algorithm over its own, all of a network the run's can take the weights of."""
     stages, algo = config["curriculum"], config["algo"]
     if not isinstance(stages, list):
         raise UserError(f"curriculum must be a list of stages ({{episodes: N, env: {{...}}}}), got {stages!r}")
@@ -255,6 +257,12 @@ def check_curriculum(config: dict[str, Any]) -> None:
         for key in ("env", algo):
             if not isinstance(stage.get(key, {}), dict):
                 raise UserError(f"{where}: {key} must be a mapping of settings, got {stage[key]!r}")
+        # The run takes over the stage's weights: the same network, the same view and actions.
+        fixed = sorted({*STAGE_FIXED_ENV, *(("height", "width") if env_kwargs(config).get("layout") else ())}
+                       & set(stage.get("env") or {}))  # fmt: skip
+        fixed += sorted({"policy", "policy_kwargs"} & set(stage.get(algo) or {}))
+        if fixed:
+            raise UserError(f"{where} may not set {', '.join(fixed)}: the run trains on from the stage's network")
         try:
             HarvestConfig.from_kwargs(**stage_config(config, stage)["env"])
         except ConfigError as error:
@@ -276,7 +284,8 @@ def check_training_rewards(rewards: Any) -> None:
     """``training_rewards``: a mapping of ``REWARD_FIELDS`` and ``SHAPING_REWARDS`` to finite numbers (empty: the
     task's own)."""
     if not isinstance(rewards, dict):
-        raise UserError(f"training_rewards must be a mapping of {', '.join(REWARD_FIELDS)} to numbers, got {rewards!r}")
+        names = ", ".join((*REWARD_FIELDS, *SHAPING_REWARDS))
+        raise UserError(f"training_rewards must be a mapping of {names} to numbers, got {rewards!r}")
     _check_numbers("training_rewards", rewards, (*REWARD_FIELDS, *SHAPING_REWARDS), "reward")
 
 

@@ -399,8 +399,7 @@ def _train(
     # A resumed DRQN schedule counts the episodes done.
     learn_kwargs: dict[str, Any] = {"total_episodes": total - episodes_done} if algo == "drqn" else {}
     started, interrupted, stop_signal = time.perf_counter(), False, signal.SIGINT
-    if config["curriculum"] and not resume:
-        _start_from_curriculum(model, config)
+    curriculum_steps = _start_from_curriculum(model, config) if config["curriculum"] and not resume else 0
     try:
         model.learn(step_cap, callback=callbacks, reset_num_timesteps=not resume, tb_log_name=algo, **learn_kwargs)
     except KeyboardInterrupt as error:  # Ctrl-C, or SIGTERM / SIGHUP under stopping.stop_signals_interrupt
@@ -419,7 +418,8 @@ def _train(
         model._episode_num = monitor.episodes
         if finished:
             write_run_end(model, config, run_dir, keep_best)
-            write_training_record(run_dir, monitor.episodes, int(model.num_timesteps), seconds, keep_best)
+            write_training_record(run_dir, monitor.episodes, int(model.num_timesteps), seconds, keep_best,
+                                  curriculum_steps)  # fmt: skip
     if pressed and not interrupted:
         interrupted, stop_signal = True, pressed[0]
     evaluation = None
@@ -432,10 +432,10 @@ def _train(
                      goal_met=goal_met, stop_signal=stop_signal)  # fmt: skip
 
 
-def _start_from_curriculum(model: BaseAlgorithm, config: dict[str, Any]) -> None:
-    """Train the run's curriculum and start ``model`` from its last stage's weights."""
+def _start_from_curriculum(model: BaseAlgorithm, config: dict[str, Any]) -> int:
+    """Train the run's curriculum and start ``model`` from its last stage's weights; the stages' env steps."""
     try:
-        weights, _ = train_curriculum(config, config["seed"])
+        weights, timesteps = train_curriculum(config, config["seed"])
     except KeyboardInterrupt:
         raise UserError(
             "stopped during the run's curriculum, before its first checkpoint: nothing to resume; train it again "
@@ -443,12 +443,19 @@ def _start_from_curriculum(model: BaseAlgorithm, config: dict[str, Any]) -> None
         ) from None
     assert weights is not None
     model.policy.load_state_dict(weights)
+    return timesteps
 
 
 def write_training_record(
-    run_dir: Path, episodes: int, timesteps: int, seconds: float, keep_best: KeepBestOnValidation | None
+    run_dir: Path,
+    episodes: int,
+    timesteps: int,
+    seconds: float,
+    keep_best: KeepBestOnValidation | None,
+    curriculum_timesteps: int = 0,
 ) -> None:
-    """``training.json``: how long this stretch of training took (validation included), and how it stopped."""
+    """``training.json``: how long this stretch of training took (validation and any curriculum included), and how
+    it stopped."""
     record = {
         "episodes": episodes,
         "timesteps": timesteps,
@@ -457,6 +464,8 @@ def write_training_record(
         "validation_seconds": None if keep_best is None else round(keep_best.seconds, 2),
         "machine": machine_line(),
     }
+    if curriculum_timesteps:
+        record["curriculum_timesteps"] = curriculum_timesteps  # besides timesteps, the run's own
     (run_dir / "training.json").write_text(json.dumps(record, indent=2) + "\n")
 
 

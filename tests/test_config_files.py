@@ -239,7 +239,7 @@ def test_a_seed_above_32_bits_is_refused_as_a_seed(capsys, workdir):
 
 # --- 7. preset names -------------------------------------------------------------------------------------------
 
-PRESET_NAMES = "fast, frontier-goal, multifruit, odometry, paper, rows, visits"
+PRESET_NAMES = "fast, frontier-goal, multifruit, odometry, paper, ripening, rows, visits"
 
 
 @pytest.mark.parametrize("name", ["../presets/paper", f"{PRESETS_DIR}/paper", "paper.yaml", ""])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 import torch as th
 from cli_helpers import assert_one_line_error, run_cli
@@ -9,8 +11,10 @@ from cli_helpers import assert_one_line_error, run_cli
 from gh_harvest import training
 from gh_harvest.algorithms import build_algorithm, load_model, run_wrapping
 from gh_harvest.curriculum import train_curriculum
+from gh_harvest.errors import UserError
 from gh_harvest.make import make_vec_env
 from gh_harvest.run_config import resolve, stage_config
+from tuning.base import load_base_config
 
 SMALL = {"height": 5, "width": 5, "min_fruits": 2, "max_fruits": 4, "min_obstacles": 1, "max_obstacles": 3,
          "max_steps": 30}  # fmt: skip
@@ -54,6 +58,7 @@ def test_a_run_trains_from_its_curriculum_s_weights(capsys, tmp_path, monkeypatc
                            "--set", "curriculum=[{episodes: 8, env: {max_steps: 10}, drqn: {learning_starts: 20}}]",
                            "--set", "drqn.policy_kwargs={net_arch: [8], lstm_hidden_size: 8}")  # fmt: skip
     assert code == 0, err
+    assert json.loads((run / "training.json").read_text())["curriculum_timesteps"] >= 8  # its 8 episodes
     saved = load_model(run / "model.zip").policy.state_dict()
     assert stage_weights and all(th.equal(saved[name], value) for name, value in stage_weights.items())
 
@@ -67,10 +72,25 @@ def test_a_run_trains_from_its_curriculum_s_weights(capsys, tmp_path, monkeypatc
         ("curriculum=[{episodes: 5, env: {width: 1}}]", "curriculum stage 1: width"),
         ("curriculum=[{episodes: 5, drqn: {gama: 0.9}}]", "unknown drqn setting(s) gama"),
         ("curriculum=[{episodes: 5, dqn: {gamma: 0.9}}]", "mapping of episodes, env and drqn settings"),
+        ("curriculum=[{episodes: 5, env: {view_radius: 2}}]", "may not set view_radius"),
+        ("curriculum=[{episodes: 5, env: {pick_action: true}}]", "may not set pick_action"),
+        ("curriculum=[{episodes: 5, drqn: {policy_kwargs: {net_arch: [8]}}}]", "may not set policy_kwargs"),
     ],
 )
 def test_a_bad_curriculum_is_refused_in_one_line(capsys, tmp_path, setting, message):
+    # Before anything trains: the run would take over weights of another network.
     result = run_cli(capsys, "train", "--preset", "paper", "--run-dir", tmp_path / "run", "--episodes", "4",
                      "--no-progress", "--set", setting)  # fmt: skip
     assert_one_line_error(result, message)
     assert not (tmp_path / "run").exists()
+
+
+def test_a_stage_keeps_a_fixed_greenhouse_s_map_and_size(capsys, tmp_path):
+    result = run_cli(capsys, "train", "--env-id", "GreenhouseHarvest-Static-v0", "--run-dir", tmp_path / "run",
+                     "--no-progress", "--set", "curriculum=[{episodes: 5, env: {width: 8}}]")  # fmt: skip
+    assert_one_line_error(result, "curriculum stage 1 may not set width")
+
+
+def test_tune_refuses_a_base_config_with_a_curriculum():
+    with pytest.raises(UserError, match="does not train a curriculum"):
+        load_base_config(None, ["env_id=GreenhouseHarvest-Rows-v0"])

@@ -67,7 +67,7 @@ def walk(venv, actions) -> list[float]:
 def test_a_new_cell_is_paid_once_per_episode_while_the_robot_has_room():
     bonus = {"reward_new_cell": 8.0}
     # Down onto a fruit (new), back up to the base (stood on), down again (not new), down (fruit, new, now full),
-    # then right (new, but full: no bonus), left and up home.
+    # then right (new, but full: no bonus).
     venv = VecTrainingRewards(HarvestVecEnv(1, seed=0, **SMALL), bonus)
     assert walk(venv, (DOWN, UP, DOWN, DOWN, RIGHT)) == [248.0, -10.0, -10.0, 240.0, -10.0]
     # A reset forgets the cells stood on; a collision moves nowhere new.

@@ -7,7 +7,7 @@ import json
 import pytest
 from cli_helpers import run_cli
 
-from gh_harvest import HarvestConfig
+from gh_harvest import HarvestConfig, callbacks
 from gh_harvest.callbacks import KeepBestOnValidation
 from gh_harvest.drqn import DRQN
 from gh_harvest.evaluation import evaluate
@@ -120,6 +120,18 @@ def test_a_goal_relative_to_the_frontier_planner_plays_it_once_on_the_validation
     check = keep.history[0]
     assert check["return_vs_frontier"] == pytest.approx(check["mean_return"] / keep.frontier_return)
     assert keep.goal_met_at == check["training_episodes"]
+
+
+def test_the_frontier_planner_plays_the_validation_layouts_once_per_run_and_a_checkpoint_keeps_its_figure(monkeypatch):
+    played = []
+    monkeypatch.setattr(callbacks, "FrontierPlanner", lambda config: played.append(config) or FrontierPlanner(config))
+    model = tiny_drqn()
+    keep = KeepBestOnValidation(every=10, n_episodes=5, env_kwargs=SMALL, stop_at={"return_vs_frontier": 1e9})
+    model.learn(10_000, total_episodes=40, callback=keep)
+    assert len(keep.history) >= 3 and len(played) == 1 and keep.goal_met_at is None
+    resumed = KeepBestOnValidation(every=10, n_episodes=5, env_kwargs=SMALL, stop_at={"return_vs_frontier": 1e9})
+    resumed.load_state_dict(keep.state_dict())
+    assert resumed.frontier_mean_return() == keep.frontier_return and len(played) == 1
 
 
 def test_return_vs_frontier_is_undefined_for_a_planner_without_a_positive_return():

@@ -25,6 +25,8 @@ def load_base_config(path: str | Path | None, settings: Sequence[str] = ()) -> d
     config = resolve(None, path, settings=parse_settings(settings))
     if config["algo"] != "drqn":
         raise UserError(f"gh-harvest tune studies DRQN; the base config trains algo {config['algo']!r}: set algo: drqn")
+    if config["curriculum"]:  # a trial trains one model on one greenhouse
+        raise UserError("gh-harvest tune does not train a curriculum; set curriculum: [] in the base config")
     config["env"] = HarvestConfig.from_kwargs(**config["env"]).to_dict()
     config["training_rewards"] |= {name: float(config["training_rewards"].get(name, config["env"][name]))
                                    for name in REWARD_FIELDS}  # fmt: skip
@@ -34,8 +36,8 @@ def load_base_config(path: str | Path | None, settings: Sequence[str] = ()) -> d
 
 
 def table_i_config(config: dict[str, Any]) -> dict[str, Any]:
-    """``config`` with the paper's Table I for what a study searches: the learner paid the task's rewards, and
-    the paper preset's epsilon schedule."""
+    """``config`` with the paper's Table I for what a study searches: the learner paid the task's rewards (no
+    shaping bonus), and the paper preset's epsilon schedule."""
     paper = load_preset("paper")["drqn"]
     schedule = {key: value for key, value in paper.items() if key.startswith("exploration_")}
     drqn = {key: value for key, value in config["drqn"].items() if not key.startswith("exploration_")}
