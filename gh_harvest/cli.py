@@ -40,7 +40,9 @@ COMMAND_ENTRY_POINT_GROUP = "gh_harvest.commands"
 PRESET_HELP = (
     "Base settings. fast (the default for drqn; the baselines start from paper): DRQN with the visits losses, "
     "the base's direction, 32 envs and a tuned learner; held-out success 97.3-97.7 % on seeds 0-4, stopping at "
-    "its validation goal after 14,000-17,000 episodes, 3.5-4.3 min on 2 cores. visits: 20,000 episodes, "
+    "its validation goal after 14,000-17,000 episodes, 3.5-4.3 min on 2 cores. frontier-goal: fast with a goal "
+    "relative to the frontier planner's return and a new-cell bonus, for any greenhouse (the default on Static); "
+    "ripening, multifruit, rows: the defaults on those variants (docs/variants.md). visits: 20,000 episodes, "
     "95.0-99.1 % (8 seeds), 11.8-23.9 min. odometry: 88.6-95.0 %. paper: the paper's network and Table I, "
     "37.3 % in 20.1 min."
 )

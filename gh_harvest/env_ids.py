@@ -3,11 +3,14 @@ env a run config or a saved model plays."""
 
 from __future__ import annotations
 
+import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 
+from gh_harvest.config import ConfigError, HarvestConfig
 from gh_harvest.errors import UserError
 from gh_harvest.yaml_files import kind_of, read_yaml
 
@@ -53,7 +56,8 @@ def env_kwargs(config: dict[str, Any]) -> dict[str, Any]:
 
 def model_env(model_path: str | Path | None, env_id: str | None = None) -> tuple[str, dict[str, Any]]:
     """The env id and ``HarvestConfig`` settings to play a model in: ``env_id``'s registered ones when given,
-    else those of the run directory's ``config.yaml`` beside the model, else the default env's."""
+    else those of the run directory's ``config.yaml`` beside the model, else those the zip recorded it trained on
+    (``zip_env``), else the default env's."""
     saved = Path(model_path).parent / "config.yaml" if model_path is not None else None
     if env_id is None and saved is not None and saved.is_file():
         config = read_yaml(saved)
@@ -62,6 +66,28 @@ def model_env(model_path: str | Path | None, env_id: str | None = None) -> tuple
         saved_id = config.get("env_id", DEFAULT_ENV_ID)
         check_env_id(saved_id, f"{saved}: env_id", "; fix it there or pass --env-id")
         return saved_id, dict(config.get("env") or {})
+    recorded = zip_env(model_path) if env_id is None and model_path is not None else None
+    if recorded is not None:
+        return recorded
     env_id = DEFAULT_ENV_ID if env_id is None else env_id  # '' names no env: not the default one
     check_env_id(env_id, "--env-id")
     return env_id, registered_kwargs(env_id)
+
+
+def zip_env(model_path: str | Path) -> tuple[str, dict[str, Any]] | None:
+    """The greenhouse a model zip recorded it trained on (its ``inputs``, ``gh_harvest.model_inputs``): the
+    registered id whose settings it matches (else the default id) and those settings; None for a zip that recorded
+    none, or a file that is no readable zip (loading it says what is wrong)."""
+    try:
+        with zipfile.ZipFile(model_path) as archive:
+            inputs = json.loads(archive.read("data")).get("inputs")
+        env = inputs.get("env") if isinstance(inputs, dict) else None
+        trained = HarvestConfig.from_kwargs(**env).to_dict() if isinstance(env, dict) else None
+    except (OSError, KeyError, ValueError, TypeError, zipfile.BadZipFile, ConfigError):
+        return None
+    if trained is None:
+        return None
+    for env_id in greenhouse_env_ids():
+        if HarvestConfig.from_kwargs(**registered_kwargs(env_id)).to_dict() == trained:
+            return env_id, env
+    return DEFAULT_ENV_ID, env

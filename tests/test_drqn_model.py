@@ -11,7 +11,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from gh_harvest import HarvestConfig
 from gh_harvest.drqn import DRQN
+from gh_harvest.env_ids import model_env
 from gh_harvest.evaluation import evaluate
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
@@ -45,6 +47,10 @@ def test_a_variant_s_model_was_trained_by_the_variant_s_own_command_on_its_green
     assert record["env_id"] == env_id and record["env"] == {**record["env"], **gym.spec(env_id).kwargs}
     assert record["train_command"].startswith(f"gh-harvest train --env-id {env_id} --seed {record['seed']} ")
     assert "--set" not in record["train_command"] and "--preset" not in record["train_command"]
+    # Played from the zip alone (no run directory beside it), on its own greenhouse.
+    played_id, played = model_env(MODELS / f"drqn-{variant}.zip")
+    assert played_id == env_id
+    assert HarvestConfig.from_kwargs(**played) == HarvestConfig.from_kwargs(**record["env"])
     # The figures the record reports are the replayed episodes'.
     assert record["metrics"]["success_rate"] == pytest.approx(np.mean(record["per_episode"]["successes"]))
     assert record["figures"]["success"] == record["metrics"]["success_rate"]
@@ -120,3 +126,10 @@ def test_failure_modes_of_an_agent_whose_failures_are_known(monkeypatch):
         loads.append(min(int(layout.fruit[top:row, col].sum()), 2))
     expected = {str(load): loads.count(load) for load in sorted(set(loads))}
     assert result["failures_by_final_load"] == expected and len(expected) > 1
+
+
+def test_a_zip_without_a_greenhouse_record_plays_the_default_one(tmp_path):
+    # drqn-visits.zip was saved before zips recorded their greenhouse; a file that is no zip is refused on loading.
+    assert model_env(MODELS / "drqn-visits.zip") == ("GreenhouseHarvest-v0", {})
+    (tmp_path / "model.zip").write_text("not a zip")
+    assert model_env(tmp_path / "model.zip") == ("GreenhouseHarvest-v0", {})
