@@ -15,7 +15,9 @@ validate_from: 1000
 # A Rows return varies widely from layout to layout: on 500 validation layouts the frontier planner's mean was
 # 614, on the 1,000 held-out ones 661, so a run that met 92 % of it on validation held 88.6 % out. A margin.
 validation_goal: {return_vs_frontier: 0.95}
-# In an aisle every sideways step hits a plant row: Table I's price for a collision.
-training_rewards: {reward_collision: -300}
+# In an aisle every sideways step hits a plant row: Table I's price for a collision. No new-cell bonus: the short
+# rows teach the search, and the bonus made a detour up the headland cheap (seed 2 learnt to search from the top
+# aisle, 19 cells up: 106 steps per success, 66 % of the planner's return).
+training_rewards: {reward_collision: -300, reward_new_cell: 0}
 drqn:
   exploration_initial_eps: 0.3 # on the long rows, from the short rows' policy
