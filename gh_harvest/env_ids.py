@@ -80,7 +80,8 @@ def zip_env(model_path: str | Path) -> tuple[str, dict[str, Any]] | None:
     none, or a file that is no readable zip (loading it says what is wrong)."""
     try:
         with zipfile.ZipFile(model_path) as archive:
-            inputs = json.loads(archive.read("data")).get("inputs")
+            data = json.loads(archive.read("data"))
+        inputs = data.get("inputs") if isinstance(data, dict) else None
         env = inputs.get("env") if isinstance(inputs, dict) else None
         trained = HarvestConfig.from_kwargs(**env).to_dict() if isinstance(env, dict) else None
     except (OSError, KeyError, ValueError, TypeError, zipfile.BadZipFile, ConfigError):

@@ -75,9 +75,12 @@ def test_a_base_env_model_is_refused_on_the_multi_fruit_variant(capsys, models):
     assert_one_line_error(code, out, err, "Discrete(4)", "Discrete(5)", "GreenhouseHarvest-v0")
 
 
-def test_a_model_of_the_default_env_is_refused_without_env_id_too(capsys, models):
-    code, out, err = run_cli(capsys, "evaluate", "--model", models["multi"], *QUICK)  # no run config: v0
-    assert_one_line_error(code, out, err, f"--env-id {MULTI_FRUIT}")
+def test_a_variant_s_model_plays_its_variant_without_env_id_or_run_config(capsys, models, tmp_path):
+    record_path = tmp_path / "m.json"
+    # No config.yaml beside it: the zip's inputs record the greenhouse it trained on.
+    code, _, err = run_cli(capsys, "evaluate", "--model", models["multi"], "--json", record_path, *QUICK)
+    assert code == 0, err
+    assert json.loads(record_path.read_text())["env_id"] == MULTI_FRUIT
 
 
 def test_a_model_on_its_own_variant_is_evaluated(capsys, models, tmp_path):
