@@ -4,7 +4,6 @@ building one from a run's config, and loading a saved model of any of them."""
 from __future__ import annotations
 
 import inspect
-import json
 import numbers
 import pickle
 import re
@@ -31,6 +30,7 @@ from gh_harvest.layout import Layout
 from gh_harvest.memory import RunMemory, available_memory, greenhouses_memory, run_memory
 from gh_harvest.model_inputs import RecordsInputs
 from gh_harvest.plain_types import kind_mismatch
+from gh_harvest.saved_data import saved_model_data
 from gh_harvest.schedules import learning_rate
 from gh_harvest.wrappers import extra_inputs
 
@@ -118,18 +118,6 @@ def detect_algorithm(model_path: str | Path) -> str:
     if "exploration_schedule" in data and policy_module.startswith("stable_baselines3.dqn"):
         return "dqn"
     raise UserError(f"{path} holds a model of none of drqn, recurrent-ppo, dqn (policy from {policy_module!r})")
-
-
-def saved_model_data(model_path: str | Path) -> dict[str, Any] | None:
-    """The ``data`` record (SB3's JSON of the model's settings) of a model zip; None if there is no readable one."""
-    try:
-        with zipfile.ZipFile(model_path) as archive:
-            data = json.loads(archive.read("data"))
-    # A damaged member fails its CRC (BadZipFile), its decompression (zlib.error, EOFError) or names a compression
-    # method that does not exist (NotImplementedError).
-    except (zipfile.BadZipFile, KeyError, ValueError, OSError, zlib.error, EOFError, NotImplementedError):
-        return None
-    return data if isinstance(data, dict) else None
 
 
 def load_model(model_path: str | Path, device: str = "cpu", env: Any = None) -> BaseAlgorithm:

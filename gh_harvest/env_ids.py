@@ -3,15 +3,14 @@ env a run config or a saved model plays."""
 
 from __future__ import annotations
 
-import json
-import zipfile
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 
-from gh_harvest.config import ConfigError, HarvestConfig
+from gh_harvest.config import HarvestConfig
 from gh_harvest.errors import UserError
+from gh_harvest.saved_data import saved_model_data
 from gh_harvest.yaml_files import kind_of, read_yaml
 
 DEFAULT_ENV_ID = "GreenhouseHarvest-v0"
@@ -78,13 +77,12 @@ def zip_env(model_path: str | Path) -> tuple[str, dict[str, Any]] | None:
     """The greenhouse a model zip recorded it trained on (its ``inputs``, ``gh_harvest.model_inputs``): the
     registered id whose settings it matches (else the default id) and those settings; None for a zip that recorded
     none, or a file that is no readable zip (loading it says what is wrong)."""
+    data = saved_model_data(model_path) or {}
+    inputs = data.get("inputs")
+    env = inputs.get("env") if isinstance(inputs, dict) else None
     try:
-        with zipfile.ZipFile(model_path) as archive:
-            data = json.loads(archive.read("data"))
-        inputs = data.get("inputs") if isinstance(data, dict) else None
-        env = inputs.get("env") if isinstance(inputs, dict) else None
         trained = HarvestConfig.from_kwargs(**env).to_dict() if isinstance(env, dict) else None
-    except (OSError, KeyError, ValueError, TypeError, zipfile.BadZipFile, ConfigError):
+    except (TypeError, ValueError):  # ConfigError is a ValueError
         return None
     if trained is None:
         return None

@@ -263,11 +263,12 @@ def check_curriculum(config: dict[str, Any]) -> None:
         fixed += sorted({"policy", "policy_kwargs"} & set(stage.get(algo) or {}))
         if fixed:
             raise UserError(f"{where} may not set {', '.join(fixed)}: the run trains on from the stage's network")
+        staged = stage_config(config, stage)
         try:
-            HarvestConfig.from_kwargs(**stage_config(config, stage)["env"])
+            HarvestConfig.from_kwargs(**staged["env"])
         except ConfigError as error:
             raise UserError(f"{where}: {error}") from None
-        check_algorithm_section(algo, stage_config(config, stage)[algo])
+        check_algorithm_section(algo, staged[algo])
 
 
 def stage_config(config: dict[str, Any], stage: dict[str, Any]) -> dict[str, Any]:
